@@ -1,0 +1,187 @@
+"""Read linkadapt Optuna studies into one tidy trials table (one row per trial)."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import optuna
+import pandas as pd
+
+LEARNERS: tuple[str, ...] = ("sac", "ddpg", "td3", "a2c", "ppo", "ql")
+REFERENCES: tuple[str, ...] = ("mr", "ra", "genie", "fbl-la", "olla")
+ALGO_ORDER: tuple[str, ...] = LEARNERS + REFERENCES
+DEFAULT_W1 = 0.3
+DEFAULT_AVAILABILITY_TH = 0.98
+DEFAULT_FEASIBLE_FRACTION = 0.9
+CONSTRAINT_NAME = "availability"
+
+#: Columns every trials table has, in this order (user attributes and ``hp_*`` follow).
+BASE_COLUMNS: tuple[str, ...] = (
+    "study",
+    "algo",
+    "preset",
+    "space",
+    "number",
+    "state",
+    "w1",
+    "param",
+    "param_value",
+    "f1",
+    "energy_fraction",
+    "feasible_episode_fraction",
+    "constraint",
+    "feasible",
+    "artifact_dir",
+    "train_ms_per_step",
+    "scenario_w1",
+    "availability_th",
+    "feasible_fraction_th",
+)
+
+
+class ReportError(RuntimeError):
+    """Nothing to analyse (empty storage, unknown study, no complete trial)."""
+
+
+def _storage(storage: str | optuna.storages.BaseStorage) -> optuna.storages.BaseStorage:
+    """An RDB storage for a URL; a missing SQLite file is an error, not a new empty database."""
+    if not isinstance(storage, str):
+        return storage
+    if storage.startswith("sqlite:///"):
+        path = Path(storage.removeprefix("sqlite:///").split("?", 1)[0])
+        if str(path) not in ("", ":memory:") and not path.is_file():
+            raise ReportError(f"storage file not found: {path}")
+    return optuna.storages.RDBStorage(storage)
+
+
+def _scalar(value: Any) -> Any:
+    """Keep scalars as they are; render anything else (lists, dicts) as a string."""
+    if value is None or isinstance(value, bool | int | float | str):
+        return value
+    return repr(value)
+
+
+def _float(value: Any) -> float:
+    try:
+        out = float(value)
+    except (TypeError, ValueError):
+        return math.nan
+    return out
+
+
+def _study_meta(study: optuna.Study) -> dict[str, Any]:
+    meta = study.user_attrs.get("linkadapt") or {}
+    scenario = meta.get("scenario") or {}
+    return {
+        "algo": str(meta.get("algo") or study.study_name),
+        "preset": meta.get("preset"),
+        "space": meta.get("space"),
+        "sweep_param": meta.get("sweep_param"),
+        "fixed_w1": meta.get("fixed_w1"),
+        "scenario_w1": _float(scenario.get("w1", DEFAULT_W1)),
+        "availability_th": _float(scenario.get("availability_th", DEFAULT_AVAILABILITY_TH)),
+        "feasible_fraction_th": _float(
+            scenario.get("feasible_fraction", DEFAULT_FEASIBLE_FRACTION)
+        ),
+    }
+
+
+def _trial_row(study_name: str, meta: dict[str, Any], t: optuna.trial.FrozenTrial) -> dict:
+    attrs = {k: _scalar(v) for k, v in t.user_attrs.items()}
+    sweep = meta["sweep_param"]
+    row: dict[str, Any] = {
+        "study": study_name,
+        "algo": meta["algo"],
+        "preset": meta["preset"],
+        "space": meta["space"],
+        "number": t.number,
+        "state": t.state.name,
+    }
+    # Every user attribute (metrics), then the derived columns that take precedence.
+    for key, value in attrs.items():
+        row["feasible_attr" if key == "feasible" else key] = value
+    w1 = attrs.get("w1", t.params.get("w1", meta["fixed_w1"]))
+    if w1 is None and sweep != "w1":
+        w1 = meta["scenario_w1"]
+    row["w1"] = _float(w1)
+    row["param"] = sweep
+    row["param_value"] = _float(t.params.get(sweep, attrs.get(sweep))) if sweep else math.nan
+    values = t.values if t.state == optuna.trial.TrialState.COMPLETE else None
+    if values is not None and len(values) >= 2:
+        row["f1"], row["energy_fraction"] = float(values[0]), float(values[1])
+    else:
+        row["f1"] = _float(attrs.get("f1"))
+        row["energy_fraction"] = _float(attrs.get("energy_fraction"))
+    row["feasible_episode_fraction"] = _float(attrs.get("feasible_episode_fraction"))
+    constraint = (t.constraints or {}).get(CONSTRAINT_NAME)
+    row["constraint"] = _float(constraint)
+    row["feasible"] = bool(constraint is not None and _float(constraint) <= 0.0)
+    row["artifact_dir"] = attrs.get("artifact_dir")
+    row["train_ms_per_step"] = _float(attrs.get("train_ms_per_step"))
+    for key in ("scenario_w1", "availability_th", "feasible_fraction_th"):
+        row[key] = meta[key]
+    for key, value in t.params.items():
+        if key not in ("w1", sweep):
+            row[f"hp_{key}"] = _scalar(value)
+    return row
+
+
+def load_trials(
+    storage: str | optuna.storages.BaseStorage, studies: list[str] | None = None
+) -> pd.DataFrame:
+    """Load every trial of ``studies`` (default: all studies in ``storage``) as a tidy table.
+
+    One row per trial, any state. Columns: :data:`BASE_COLUMNS` first, then every user
+    attribute of the trials (metrics; a stored ``feasible`` attribute is kept as
+    ``feasible_attr``), then the tuned hyperparameters as ``hp_<name>``.
+
+    * ``f1`` / ``energy_fraction``: the trial's objective values when COMPLETE, else the user
+      attributes of the same name (NaN when absent).
+    * ``feasible``: from the stored constraint ``availability`` (feasible ⇔ value ≤ 0); False
+      when the trial has no constraint.
+    * ``w1``: the ω1 used (user attribute, else the parameter, else the study's fixed ω1,
+      else — for references — the scenario's ω1).
+    * ``param`` / ``param_value``: the study's sweep parameter and its value.
+
+    Raises:
+        ReportError: a requested study does not exist.
+    """
+    st = _storage(storage)
+    names = optuna.get_all_study_names(st)
+    if studies is not None:
+        unknown = [s for s in studies if s not in names]
+        if unknown:
+            raise ReportError(f"study not found in storage: {', '.join(unknown)}")
+        names = list(studies)
+    rows: list[dict] = []
+    for name in names:
+        study = optuna.load_study(study_name=name, storage=st)
+        meta = _study_meta(study)
+        rows.extend(_trial_row(name, meta, t) for t in study.get_trials(deepcopy=False))
+    df = pd.DataFrame(rows)
+    for col in BASE_COLUMNS:
+        if col not in df.columns:
+            df[col] = pd.Series(dtype=float)
+    extra = [c for c in df.columns if c not in BASE_COLUMNS and not c.startswith("hp_")]
+    hps = sorted(c for c in df.columns if c.startswith("hp_"))
+    df = df[list(BASE_COLUMNS) + extra + hps]
+    df["feasible"] = df["feasible"].astype(bool)
+    return df.reset_index(drop=True)
+
+
+def feasible_trials(df: pd.DataFrame) -> pd.DataFrame:
+    """COMPLETE, feasible trials with finite (f1, energy_fraction)."""
+    obj = df[["f1", "energy_fraction"]].to_numpy(dtype=float)
+    keep = (df["state"] == "COMPLETE").to_numpy() & df["feasible"].to_numpy(dtype=bool)
+    keep &= np.isfinite(obj).all(axis=1)
+    return df[keep]
+
+
+def algo_order(algos: list[str] | pd.Series | np.ndarray) -> list[str]:
+    """Distinct algorithm names: the paper's order first, then any others alphabetically."""
+    present = list(dict.fromkeys(str(a) for a in algos))
+    known = [a for a in ALGO_ORDER if a in present]
+    return known + sorted(a for a in present if a not in ALGO_ORDER)

@@ -1,0 +1,222 @@
+"""Figures of the report. Drawing only: every function takes already computed data.
+
+No pyplot: figures are plain :class:`matplotlib.figure.Figure` objects (Agg canvas), so no
+global state or GUI backend is touched. Sized for one journal column (3.5 in, 8 pt text).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterator, Mapping, Sequence
+from contextlib import contextmanager
+from pathlib import Path
+
+import matplotlib as mpl
+import numpy as np
+import pandas as pd
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
+
+from ._load import LEARNERS
+
+COLUMN_WIDTH_IN = 3.5
+_RC = {
+    "font.size": 8,
+    "axes.labelsize": 8,
+    "axes.titlesize": 8,
+    "xtick.labelsize": 7,
+    "ytick.labelsize": 7,
+    "legend.fontsize": 7,
+    "lines.linewidth": 1.1,
+    "savefig.dpi": 200,
+}
+_PALETTE = (
+    "#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b",
+    "#e377c2", "#7f7f7f", "#17becf", "#bcbd22", "#000000",
+)  # fmt: skip
+
+
+def algo_colors(algos: Sequence[str]) -> dict[str, str]:
+    """A fixed colour per algorithm, shared by every figure."""
+    return {a: _PALETTE[i % len(_PALETTE)] for i, a in enumerate(algos)}
+
+
+def _style(algo: str) -> str:
+    return "-" if algo in LEARNERS else "--"
+
+
+@contextmanager
+def _rc() -> Iterator[None]:
+    with mpl.rc_context(_RC):
+        yield
+
+
+def _figure(height_in: float = 2.6) -> tuple[Figure, object]:
+    fig = Figure(figsize=(COLUMN_WIDTH_IN, height_in), layout="constrained")
+    FigureCanvasAgg(fig)
+    return fig, fig.add_subplot()
+
+
+def _no_data(ax: object, what: str) -> None:
+    ax.text(0.5, 0.5, f"no {what} available", ha="center", va="center", transform=ax.transAxes)
+
+
+def save_figure(fig: Figure, out_dir: Path, stem: str, formats: Sequence[str]) -> list[Path]:
+    """Write ``fig`` as ``out_dir/stem.<fmt>`` for every format; return the paths."""
+    paths = []
+    for fmt in formats:
+        path = out_dir / f"{stem}.{fmt}"
+        fig.savefig(path, format=fmt)
+        paths.append(path)
+    return paths
+
+
+def f1_axis_scale(f1: np.ndarray) -> tuple[str, float | None]:
+    """Choose the f1 axis: ``("symlog", linthresh)`` when some f1 is 0 and the positive values
+    span more than a decade, ``("log", None)`` when all are positive and span over two decades,
+    else ``("linear", None)``. ``linthresh`` is the decade below the least positive f1."""
+    f1 = np.asarray(f1, dtype=float)
+    f1 = f1[np.isfinite(f1)]
+    pos = f1[f1 > 0]
+    if pos.size == 0:
+        return "linear", None
+    lo = 10.0 ** math.floor(math.log10(pos.min()))
+    if (f1 <= 0).any():
+        return ("symlog", lo) if pos.max() / lo > 10.0 else ("linear", None)
+    return ("log", None) if pos.max() / pos.min() > 100.0 else ("linear", None)
+
+
+def plot_pareto(fronts: pd.DataFrame, algos: Sequence[str], colors: Mapping[str, str]) -> Figure:
+    """All algorithms' feasible trials: dominated ○, non-dominated ★, lower hull as a line.
+
+    ``fronts`` needs columns algo, f1, energy_fraction, non_dominated, on_hull.
+    """
+    with _rc():
+        fig, ax = _figure(3.6)
+        scale, linthresh = f1_axis_scale(fronts["f1"].to_numpy(dtype=float))
+        handles = []
+        for algo in algos:
+            g = fronts[fronts["algo"] == algo]
+            if g.empty:
+                continue
+            c = colors[algo]
+            dom = g[~g["non_dominated"].astype(bool)]
+            nd = g[g["non_dominated"].astype(bool)]
+            ax.scatter(dom["f1"], dom["energy_fraction"], s=9, marker="o", facecolors="none",
+                       edgecolors=c, linewidths=0.6, alpha=0.6)  # fmt: skip
+            ax.scatter(nd["f1"], nd["energy_fraction"], s=30, marker="*", color=c, zorder=3)
+            hull = g[g["on_hull"].astype(bool)].drop_duplicates(["f1", "energy_fraction"])
+            hull = hull.sort_values("f1")
+            ax.plot(hull["f1"], hull["energy_fraction"], _style(algo), color=c, zorder=2)
+            handles.append(Line2D([], [], color=c, ls=_style(algo), marker="*", label=algo))
+        if not handles:
+            _no_data(ax, "feasible trial")
+        label = r"$f_1 = \Pr\{C > L_{th}\}$ (fraction of slots)"
+        if scale == "symlog":
+            ax.set_xscale("symlog", linthresh=linthresh, linscale=0.5)
+            label += f"\nsymlog axis, linear below {linthresh:g}"
+        elif scale == "log":
+            ax.set_xscale("log")
+        ax.set_xlabel(label)
+        ax.set_ylabel(r"energy fraction $\overline{\zeta m}/(\zeta_{max} M_{max})$")
+        ax.grid(True, which="major", alpha=0.3)
+        key = [
+            Line2D([], [], ls="none", marker="o", mfc="none", color="0.3", label="dominated"),
+            Line2D([], [], ls="none", marker="*", color="0.3", label="non-dominated"),
+            Line2D([], [], color="0.3", label="lower hull"),
+        ]
+        ax.legend(handles=key, loc="upper right", frameon=False)
+        if handles:
+            fig.legend(handles=handles, loc="outside lower center", ncols=min(6, len(handles)),
+                       frameon=False, handlelength=1.8, columnspacing=0.8)  # fmt: skip
+    return fig
+
+
+def _ecdf(values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    x = np.sort(values[np.isfinite(values)])
+    return x, np.arange(1, x.size + 1) / x.size
+
+
+def plot_cdf(
+    samples: Mapping[str, np.ndarray],
+    colors: Mapping[str, str],
+    xlabel: str,
+    vline: float | None = None,
+    vline_label: str = "",
+    hline: float | None = None,
+) -> Figure:
+    """Empirical CDF per algorithm, with optional reference lines."""
+    with _rc():
+        fig, ax = _figure()
+        drawn = False
+        for algo, values in samples.items():
+            x, p = _ecdf(np.asarray(values, dtype=float))
+            if x.size == 0:
+                continue
+            ax.step(np.r_[x[0], x], np.r_[0.0, p], where="post", color=colors[algo],
+                    ls=_style(algo), label=algo)  # fmt: skip
+            drawn = True
+        if vline is not None:
+            ax.axvline(vline, color="0.4", lw=0.8, ls=":", label=vline_label or None)
+        if hline is not None:
+            ax.axhline(hline, color="0.4", lw=0.8, ls="-.", label=f"CDF = {hline:g}")
+        if not drawn:
+            _no_data(ax, "episode data")
+        ax.set_xlabel(xlabel)
+        ax.set_ylabel("CDF over test episodes")
+        ax.set_ylim(0.0, 1.02)
+        ax.grid(True, alpha=0.3)
+        ax.legend(loc="lower right", frameon=False, ncols=2)
+    return fig
+
+
+def plot_burst_ccdf(histograms: Mapping[str, pd.DataFrame], colors: Mapping[str, str]) -> Figure:
+    """CCDF Pr{L ≥ l} of maximal outage-run lengths, log-scale probability axis.
+
+    Each histogram has columns ``length`` and ``count``.
+    """
+    with _rc():
+        fig, ax = _figure()
+        drawn = False
+        for algo, hist in histograms.items():
+            h = hist[(hist["count"] > 0) & (hist["length"] > 0)].sort_values("length")
+            if h.empty:
+                continue
+            counts = h["count"].to_numpy(dtype=float)
+            ccdf = counts[::-1].cumsum()[::-1] / counts.sum()
+            ax.step(h["length"], ccdf, where="post", marker=".", ms=3, color=colors[algo],
+                    ls=_style(algo), label=algo)  # fmt: skip
+            drawn = True
+        if drawn:
+            ax.set_yscale("log")
+        else:
+            _no_data(ax, "outage bursts")
+        ax.set_xlabel("outage burst length $l$ (consecutive slots)")
+        ax.set_ylabel(r"CCDF $\Pr\{L \geq l\}$")
+        ax.grid(True, which="both", alpha=0.3)
+        if drawn:
+            ax.legend(loc="upper right", frameon=False, ncols=2)
+    return fig
+
+
+def plot_train_reward(curves: Mapping[str, pd.DataFrame], colors: Mapping[str, str]) -> Figure:
+    """Mean training reward per episode (columns ``episode``, ``mean_reward``)."""
+    with _rc():
+        fig, ax = _figure()
+        drawn = False
+        for algo, curve in curves.items():
+            if curve.empty:
+                continue
+            c = curve.sort_values("episode")
+            ax.plot(c["episode"], c["mean_reward"], color=colors[algo], ls=_style(algo),
+                    label=algo)  # fmt: skip
+            drawn = True
+        if not drawn:
+            _no_data(ax, "training curve")
+        ax.set_xlabel("training episode")
+        ax.set_ylabel("mean reward per slot in the episode")
+        ax.grid(True, alpha=0.3)
+        if drawn:
+            ax.legend(loc="lower right", frameon=False, ncols=2)
+    return fig

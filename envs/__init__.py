@@ -1,0 +1,83 @@
+"""linkadapt.envs — the in-X subnetwork link scenario (SPEC §1–§3).
+
+Physics kernels are pure, vectorised numpy functions, one model per module; the Gymnasium
+environment and the batched simulator call the same kernels.
+"""
+
+from gymnasium.envs.registration import register, registry
+
+from . import _metrics as metrics
+from ._batch import (
+    TEST_STREAM,
+    TRAIN_STREAM,
+    SimResult,
+    SlotArrays,
+    episode_seeds,
+    simulate,
+    summarize,
+)
+from ._channel import EpisodeChannel, draw_episode, sinr
+from ._config import ConfigError, ScenarioConfig, field_docs, field_names, parse_overrides
+from ._env import InXLinkEnv
+from ._fading import ar1_correlation, ar1_fading, block_fading
+from ._fbl import outage_probability, required_sinr, required_sinr_table
+from ._interference import interferer_power, mean_inrs
+from ._link import (
+    LinkConstants,
+    action_to_physical,
+    link_constants,
+    link_step,
+    observe,
+    physical_to_action,
+)
+from ._policies import (
+    REFERENCE_POLICIES,
+    SWEEP_PARAMS,
+    Policy,
+    least_energy,
+    make_reference,
+)
+
+ENV_ID = "linkadapt/InXLink-v0"
+if ENV_ID not in registry:
+    register(id=ENV_ID, entry_point="envs._env:InXLinkEnv")
+
+__all__ = [
+    "ENV_ID",
+    "REFERENCE_POLICIES",
+    "SWEEP_PARAMS",
+    "TEST_STREAM",
+    "TRAIN_STREAM",
+    "ConfigError",
+    "EpisodeChannel",
+    "InXLinkEnv",
+    "LinkConstants",
+    "Policy",
+    "ScenarioConfig",
+    "SimResult",
+    "SlotArrays",
+    "action_to_physical",
+    "ar1_correlation",
+    "ar1_fading",
+    "block_fading",
+    "draw_episode",
+    "episode_seeds",
+    "field_docs",
+    "field_names",
+    "interferer_power",
+    "least_energy",
+    "link_constants",
+    "link_step",
+    "make_reference",
+    "mean_inrs",
+    "metrics",
+    "observe",
+    "outage_probability",
+    "parse_overrides",
+    "physical_to_action",
+    "required_sinr",
+    "required_sinr_table",
+    "simulate",
+    "sinr",
+    "summarize",
+]

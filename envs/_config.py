@@ -1,0 +1,237 @@
+"""Scenario configuration (SPEC §1): one frozen dataclass, the single source of every setting.
+
+The CLI's ``--set key=value``, the presets and the metadata stored with a study are all generated
+from :class:`ScenarioConfig` — its fields, types, defaults and docstrings — never restated.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import typing
+from dataclasses import dataclass, field
+from typing import Any, Literal
+
+_DOCS: dict[str, str] = {}
+
+
+def _f(default: Any, doc: str, **kw: Any) -> Any:
+    """A dataclass field carrying its documentation in ``metadata['doc']``."""
+    if isinstance(default, list | dict):
+        return field(default_factory=lambda: default, metadata={"doc": doc, **kw})
+    return field(default=default, metadata={"doc": doc, **kw})
+
+
+class ConfigError(ValueError):
+    """A scenario setting is unknown, malformed or out of range (one-line message)."""
+
+
+@dataclass(frozen=True)
+class ScenarioConfig:
+    """Every setting of the in-X subnetwork link scenario (SPEC §1, paper Table II).
+
+    Powers are normalised to the noise (σ² = 1), so the transmit SNR ζ = p/σ² is dimensionless;
+    energies E = ζ·m are in units of noise energy per channel use × channel uses.
+    """
+
+    slot_s: float = _f(1e-4, "mini-slot duration [s] (0.1 ms)")
+    episode_slots: int = _f(500, "slots per episode, S in Algorithm 1")
+    n_interferers: int = _f(5, "number of interfering subnetworks, N")
+    activation: float = _f(1.0, "μ: probability that an idle interferer starts a message per slot")
+    message_slots: int = _f(10, "l: message duration of an interferer [slots]")
+    inr_low_db: float = _f(-10.0, "lower end of the mean-INR draw U[low, high] [dB]")
+    inr_high_db: float = _f(5.0, "upper end of the mean-INR draw U[low, high] [dB]")
+    inr_mode: Literal["aggregate", "per_interferer"] = _f(
+        "aggregate",
+        "aggregate: one mean INR per episode split equally over N; per_interferer: one each",
+    )
+    fading: Literal["block", "ar1"] = _f(
+        "block", "desired-link fading: Rayleigh block or Gauss–Markov AR(1)"
+    )
+    coherence_slots: int = _f(10, "block-fading coherence [slots] (fading='block')")
+    doppler_hz: float = _f(100.0, "maximum Doppler shift f_d [Hz] (fading='ar1')")
+    zeta_min_db: float = _f(-20.0, "least transmit SNR ζ_min [dB]")
+    zeta_max_db: float = _f(20.0, "largest transmit SNR ζ_max [dB]")
+    m_min: int = _f(50, "least blocklength [channel uses]")
+    m_max: int = _f(1000, "largest blocklength M_max [channel uses]")
+    packet_bits: int = _f(50, "packet size b [bits]")
+    eps_th: float = _f(1e-5, "target outage ε_th; slot t is an outage when ε_t > ε_th")
+    availability_th: float = _f(0.98, "availability target A_th per episode")
+    burst_th: int = _f(2, "consecutive-outage threshold L_th [slots]")
+    feasible_fraction: float = _f(0.9, "share of test episodes that must meet A_th (Alg. 1 l.20)")
+    w1: float = _f(0.3, "ω1, weight of the outage term in the reward (ω2 = 1 − ω1)")
+    fbl: Literal["normal", "paper"] = _f(
+        "normal", "FBL formula: consistent normal approximation, or eq. (3) exactly as printed"
+    )
+    power_scale: Literal["linear", "db"] = _f(
+        "linear", "map action[0] onto [ζ_min, ζ_max] linearly in ζ or linearly in dB"
+    )
+    energy_reward: Literal["paper", "linear", "log"] = _f(
+        "paper", "energy term of eq. (11): min-max EE (paper), linear in E, or linear in log E"
+    )
+    obs_signal: Literal["sinr", "gain"] = _f(
+        "sinr", "observed signal: last slot's SINR ρ (paper) or its gain-to-I+N ratio g"
+    )
+    obs_prev_action: bool = _f(False, "append the previous action to the observation")
+    obs_run_length: bool = _f(False, "append the current outage-run length to the observation")
+    obs_low_db: float = _f(-30.0, "observation clip, low end [dB]")
+    obs_high_db: float = _f(50.0, "observation clip, high end [dB]")
+    run_length_cap: int = _f(10, "run length at which the observed run length saturates")
+    ql_bins: int = _f(10, "action grid points per dimension for discrete agents (QL)")
+
+    def __post_init__(self) -> None:
+        _validate(self)
+
+    # ---- derived quantities (pure, cheap) ------------------------------------------------
+    @property
+    def zeta_min(self) -> float:
+        return 10.0 ** (self.zeta_min_db / 10.0)
+
+    @property
+    def zeta_max(self) -> float:
+        return 10.0 ** (self.zeta_max_db / 10.0)
+
+    @property
+    def e_min(self) -> float:
+        """Least energy per slot, ζ_min·m_min."""
+        return self.zeta_min * self.m_min
+
+    @property
+    def e_max(self) -> float:
+        """Largest energy per slot, ζ_max·M_max (the MR policy)."""
+        return self.zeta_max * self.m_max
+
+    @property
+    def w2(self) -> float:
+        return 1.0 - self.w1
+
+    @property
+    def obs_dim(self) -> int:
+        return 1 + 2 * int(self.obs_prev_action) + int(self.obs_run_length)
+
+    # ---- (de)serialisation ----------------------------------------------------------------
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+    def to_json(self) -> str:
+        return json.dumps(self.to_dict(), sort_keys=True)
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> ScenarioConfig:
+        unknown = set(d) - set(field_names())
+        if unknown:
+            raise ConfigError(f"unknown scenario key(s): {', '.join(sorted(unknown))}")
+        return cls(**d)
+
+    def replace(self, **changes: Any) -> ScenarioConfig:
+        return dataclasses.replace(self, **changes)
+
+    def with_overrides(self, items: list[str] | tuple[str, ...]) -> ScenarioConfig:
+        """Apply ``key=value`` strings (the CLI's ``--set``), parsed by each field's type."""
+        return self.replace(**parse_overrides(items))
+
+
+def field_names() -> list[str]:
+    return [f.name for f in dataclasses.fields(ScenarioConfig)]
+
+
+def field_docs() -> dict[str, str]:
+    """Field name → its documentation line (for ``--help`` and the README table)."""
+    return {f.name: f.metadata["doc"] for f in dataclasses.fields(ScenarioConfig)}
+
+
+_HINTS: dict[str, Any] = {}
+
+
+def _hints() -> dict[str, Any]:
+    if not _HINTS:
+        _HINTS.update(typing.get_type_hints(ScenarioConfig))
+    return _HINTS
+
+
+def parse_value(key: str, text: str) -> Any:
+    """Parse ``text`` as the type of field ``key``; raise :class:`ConfigError` with one line."""
+    hints = _hints()
+    if key not in hints:
+        raise ConfigError(
+            f"unknown scenario key '{key}' (known: {', '.join(field_names())})"
+        )
+    tp = hints[key]
+    try:
+        if typing.get_origin(tp) is Literal:
+            choices = typing.get_args(tp)
+            if text not in choices:
+                raise ConfigError(f"{key} must be one of {', '.join(choices)}, got '{text}'")
+            return text
+        if tp is bool:
+            low = text.strip().lower()
+            if low in ("1", "true", "yes", "on"):
+                return True
+            if low in ("0", "false", "no", "off"):
+                return False
+            raise ValueError
+        if tp is int:
+            v = float(text)
+            if v != int(v):
+                raise ValueError
+            return int(v)
+        return tp(text)
+    except ConfigError:
+        raise
+    except (TypeError, ValueError):
+        name = getattr(tp, "__name__", tp)
+        raise ConfigError(f"{key}: cannot parse '{text}' as {name}") from None
+
+
+def parse_overrides(items: list[str] | tuple[str, ...]) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for item in items:
+        if "=" not in item:
+            raise ConfigError(f"--set expects key=value, got '{item}'")
+        key, text = item.split("=", 1)
+        out[key.strip()] = parse_value(key.strip(), text.strip())
+    return out
+
+
+def _validate(c: ScenarioConfig) -> None:
+    hints = _hints()
+    for f in dataclasses.fields(c):
+        v = getattr(c, f.name)
+        tp = hints[f.name]
+        if typing.get_origin(tp) is Literal:
+            if v not in typing.get_args(tp):
+                raise ConfigError(f"{f.name} must be one of {', '.join(typing.get_args(tp))}")
+        elif tp is bool:
+            if not isinstance(v, bool):
+                raise ConfigError(f"{f.name} must be a boolean")
+        elif tp is int:
+            if isinstance(v, bool) or not isinstance(v, int):
+                raise ConfigError(f"{f.name} must be an integer, got {v!r}")
+        elif tp is float:
+            if isinstance(v, bool) or not isinstance(v, int | float) or v != v:
+                raise ConfigError(f"{f.name} must be a finite number, got {v!r}")
+
+    def need(ok: bool, msg: str) -> None:
+        if not ok:
+            raise ConfigError(msg)
+
+    need(c.slot_s > 0, "slot_s must be > 0")
+    need(c.episode_slots >= 1, "episode_slots must be >= 1")
+    need(c.n_interferers >= 0, "n_interferers must be >= 0")
+    need(0.0 < c.activation <= 1.0, f"activation μ must lie in (0, 1], got {c.activation}")
+    need(c.message_slots >= 1, "message_slots must be >= 1")
+    need(c.inr_low_db <= c.inr_high_db, "inr_low_db must be <= inr_high_db")
+    need(c.coherence_slots >= 1, "coherence_slots must be >= 1")
+    need(c.doppler_hz >= 0, "doppler_hz must be >= 0")
+    need(c.zeta_min_db < c.zeta_max_db, "zeta_min_db must be < zeta_max_db (ζ_min > ζ_max?)")
+    need(c.m_min >= 1, f"m_min must be a positive blocklength, got {c.m_min}")
+    need(c.m_min <= c.m_max, "m_min must be <= m_max")
+    need(c.packet_bits >= 1, "packet_bits must be >= 1")
+    need(0.0 < c.eps_th < 1.0, "eps_th must lie in (0, 1)")
+    need(0.0 < c.availability_th <= 1.0, "availability_th must lie in (0, 1]")
+    need(c.burst_th >= 0, "burst_th must be >= 0")
+    need(0.0 < c.feasible_fraction <= 1.0, "feasible_fraction must lie in (0, 1]")
+    need(0.0 <= c.w1 <= 1.0, f"w1 must lie in [0, 1], got {c.w1}")
+    need(c.obs_low_db < c.obs_high_db, "obs_low_db must be < obs_high_db")
+    need(c.run_length_cap >= 1, "run_length_cap must be >= 1")
+    need(c.ql_bins >= 2, "ql_bins must be >= 2")

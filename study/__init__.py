@@ -1,0 +1,1 @@
+"""linkadapt.study — Optuna studies of link adaptation (SPEC §4)."""

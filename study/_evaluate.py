@@ -1,0 +1,69 @@
+"""Evaluate a reference policy or a saved model on the batched simulator (library API)."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from envs import ConfigError, ScenarioConfig, SimResult, make_reference, simulate
+
+from ._errors import LinkadaptError
+
+
+@dataclass(frozen=True)
+class EvalRequest:
+    """One evaluation: a reference ``policy`` (with ``params``) or a saved ``model`` path."""
+
+    policy: str | None = None
+    params: dict[str, float] = field(default_factory=dict)
+    model: str | None = None
+    episodes: int = 1000
+    seed: int = 0
+    scenario: ScenarioConfig = field(default_factory=ScenarioConfig)
+
+
+def parse_params(items: list[str]) -> dict[str, float]:
+    """``--param key=value`` strings → floats, with a one-line error on a bad item."""
+    out: dict[str, float] = {}
+    for item in items:
+        key, sep, text = item.partition("=")
+        if not sep or not key.strip():
+            raise LinkadaptError(f"--param expects key=value, got '{item}'")
+        try:
+            out[key.strip()] = float(text)
+        except ValueError:
+            raise LinkadaptError(f"--param {key.strip()}: '{text}' is not a number") from None
+    return out
+
+
+def evaluate(req: EvalRequest) -> tuple[SimResult, dict[str, Any]]:
+    """Run the request; return the simulation result and the JSON summary it prints."""
+    if req.episodes < 1:
+        raise LinkadaptError("--episodes must be >= 1")
+    t0 = time.perf_counter()
+    if req.model is not None:
+        from ._models import load_trial_policy  # imports torch only when a model is asked for
+
+        policy, scenario, label = load_trial_policy(Path(req.model), req.scenario)
+    elif req.policy is not None:
+        try:
+            policy = make_reference(req.policy, req.scenario, **req.params)
+        except (ValueError, TypeError) as e:
+            raise LinkadaptError(str(e)) from None
+        scenario, label = req.scenario, req.policy
+    else:
+        raise LinkadaptError("give --policy NAME or --model PATH")
+    res = simulate(policy, scenario, req.episodes, req.seed)
+    out = dict(res.summary)
+    out.update(policy=label, params=req.params, seconds=round(time.perf_counter() - t0, 4))
+    return res, out
+
+
+def scenario_from_cli(sets: list[str], steps: int | None) -> ScenarioConfig:
+    try:
+        cfg = ScenarioConfig().with_overrides(sets)
+        return cfg.replace(episode_slots=steps) if steps is not None else cfg
+    except ConfigError as e:
+        raise LinkadaptError(str(e)) from None

@@ -1,0 +1,119 @@
+"""``linkadapt`` command line: a thin layer over the library API in ``envs``, ``study``, ``analysis``.
+
+Every user error ends in one line on stderr and a non-zero exit; set ``LINKADAPT_DEBUG=1`` to
+see the traceback of an unexpected one.
+"""
+
+from __future__ import annotations
+
+import os
+
+# One BLAS/torch thread per process: with two workers on two cores more would oversubscribe.
+for _var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
+import argparse  # noqa: E402
+import json  # noqa: E402
+import sys  # noqa: E402
+from collections.abc import Callable, Sequence  # noqa: E402
+
+from ._errors import LinkadaptError  # noqa: E402
+from ._format import key_value_table  # noqa: E402
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:  # one line, exit 2, like every other user error
+        raise LinkadaptError(message)
+
+
+def _add_scenario(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",
+        help="override a scenario setting (see `linkadapt scenario`)",
+    )
+
+
+def _cmd_evaluate(a: argparse.Namespace) -> int:
+    from ._evaluate import EvalRequest, evaluate, parse_params, scenario_from_cli
+
+    req = EvalRequest(
+        policy=a.policy, params=parse_params(a.param), model=a.model, episodes=a.episodes,
+        seed=a.seed, scenario=scenario_from_cli(a.sets, a.steps),
+    )
+    _, out = evaluate(req)
+    if a.json:
+        print(json.dumps(out))
+    else:
+        shown = {k: v for k, v in out.items() if k not in ("params",)}
+        print(key_value_table(shown, title=f"evaluate {out['policy']} {req.params or ''}"))
+    return 0
+
+
+def _cmd_scenario(a: argparse.Namespace) -> int:
+    from envs import ScenarioConfig, field_docs
+
+    cfg = ScenarioConfig().with_overrides(a.sets)
+    if a.json:
+        print(cfg.to_json())
+        return 0
+    docs = field_docs()
+    width = max(map(len, docs))
+    for k, v in cfg.to_dict().items():
+        print(f"{k.ljust(width)}  {str(v).ljust(10)}  {docs[k]}")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from envs import REFERENCE_POLICIES
+
+    p = _Parser(prog="linkadapt", description=__doc__.splitlines()[0])
+    sub = p.add_subparsers(dest="cmd", required=True, parser_class=_Parser)
+
+    ev = sub.add_parser("evaluate", help="test a reference policy or a saved model")
+    src = ev.add_mutually_exclusive_group(required=True)
+    src.add_argument("--policy", choices=list(REFERENCE_POLICIES))
+    src.add_argument("--model", metavar="PATH", help="a trial's model file or folder")
+    ev.add_argument("--param", action="append", default=[], metavar="KEY=VALUE")
+    ev.add_argument("--episodes", type=int, default=1000)
+    ev.add_argument("--steps", type=int, default=None, help="slots per episode (S)")
+    ev.add_argument("--seed", type=int, default=0)
+    ev.add_argument("--json", action="store_true")
+    _add_scenario(ev)
+    ev.set_defaults(func=_cmd_evaluate)
+
+    sc = sub.add_parser("scenario", help="list every scenario setting with its default")
+    sc.add_argument("--json", action="store_true")
+    _add_scenario(sc)
+    sc.set_defaults(func=_cmd_scenario)
+
+    for extra in _EXTRA_COMMANDS:
+        extra(sub)
+    return p
+
+
+#: Sub-command builders registered by the study and analysis layers.
+_EXTRA_COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = []
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    from envs import ConfigError
+
+    try:
+        args = build_parser().parse_args(argv)
+        return int(args.func(args) or 0)
+    except (LinkadaptError, ConfigError) as e:
+        print(f"linkadapt: error: {e}", file=sys.stderr)
+        return getattr(e, "exit_code", 2)
+    except KeyboardInterrupt:
+        print("linkadapt: interrupted", file=sys.stderr)
+        return 130
+    except Exception as e:  # never a traceback for the user; the cause in one line
+        if os.environ.get("LINKADAPT_DEBUG"):
+            raise
+        msg = str(e).splitlines()[0] if str(e) else ""
+        print(f"linkadapt: error: {type(e).__name__}: {msg}", file=sys.stderr)
+        return 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
