@@ -58,6 +58,19 @@ def _figure(height_in: float = 2.6) -> tuple[Figure, object]:
     return fig, fig.add_subplot()
 
 
+def _legend(fig: Figure, ax: object, inside_loc: str) -> None:
+    """Small legends go inside the axes; long ones (many algorithms) below them."""
+    handles, labels = ax.get_legend_handles_labels()
+    if not handles:
+        return
+    if len(handles) <= 4:
+        ax.legend(loc=inside_loc, frameon=False)
+        return
+    fig.set_figheight(fig.get_figheight() + 0.15 * math.ceil(len(handles) / 5))
+    fig.legend(handles, labels, loc="outside lower center", ncols=5, frameon=False,
+               handlelength=1.8, columnspacing=0.8)  # fmt: skip
+
+
 def _no_data(ax: object, what: str) -> None:
     ax.text(0.5, 0.5, f"no {what} available", ha="center", va="center", transform=ax.transAxes)
 
@@ -167,25 +180,26 @@ def plot_cdf(
         ax.set_ylabel("CDF over test episodes")
         ax.set_ylim(0.0, 1.02)
         ax.grid(True, alpha=0.3)
-        ax.legend(loc="lower right", frameon=False, ncols=2)
+        _legend(fig, ax, "lower right")
     return fig
 
 
 def plot_burst_ccdf(histograms: Mapping[str, pd.DataFrame], colors: Mapping[str, str]) -> Figure:
-    """CCDF Pr{L ≥ l} of maximal outage-run lengths, log-scale probability axis.
+    """CCDF Pr{L ≥ l} of maximal outage-run lengths at every integer l, log probability axis.
 
-    Each histogram has columns ``length`` and ``count``.
+    Each histogram has columns ``length`` and ``count`` (repeated lengths are summed).
     """
     with _rc():
         fig, ax = _figure()
         drawn = False
         for algo, hist in histograms.items():
-            h = hist[(hist["count"] > 0) & (hist["length"] > 0)].sort_values("length")
+            h = hist[(hist["count"] > 0) & (hist["length"] > 0)]
             if h.empty:
                 continue
-            counts = h["count"].to_numpy(dtype=float)
-            ccdf = counts[::-1].cumsum()[::-1] / counts.sum()
-            ax.step(h["length"], ccdf, where="post", marker=".", ms=3, color=colors[algo],
+            lengths = h["length"].to_numpy(dtype=int)
+            counts = np.bincount(lengths, weights=h["count"].to_numpy(dtype=float))[1:]
+            ccdf = counts[::-1].cumsum()[::-1] / counts.sum()  # Pr{L >= l}, l = 1..max
+            ax.plot(np.arange(1, ccdf.size + 1), ccdf, marker=".", ms=3, color=colors[algo],
                     ls=_style(algo), label=algo)  # fmt: skip
             drawn = True
         if drawn:
@@ -195,8 +209,7 @@ def plot_burst_ccdf(histograms: Mapping[str, pd.DataFrame], colors: Mapping[str,
         ax.set_xlabel("outage burst length $l$ (consecutive slots)")
         ax.set_ylabel(r"CCDF $\Pr\{L \geq l\}$")
         ax.grid(True, which="both", alpha=0.3)
-        if drawn:
-            ax.legend(loc="upper right", frameon=False, ncols=2)
+        _legend(fig, ax, "upper right")
     return fig
 
 
@@ -217,6 +230,5 @@ def plot_train_reward(curves: Mapping[str, pd.DataFrame], colors: Mapping[str, s
         ax.set_xlabel("training episode")
         ax.set_ylabel("mean reward per slot in the episode")
         ax.grid(True, alpha=0.3)
-        if drawn:
-            ax.legend(loc="lower right", frameon=False, ncols=2)
+        _legend(fig, ax, "lower right")
     return fig

@@ -33,8 +33,8 @@ def wilson_interval(
         z2n = z * z / m
         center = (p + z2n / 2.0) / (1.0 + z2n)
         half = z / (1.0 + z2n) * np.sqrt(p * (1.0 - p) / m + z * z / (4.0 * m * m))
-        low = np.clip(center - half, 0.0, 1.0)
-        high = np.clip(center + half, 0.0, 1.0)
+        low = np.where(k <= 0, 0.0, np.clip(center - half, 0.0, 1.0))
+        high = np.where(k >= m, 1.0, np.clip(center + half, 0.0, 1.0))
     bad = ~(m > 0)
     low = np.where(bad, np.nan, low)
     high = np.where(bad, np.nan, high)

@@ -1,12 +1,15 @@
 """Finite-blocklength (FBL) outage model — paper eq. (3), SPEC §1 "Outage probability".
 
-All functions are pure and vectorised: arguments broadcast as numpy arrays.
+All functions are pure and vectorised: arguments broadcast as numpy arrays. The kernel
+:func:`outage_kernel` also accepts plain Python floats (it only uses arithmetic operators and
+numpy ufuncs), so the per-step environment and the batched simulator run the same code.
 
 Units: ``sinr`` ρ is linear (not dB); ``blocklength`` m in channel uses; ``bits`` b in bits.
 """
 
 from __future__ import annotations
 
+import math
 from typing import Literal
 
 import numpy as np
@@ -14,22 +17,39 @@ from scipy.special import ndtr, ndtri
 
 Formula = Literal["normal", "paper"]
 
-_LOG2E = 1.0 / np.log(2.0)
+_LN2 = math.log(2.0)
+
+#: SINR floor of the kernel. Below it ε is exactly 1.0 in floating point for any blocklength
+#: below 1e190 (the Q argument is < −1e90), and V(ρ) stays far from 0, so no division by zero,
+#: overflow or NaN can arise — without an ``np.errstate`` context on the hot path.
+SINR_FLOOR = 1e-200
 
 
-def _q_argument(sinr: np.ndarray, blocklength: np.ndarray, bits: float, formula: Formula):
-    """Argument x of ε = Q(x); only valid where ρ > 0."""
-    rho = np.maximum(sinr, np.finfo(float).tiny)
-    # log1p/expm1 keep C and V accurate at small ρ, where 1 − (1+ρ)⁻² would cancel to 0.
-    lp = np.log1p(rho)
-    cap = lp * _LOG2E  # C(ρ) = log2(1 + ρ) [bits]
-    disp = (_LOG2E**2) * -np.expm1(-2.0 * lp)  # V(ρ) = (log2 e)² (1 − (1+ρ)⁻²) [bits²]
-    x = (cap - bits / blocklength) * np.sqrt(blocklength / disp)
+def fbl_scale(formula: Formula) -> float:
+    """Factor on the Q argument: 1 for ``normal``, ln 2 for the paper's eq. (3) as printed."""
+    if formula == "normal":
+        return 1.0
     if formula == "paper":
-        x = x * np.log(2.0)  # eq. (3) as printed: an extra ln 2 (SPEC: "units converted twice")
-    elif formula != "normal":
-        raise ValueError(f"unknown FBL formula '{formula}' (normal or paper)")
-    return x
+        return _LN2  # eq. (3) as printed: an extra ln 2 (SPEC: "units converted twice")
+    raise ValueError(f"unknown FBL formula '{formula}' (normal or paper)")
+
+
+def neg_q_argument(sinr, blocklength, bits: float, scale: float):
+    """−x, where ε = Q(x) = ndtr(−x), for ρ > 0 (ρ is floored at :data:`SINR_FLOOR`).
+
+    x = (C − b/m)·sqrt(m/V) with C = log2(1+ρ) and V = (log2 e)²·(1 − (1+ρ)⁻²); the log2 e
+    factors cancel, so x = (ln(1+ρ) − b·ln2/m)·sqrt(m/(1 − (1+ρ)⁻²)). ``log1p``/``expm1`` keep
+    C and V accurate at small ρ, where 1 − (1+ρ)⁻² would cancel to 0.
+    """
+    lp = np.log1p(np.maximum(sinr, SINR_FLOOR))
+    disp = -np.expm1(-2.0 * lp)  # 1 − (1+ρ)⁻² = V / (log2 e)²
+    x = (bits * _LN2 / blocklength - lp) * np.sqrt(blocklength / disp)
+    return x * scale if scale != 1.0 else x
+
+
+def outage_kernel(sinr, blocklength, bits: float, scale: float):
+    """ε = Q(x) for scalars or arrays (no broadcasting checks, no copies): the hot path."""
+    return ndtr(neg_q_argument(sinr, blocklength, bits, scale))
 
 
 def outage_probability(
@@ -46,8 +66,7 @@ def outage_probability(
     """
     sinr = np.asarray(sinr, dtype=float)
     m = np.asarray(blocklength, dtype=float)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        eps = ndtr(-_q_argument(sinr, m, bits, formula))
+    eps = outage_kernel(sinr, m, bits, fbl_scale(formula))
     return np.where(sinr > 0.0, eps, 1.0)
 
 
@@ -61,18 +80,20 @@ def required_sinr(
     """Least SINR ρ (linear) with ``outage_probability(ρ, m) <= eps``: the FBL inversion.
 
     ε is strictly decreasing in ρ, so a vectorised bisection on log ρ is exact to float
-    precision after ``iters`` halvings of [1e-12, 1e12]. The result is nudged to the upper end
-    of the bracket, so it always meets ``eps``.
+    precision after ``iters`` halvings of [1e-12, 1e12]. The result is the upper end of the
+    bracket, so it always meets ``eps``.
     """
     if not 0.0 < eps < 1.0:
         raise ValueError("eps must lie in (0, 1)")
+    scale = fbl_scale(formula)
     m = np.asarray(blocklength, dtype=float)
     lo = np.full(m.shape, np.log(1e-12))
     hi = np.full(m.shape, np.log(1e12))
-    target = -ndtri(eps)  # ε <= eps  ⇔  x >= Q⁻¹(eps)
+    target = ndtri(eps)  # ε <= eps  ⇔  −x <= Φ⁻¹(eps)
     for _ in range(iters):
         mid = 0.5 * (lo + hi)
-        ok = _q_argument(np.exp(mid), m, bits, formula) >= target
+        ok = outage_kernel(np.exp(mid), m, bits, scale) <= eps
+        ok |= neg_q_argument(np.exp(mid), m, bits, scale) <= target
         hi = np.where(ok, mid, hi)
         lo = np.where(ok, lo, mid)
     return np.exp(hi)

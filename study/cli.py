@@ -15,7 +15,7 @@ for _var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
 import argparse  # noqa: E402
 import json  # noqa: E402
 import sys  # noqa: E402
-from collections.abc import Callable, Sequence  # noqa: E402
+from collections.abc import Sequence  # noqa: E402
 
 from ._errors import LinkadaptError  # noqa: E402
 from ._format import key_value_table  # noqa: E402
@@ -86,13 +86,10 @@ def build_parser() -> argparse.ArgumentParser:
     _add_scenario(sc)
     sc.set_defaults(func=_cmd_scenario)
 
-    for extra in _EXTRA_COMMANDS:
-        extra(sub)
+    from ._cli_study import register
+
+    register(sub)
     return p
-
-
-#: Sub-command builders registered by the study and analysis layers.
-_EXTRA_COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = []
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -1,0 +1,120 @@
+"""Algorithm registry: the paper's Table I settings and the ``--space tune`` search spaces.
+
+Each algorithm has a *kind* — ``sb3`` (stable-baselines3 learner), ``ql`` (tabular Q-learning)
+or ``reference`` (no training) — its ``paper`` hyperparameters, and a sampler of tuned
+hyperparameters over an Optuna trial. Learners sweep ω1; references sweep their own parameter.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import optuna
+
+from envs import REFERENCE_POLICIES, SWEEP_PARAMS
+
+from ._errors import LinkadaptError
+
+SpaceFn = Callable[[optuna.Trial, int], dict[str, Any]]
+
+
+def _off_policy_space(trial: optuna.Trial, total_steps: int) -> dict[str, Any]:
+    return {
+        "learning_rate": trial.suggest_float("learning_rate", 1e-5, 3e-3, log=True),
+        "batch_size": trial.suggest_categorical("batch_size", [64, 128, 256, 512]),
+        "gamma": trial.suggest_float("gamma", 0.5, 0.999),
+        "tau": trial.suggest_float("tau", 1e-3, 5e-2, log=True),
+    }
+
+
+def _sac_space(trial: optuna.Trial, total_steps: int) -> dict[str, Any]:
+    hp = _off_policy_space(trial, total_steps)
+    hp["ent_coef"] = trial.suggest_float("ent_coef", 1e-3, 0.5, log=True)
+    return hp
+
+
+def _det_space(trial: optuna.Trial, total_steps: int) -> dict[str, Any]:
+    hp = _off_policy_space(trial, total_steps)
+    hp["action_noise"] = trial.suggest_float("action_noise", 0.02, 0.5, log=True)
+    return hp
+
+
+def _a2c_space(trial: optuna.Trial, total_steps: int) -> dict[str, Any]:
+    return {
+        "learning_rate": trial.suggest_float("learning_rate", 1e-5, 3e-3, log=True),
+        "n_steps": trial.suggest_categorical("n_steps", [5, 8, 16, 32, 64]),
+        "gamma": trial.suggest_float("gamma", 0.5, 0.999),
+        "ent_coef": trial.suggest_float("ent_coef", 1e-8, 1e-1, log=True),
+    }
+
+
+def _ppo_space(trial: optuna.Trial, total_steps: int) -> dict[str, Any]:
+    return {
+        "learning_rate": trial.suggest_float("learning_rate", 1e-5, 3e-3, log=True),
+        "n_steps": trial.suggest_categorical("n_steps", [128, 256, 512, 1024, 2048]),
+        "gamma": trial.suggest_float("gamma", 0.5, 0.999),
+        "ent_coef": trial.suggest_float("ent_coef", 1e-8, 1e-1, log=True),
+        "clip_range": trial.suggest_float("clip_range", 0.1, 0.4),
+    }
+
+
+def _ql_space(trial: optuna.Trial, total_steps: int) -> dict[str, Any]:
+    return {
+        "alpha": trial.suggest_float("alpha", 0.01, 0.5, log=True),
+        "gamma": trial.suggest_float("gamma", 0.0, 0.99),
+        "explore_fraction": trial.suggest_float("explore_fraction", 0.1, 0.9),
+        "sinr_bins": trial.suggest_int("sinr_bins", 8, 48),
+    }
+
+
+@dataclass(frozen=True)
+class AlgoSpec:
+    """One algorithm: how it is trained and which hyperparameters it takes."""
+
+    name: str
+    kind: str  # "sb3" | "ql" | "reference"
+    paper: dict[str, Any] = field(default_factory=dict)  # Table I (``--space paper``)
+    space: SpaceFn | None = None  # ``--space tune``
+
+    @property
+    def sweep(self) -> tuple[str, float, float] | None:
+        """(param, low, high) swept where learners sweep ω1; None for parameterless refs."""
+        if self.kind == "reference":
+            return SWEEP_PARAMS[self.name]
+        return ("w1", 1e-3, 1.0 - 1e-3)
+
+
+# Table I. Where the paper is silent (discount, batch, exploration noise) SB3 defaults hold,
+# except DDPG/TD3 Gaussian action noise σ = 0.1 (rl-zoo's choice; without it they do not explore).
+ALGORITHMS: dict[str, AlgoSpec] = {
+    "sac": AlgoSpec("sac", "sb3", {"net": [256, 256], "learning_rate": 3e-4,
+                                   "buffer_size": 1_000_000, "ent_coef": 0.2}, _sac_space),
+    "ddpg": AlgoSpec("ddpg", "sb3", {"net": [400, 300], "learning_rate": 1e-3,
+                                     "buffer_size": 1_000_000, "action_noise": 0.1}, _det_space),
+    "td3": AlgoSpec("td3", "sb3", {"net": [400, 300], "learning_rate": 1e-3,
+                                   "buffer_size": 1_000_000, "action_noise": 0.1}, _det_space),
+    "a2c": AlgoSpec("a2c", "sb3", {"net": [64, 64], "learning_rate": 7e-4,
+                                   "use_rms_prop": True}, _a2c_space),
+    "ppo": AlgoSpec("ppo", "sb3", {"net": [64, 64], "learning_rate": 3e-4}, _ppo_space),
+    "ql": AlgoSpec("ql", "ql", {"alpha": 0.1, "gamma": 0.9, "explore_fraction": 0.5,
+                                "sinr_bins": 20}, _ql_space),
+    **{name: AlgoSpec(name, "reference") for name in REFERENCE_POLICIES},
+}
+
+LEARNERS = [n for n, s in ALGORITHMS.items() if s.kind != "reference"]
+
+
+def get_algo(name: str) -> AlgoSpec:
+    if name not in ALGORITHMS:
+        raise LinkadaptError(f"unknown algorithm '{name}' (choose from {', '.join(ALGORITHMS)})")
+    return ALGORITHMS[name]
+
+
+def hyperparameters(spec: AlgoSpec, space: str, trial: optuna.Trial, total_steps: int):
+    """The trial's hyperparameters: Table I (``paper``) or sampled (``tune``) over Table I."""
+    hp = dict(spec.paper)
+    if space == "tune" and spec.space is not None:
+        hp.update(spec.space(trial, total_steps))
+    return hp

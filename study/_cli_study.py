@@ -1,0 +1,127 @@
+"""``linkadapt run | status | report | demo``, generated from the library's dataclasses."""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import sys
+import typing
+from typing import Any
+
+from ._errors import LinkadaptError
+from ._format import table
+
+_SKIP = {"scenario", "progress"}
+_ALIASES = {"results": ["--artifacts"], "w1": [], "storage": []}
+
+
+def _arg_type(tp: Any) -> type:
+    args = [a for a in typing.get_args(tp) if a is not type(None)]
+    return args[0] if args else tp
+
+
+def add_study_config_args(p: argparse.ArgumentParser) -> None:
+    """One flag per ``StudyConfig`` field, with its type, default and documentation."""
+    from ._runner import StudyConfig
+
+    hints = typing.get_type_hints(StudyConfig)
+    for f in dataclasses.fields(StudyConfig):
+        if f.name in _SKIP:
+            continue
+        flags = [f"--{f.name.replace('_', '-')}", *_ALIASES.get(f.name, [])]
+        default = f.default
+        p.add_argument(*flags, dest=f.name, type=_arg_type(hints[f.name]), default=default,
+                       help=f"{f.metadata['doc']} (default: {default})")
+
+
+def _study_config(a: argparse.Namespace) -> Any:
+    from envs import ScenarioConfig
+
+    from ._runner import StudyConfig
+
+    kw = {f.name: getattr(a, f.name) for f in dataclasses.fields(StudyConfig)
+          if f.name not in _SKIP}
+    return StudyConfig(scenario=ScenarioConfig().with_overrides(a.sets),
+                       progress=not a.no_progress, **kw)
+
+
+def cmd_run(a: argparse.Namespace) -> int:
+    from ._runner import run_study
+    from ._storage import redact
+
+    cfg = _study_config(a)
+    res = run_study(cfg)
+    c = res.counts
+    line = (f"study {res.name} ({redact(cfg.storage)}): {c['complete']}/{cfg.target} complete, "
+            f"{c['feasible']} feasible, {c['fail']} failed, {c['pruned']} pruned")
+    print(line)
+    if res.interrupted:
+        print("interrupted: finished trials are kept; run the same command to resume",
+              file=sys.stderr)
+        return 130
+    return 0
+
+
+def cmd_status(a: argparse.Namespace) -> int:
+    from ._status import study_status
+
+    rows = study_status(a.storage, a.study)
+    if a.json:
+        print(json.dumps(rows, default=float))
+        return 0
+    if not rows:
+        print("no studies")
+        return 0
+    print(table(rows, ["study", "algo", "preset", "complete", "running", "failed", "pruned",
+                       "feasible"]))
+    for r in rows:
+        if r["best"]:
+            print(f"\n{r['study']}: best feasible trade-offs (non-dominated, by energy)")
+            print(table(r["best"], ["number", "f1", "energy_fraction", "param", "value"]))
+    return 0
+
+
+def cmd_report(a: argparse.Namespace) -> int:
+    try:
+        from analysis import ReportError, format_summary, write_report
+    except ImportError as e:  # pragma: no cover - analysis is part of the distribution
+        raise LinkadaptError(f"analysis package unavailable: {e}") from None
+    from ._storage import open_storage
+
+    storage = open_storage(a.storage)
+    formats = tuple(x.strip() for x in a.format.split(",") if x.strip())
+    try:
+        res = write_report(storage, studies=a.studies or None, out_dir=a.out, formats=formats)
+    except ReportError as e:
+        raise LinkadaptError(str(e)) from None
+    print(format_summary(res.summary))
+    missing = getattr(res, "missing_artifacts", [])
+    if missing:
+        print(f"\n{len(missing)} trial(s) have missing artifacts (listed in REPORT.md)")
+    print(f"\nreport written to {a.out}")
+    return 0
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    from ._storage import DEFAULT_STORAGE
+
+    run = sub.add_parser("run", help="run or resume a study (Algorithm 1)")
+    add_study_config_args(run)
+    run.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",
+                     help="override a scenario setting (see `linkadapt scenario`)")
+    run.add_argument("--no-progress", action="store_true", help="no progress bar")
+    run.set_defaults(func=cmd_run)
+
+    st = sub.add_parser("status", help="trials by state and best trade-offs of each study")
+    st.add_argument("--storage", default=DEFAULT_STORAGE)
+    st.add_argument("--study", default=None)
+    st.add_argument("--json", action="store_true")
+    st.set_defaults(func=cmd_status)
+
+    rp = sub.add_parser("report", help="Pareto fronts, CDFs and CSV tables of the studies")
+    rp.add_argument("--storage", default=DEFAULT_STORAGE)
+    rp.add_argument("--studies", nargs="*", default=None)
+    rp.add_argument("--out", default="results/report")
+    rp.add_argument("--format", default="png", help="comma-separated: png,pdf")
+    rp.set_defaults(func=cmd_report)

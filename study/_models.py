@@ -1,0 +1,72 @@
+"""Reload a trial's saved model as a batched policy (``linkadapt evaluate --model``)."""
+
+from __future__ import annotations
+
+import json
+import zipfile
+from pathlib import Path
+from typing import Any
+
+from envs import ConfigError, ScenarioConfig, make_reference
+
+from ._algos import get_algo
+from ._errors import LinkadaptError
+from ._trial import MODEL_FILES
+
+
+def _trial_meta(folder: Path) -> dict[str, Any]:
+    meta_path = folder / "trial.json"
+    if not meta_path.is_file():
+        raise LinkadaptError(f"{folder} holds no trial.json: not a linkadapt trial folder")
+    try:
+        return json.loads(meta_path.read_text())
+    except (OSError, ValueError) as e:
+        raise LinkadaptError(f"{meta_path} is unreadable or corrupt ({e})") from None
+
+
+def load_trial_policy(
+    path: Path, overrides: ScenarioConfig | None = None
+) -> tuple[Any, ScenarioConfig, str]:
+    """Policy, scenario and label of the trial whose model is ``path`` (file or folder).
+
+    The trial's own scenario (with its ω1) is used; ``overrides`` is ignored unless it differs
+    from the default scenario, in which case its non-default fields replace the trial's.
+    """
+    if not path.exists():
+        raise LinkadaptError(f"model path {path} does not exist")
+    folder = path if path.is_dir() else path.parent
+    meta = _trial_meta(folder)
+    try:
+        spec = get_algo(str(meta["algo"]))
+        scenario = ScenarioConfig.from_dict(meta["scenario"])
+    except (KeyError, ConfigError) as e:
+        raise LinkadaptError(f"{folder}/trial.json is incomplete or invalid ({e})") from None
+    if overrides is not None:
+        base = ScenarioConfig()
+        changed = {k: v for k, v in overrides.to_dict().items() if base.to_dict()[k] != v}
+        scenario = scenario.replace(**changed)
+    model_file = folder / MODEL_FILES[spec.kind]
+    if not model_file.is_file():
+        raise LinkadaptError(f"model file {model_file} is missing")
+    label = f"{spec.name}:{folder.name}"
+    try:
+        if spec.kind == "reference":
+            params = json.loads(model_file.read_text())["params"]
+            kw = dict(params)
+            if spec.name == "ra":
+                kw["seed"] = int(meta.get("train_seed", 0))
+            return make_reference(spec.name, scenario, **kw), scenario, label
+        if spec.kind == "ql":
+            from ._ql import QLearner
+
+            return QLearner.load(model_file), scenario, label
+        from ._sb3 import SB3Policy, load_model
+
+        if not zipfile.is_zipfile(model_file):
+            raise ValueError("not a zip archive")
+        return SB3Policy(load_model(spec.name, model_file)), scenario, label
+    except LinkadaptError:
+        raise
+    except Exception as e:  # any decoding failure of a damaged file
+        msg = str(e).splitlines()[0] if str(e) else type(e).__name__
+        raise LinkadaptError(f"model file {model_file} is corrupt or truncated ({msg})") from None

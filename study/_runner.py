@@ -1,0 +1,484 @@
+"""Algorithm 1 as a resumable Optuna study: ``run_study`` (library API of ``linkadapt run``).
+
+Exactly ``trials`` trials complete, whatever the number of workers and hosts: after ``ask`` a
+trial proceeds only if fewer than ``trials`` COMPLETE or RUNNING trials were created before it
+(trial ids grow monotonically in every Optuna storage); a surplus trial is PRUNED at once, and
+its worker waits while the trials in flight finish, then asks again if one of them failed.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import socket
+import threading
+import time
+import warnings
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import optuna
+from optuna.trial import TrialState
+
+from envs import TEST_STREAM, TRAIN_STREAM, ScenarioConfig, episode_seeds
+
+from ._algos import get_algo, hyperparameters
+from ._errors import LinkadaptError
+from ._presets import Preset, get_preset
+from ._sampling import SAMPLERS, make_sampler
+from ._storage import DEFAULT_STORAGE, open_storage, redact, retry_callback, with_retries
+from ._trial import TrialSpec, run_trial
+
+optuna.logging.set_verbosity(optuna.logging.ERROR)
+# Heartbeats and the retry callback are marked experimental; they are the documented mechanism.
+warnings.filterwarnings("ignore", category=optuna.exceptions.ExperimentalWarning)
+
+SPACES = ("paper", "tune")
+
+
+def _opt(default: Any, doc: str, **kw: Any) -> Any:
+    return field(default=default, metadata={"doc": doc, **kw})
+
+
+@dataclass(frozen=True)
+class StudyConfig:
+    """One ``linkadapt run``: which algorithm, where its trials are stored, and their budget."""
+
+    algo: str = _opt("sac", "algorithm (learner or reference)")
+    study: str | None = _opt(None, "study name (default: ALGO-PRESET[-w1=X])")
+    storage: str = _opt(DEFAULT_STORAGE, "Optuna storage URL, or a path ending in .log")
+    trials: int | None = _opt(None, "total number of complete trials (default: the preset's)")
+    preset: str = _opt("quick", "budget preset: quick or paper")
+    train_episodes: int | None = _opt(None, "override the preset's training episodes")
+    test_episodes: int | None = _opt(None, "override the preset's test episodes")
+    jobs: int = _opt(1, "worker processes on this machine (joblib)")
+    sampler: str = _opt("random", "outer-loop sampler: " + ", ".join(SAMPLERS))
+    space: str = _opt("paper", "hyperparameters: paper (Table I) or tune (sampled)")
+    seed: int = _opt(0, "study seed: ω1 sequence, training and test seeds derive from it")
+    w1: float | None = _opt(None, "fix ω1 for every trial (0 < w1 < 1) instead of sampling it")
+    results: str = _opt("results", "artifact root; trials go to RESULTS/STUDY/trial-N/")
+    heartbeat_interval: int = _opt(10, "seconds between a worker's heartbeats (RDB storages)")
+    grace_period: int = _opt(30, "seconds without heartbeat before a trial is failed")
+    max_failures: int = _opt(5, "consecutive failed trials after which a worker gives up")
+    scenario: ScenarioConfig = field(default_factory=ScenarioConfig, metadata={"doc": "scenario"})
+    progress: bool = field(default=True, metadata={"doc": "show a progress bar"})
+
+    def resolved_preset(self) -> Preset:
+        return get_preset(self.preset).with_overrides(
+            train_episodes=self.train_episodes, test_episodes=self.test_episodes
+        )
+
+    @property
+    def target(self) -> int:
+        return self.trials if self.trials is not None else self.resolved_preset().trials
+
+    @property
+    def study_name(self) -> str:
+        if self.study:
+            return self.study
+        suffix = f"-w1={self.w1:g}" if self.w1 is not None else ""
+        return f"{self.algo}-{self.preset}{suffix}"
+
+    def validate(self) -> None:
+        spec = get_algo(self.algo)
+        self.resolved_preset()
+        if self.sampler not in SAMPLERS:
+            raise LinkadaptError(
+                f"unknown sampler '{self.sampler}' (choose from {', '.join(SAMPLERS)})"
+            )
+        if self.space not in SPACES:
+            raise LinkadaptError(f"unknown space '{self.space}' (choose from paper, tune)")
+        if self.w1 is not None:
+            if not 0.0 < self.w1 < 1.0:
+                raise LinkadaptError(f"--w1 must lie in (0, 1), got {self.w1:g}")
+            if spec.kind == "reference":
+                raise LinkadaptError(f"--w1 applies to learners; '{self.algo}' has no ω1")
+        if self.trials is not None and self.trials < 1:
+            raise LinkadaptError("--trials must be >= 1")
+        if self.jobs < 1:
+            raise LinkadaptError("--jobs must be >= 1")
+        if not self.study_name or "/" in self.study_name:
+            raise LinkadaptError(f"invalid study name '{self.study_name}'")
+
+    def metadata(self) -> dict[str, Any]:
+        """What is stored with the study; resuming with a different value is refused."""
+        spec = get_algo(self.algo)
+        return {
+            "algo": self.algo,
+            "kind": spec.kind,
+            "preset": self.resolved_preset().to_dict(),
+            "space": self.space if spec.kind != "reference" else None,
+            "scenario": self.scenario.to_dict(),
+            "fixed_w1": self.w1,
+            "seed": self.seed,
+            "sweep_param": spec.sweep[0] if spec.sweep else None,
+        }
+
+
+#: Keys whose change would mix incomparable trials in one study.
+_LOCKED = ("algo", "preset", "space", "scenario", "fixed_w1", "seed")
+
+
+def _check_metadata(stored: dict[str, Any], wanted: dict[str, Any], name: str) -> None:
+    diffs = []
+    for key in _LOCKED:
+        a, b = stored.get(key), wanted.get(key)
+        if a == b:
+            continue
+        if isinstance(a, dict) and isinstance(b, dict):
+            sub = sorted(k for k in set(a) | set(b) if a.get(k) != b.get(k))
+            diffs.append(f"{key} ({', '.join(f'{k}: {a.get(k)} -> {b.get(k)}' for k in sub)})")
+        else:
+            diffs.append(f"{key} ({a} -> {b})")
+    if diffs:
+        raise LinkadaptError(
+            f"study '{name}' exists with a different {'; '.join(diffs)}; "
+            "resume with the original settings or choose another --study"
+        )
+
+
+def _host_tag() -> str:
+    return f"{socket.gethostname()}:{os.getpid()}"
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def _live_states(study: optuna.Study) -> list[optuna.trial.FrozenTrial]:
+    return with_retries(
+        lambda: study.get_trials(deepcopy=False, states=(TrialState.COMPLETE, TrialState.RUNNING))
+    )
+
+
+def count_states(study: optuna.Study) -> dict[str, int]:
+    trials = with_retries(lambda: study.get_trials(deepcopy=False))
+    out = {s.name.lower(): 0 for s in TrialState}
+    feasible = 0
+    for t in trials:
+        out[t.state.name.lower()] += 1
+        if t.state == TrialState.COMPLETE and t.constraints and all(
+            v <= 0 for v in t.constraints.values()
+        ):
+            feasible += 1
+    out["feasible"] = feasible
+    return out
+
+
+def reap_dead_workers(study: optuna.Study) -> list[int]:
+    """Fail RUNNING trials of dead worker processes on this host and re-queue their configs.
+
+    Heartbeats catch dead workers on any host after the grace period; this catches those on
+    this host at once (a killed ``linkadapt run`` followed by a resume).
+    """
+    host = socket.gethostname()
+    reaped = []
+    retry = retry_callback()
+    for t in with_retries(lambda: study.get_trials(deepcopy=False, states=(TrialState.RUNNING,))):
+        tag = str(t.user_attrs.get("worker", ""))
+        h, _, pid = tag.rpartition(":")
+        if h != host or not pid.isdigit() or _pid_alive(int(pid)):
+            continue
+        storage = study._storage
+        try:
+            storage.set_trial_user_attr(t._trial_id, "fail_reason", f"worker {tag} died")
+            if storage.set_trial_state_values(t._trial_id, state=TrialState.FAIL):
+                retry(study, storage.get_trial(t._trial_id))
+                reaped.append(t.number)
+        except optuna.exceptions.UpdateFinishedTrialError:
+            pass
+    return reaped
+
+
+def _clean_partials(folder: Path) -> None:
+    """Remove partial artifact folders of dead processes on this host."""
+    import shutil
+
+    if not folder.is_dir():
+        return
+    for p in folder.glob(".trial-*.partial-*"):
+        pid = p.name.split(".partial-")[1].split("-")[0]
+        if pid.isdigit() and not _pid_alive(int(pid)):
+            shutil.rmtree(p, ignore_errors=True)
+
+
+def open_study(cfg: StudyConfig, create: bool = True) -> optuna.Study:
+    storage = open_storage(cfg.storage, cfg.heartbeat_interval, cfg.grace_period)
+    name = cfg.study_name
+    wanted = cfg.metadata()
+    sampler = make_sampler(cfg.sampler, cfg.seed)
+    existing = {s.study_name for s in with_retries(lambda: optuna.get_all_study_summaries(storage))}
+    if name in existing:
+        study = optuna.load_study(study_name=name, storage=storage, sampler=sampler)
+        stored = study.user_attrs.get("linkadapt")
+        if stored is None:
+            raise LinkadaptError(f"study '{name}' in {redact(cfg.storage)} is not a linkadapt study")
+        _check_metadata(stored, wanted, name)
+        return study
+    if not create:
+        raise LinkadaptError(f"no study '{name}' in {redact(cfg.storage)}")
+    study = with_retries(lambda: optuna.create_study(
+        study_name=name, storage=storage, sampler=sampler,
+        directions=["minimize", "minimize"], load_if_exists=True,
+    ))
+    if "linkadapt" not in study.user_attrs:
+        study.set_user_attr("linkadapt", wanted)
+    else:
+        _check_metadata(study.user_attrs["linkadapt"], wanted, name)
+    return study
+
+
+def _check_results_writable(root: Path) -> None:
+    try:
+        root.mkdir(parents=True, exist_ok=True)
+        probe = root / f".write-probe-{os.getpid()}"
+        probe.write_text("ok")
+        probe.unlink()
+    except OSError as e:
+        raise LinkadaptError(f"results folder {root} is not writable ({e.strerror})") from None
+
+
+class _Objective:
+    """The per-trial body of Algorithm 1, bound to one study and worker."""
+
+    def __init__(self, cfg: StudyConfig, study: optuna.Study) -> None:
+        self.cfg, self.study = cfg, study
+        self.spec = get_algo(cfg.algo)
+        self.preset = cfg.resolved_preset()
+        self.test_seeds = tuple(episode_seeds(cfg.seed, self.preset.test_episodes, TEST_STREAM))
+        self.folder = Path(cfg.results) / cfg.study_name
+
+    def _reserved(self, trial: optuna.Trial) -> bool:
+        ahead = [t for t in _live_states(self.study) if t._trial_id < trial._trial_id]
+        return len(ahead) < self.cfg.target
+
+    def __call__(self, trial: optuna.Trial) -> tuple[float, float]:
+        t_start = time.perf_counter()
+        if not self._reserved(trial):
+            trial.set_user_attr("surplus", True)
+            raise optuna.TrialPruned("surplus: the study already has its trials in flight")
+        trial.set_user_attr("worker", _host_tag())
+        cfg, spec = self.cfg, self.spec
+        scenario = cfg.scenario
+        params: dict[str, float] = {}
+        steps = self.preset.train_episodes * scenario.episode_slots
+        if spec.kind == "reference":
+            w1 = scenario.w1
+            if spec.sweep:
+                pname, lo, hi = spec.sweep
+                params[pname] = trial.suggest_float(pname, lo, hi, log=pname == "step_up_db")
+        else:
+            w1 = cfg.w1 if cfg.w1 is not None else trial.suggest_float("w1", *spec.sweep[1:])
+        hp = hyperparameters(spec, cfg.space, trial, steps)
+        train_seed = int(np.random.SeedSequence(cfg.seed, spawn_key=(TRAIN_STREAM, trial.number))
+                         .generate_state(1)[0])
+        tspec = TrialSpec(spec, scenario.replace(w1=w1), self.preset.train_episodes,
+                          self.test_seeds, train_seed, hp, params)
+        artifact_dir = self.folder / f"trial-{trial.number}"
+        meta = {"study": cfg.study_name, "number": trial.number, "algo": spec.name,
+                "kind": spec.kind, "scenario": tspec.scenario.to_dict(), "params": params,
+                "hyperparameters": hp, "train_seed": train_seed, "w1": w1}
+        try:
+            out = run_trial(tspec, artifact_dir, meta)
+        except KeyboardInterrupt:
+            trial.set_user_attr("fail_reason", "interrupted")
+            raise
+        except Exception as e:
+            msg = str(e).strip().splitlines()
+            trial.set_user_attr("fail_reason", f"{type(e).__name__}: {msg[0] if msg else ''}")
+            raise
+        attrs = out.user_attrs()
+        attrs.update(w1=w1, seed=train_seed, artifact_dir=str(artifact_dir),
+                     wall_seconds=time.perf_counter() - t_start)
+        for k, v in attrs.items():
+            trial.set_user_attr(k, v)
+        s = out.result.summary
+        trial.set_constraint(
+            "availability", scenario.feasible_fraction - s["feasible_episode_fraction"]
+        )
+        return s["f1"], s["energy_fraction"]
+
+
+@dataclass
+class WorkerReport:
+    completed: int = 0
+    failed: int = 0
+    interrupted: bool = False
+
+
+def _set_threads() -> None:
+    import torch
+
+    torch.set_num_threads(1)
+
+
+def run_worker(cfg: StudyConfig, on_trial: Any = None) -> WorkerReport:
+    """One worker: run trials until the study has ``cfg.target`` complete ones."""
+    warnings.filterwarnings("ignore", category=optuna.exceptions.ExperimentalWarning)
+    if get_algo(cfg.algo).kind == "sb3":
+        _set_threads()
+    study = open_study(cfg)
+    objective = _Objective(cfg, study)
+    report = WorkerReport()
+    consecutive_failures = 0
+    while True:
+        counts = [t.state for t in _live_states(study)]
+        complete = counts.count(TrialState.COMPLETE)
+        if complete >= cfg.target:
+            return report
+        if len(counts) >= cfg.target:  # all remaining slots are in flight elsewhere
+            optuna.storages.fail_stale_trials(study)
+            reap_dead_workers(study)
+            time.sleep(1.0)
+            continue
+        finished: list[optuna.trial.FrozenTrial] = []
+        try:
+            study.optimize(objective, n_trials=1, catch=(Exception,), gc_after_trial=False,
+                           callbacks=[lambda _s, t: finished.append(t)])
+        except KeyboardInterrupt:
+            _requeue_interrupted(study)
+            report.interrupted = True
+            return report
+        if not finished:
+            continue
+        last = finished[-1]
+        if last.state == TrialState.COMPLETE:
+            report.completed += 1
+            consecutive_failures = 0
+        elif last.state == TrialState.FAIL:
+            report.failed += 1
+            consecutive_failures += 1
+            if consecutive_failures >= cfg.max_failures:
+                reason = last.user_attrs.get("fail_reason", "unknown")
+                raise LinkadaptError(
+                    f"{consecutive_failures} trials failed in a row, giving up (last: {reason})"
+                )
+        if on_trial is not None:
+            on_trial(last)
+
+
+def _requeue_interrupted(study: optuna.Study) -> None:
+    tag = _host_tag()
+    retry = retry_callback()
+    for t in with_retries(lambda: study.get_trials(deepcopy=False, states=(TrialState.FAIL,))):
+        if t.user_attrs.get("worker") == tag and t.user_attrs.get("fail_reason") == "interrupted" \
+                and not t.user_attrs.get("requeued"):
+            study._storage.set_trial_user_attr(t._trial_id, "requeued", True)
+            retry(study, t)
+
+
+def _worker_entry(cfg: StudyConfig) -> WorkerReport:
+    return run_worker(dataclasses.replace(cfg, progress=False))
+
+
+@dataclass
+class StudyResult:
+    name: str
+    counts: dict[str, int]
+    interrupted: bool = False
+    reports: list[WorkerReport] = field(default_factory=list)
+
+
+def run_study(cfg: StudyConfig) -> StudyResult:
+    """Run (or resume) the study until ``cfg.target`` trials are complete."""
+    cfg.validate()
+    _check_results_writable(Path(cfg.results))
+    study = open_study(cfg)
+    _clean_partials(Path(cfg.results) / cfg.study_name)
+    optuna.storages.fail_stale_trials(study)
+    reap_dead_workers(study)
+    bar = _Progress(cfg, study) if cfg.progress else None
+    reports: list[WorkerReport] = []
+    interrupted = False
+    try:
+        if cfg.jobs == 1:
+            reports.append(run_worker(cfg, on_trial=bar.update if bar else None))
+            interrupted = reports[-1].interrupted
+        else:
+            reports, interrupted = _run_parallel(cfg, bar)
+    finally:
+        if bar:
+            bar.update()
+            bar.close()
+    return StudyResult(cfg.study_name, count_states(study), interrupted, reports)
+
+
+def _run_parallel(cfg: StudyConfig, bar: _Progress | None) -> tuple[list[WorkerReport], bool]:
+    from joblib import Parallel, delayed
+
+    seeds = np.random.SeedSequence(cfg.seed).spawn(cfg.jobs)
+    box: dict[str, Any] = {}
+
+    def target() -> None:
+        try:
+            box["reports"] = Parallel(n_jobs=cfg.jobs, backend="loky")(
+                delayed(_worker_entry)(cfg) for _ in seeds
+            )
+        except BaseException as e:  # re-raised in the main thread
+            box["error"] = e
+
+    th = threading.Thread(target=target, daemon=True)
+    th.start()
+    try:
+        while th.is_alive():
+            th.join(timeout=2.0)
+            if bar:
+                bar.update()
+    except KeyboardInterrupt:
+        _interrupt_children()
+        th.join(timeout=60)
+        return box.get("reports", []), True
+    if "error" in box:
+        err = box["error"]
+        if isinstance(err, LinkadaptError):
+            raise err
+        raise LinkadaptError(f"a worker failed: {type(err).__name__}: {err}") from None
+    return box["reports"], any(r.interrupted for r in box["reports"])
+
+
+def _interrupt_children() -> None:
+    """Send SIGINT to this process's worker processes so they fail and re-queue cleanly."""
+    import signal
+
+    me = os.getpid()
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+            if int(fields[1]) == me:
+                os.kill(int(stat.parent.name), signal.SIGINT)
+        except (OSError, ValueError, IndexError):
+            continue
+
+
+class _Progress:
+    """tqdm bar: complete/target, feasible so far, failures, ETA."""
+
+    def __init__(self, cfg: StudyConfig, study: optuna.Study) -> None:
+        from tqdm import tqdm
+
+        self.study, self.target = study, cfg.target
+        c = count_states(study)
+        self.bar = tqdm(total=self.target, initial=min(c["complete"], self.target),
+                        desc=cfg.study_name, unit="trial", dynamic_ncols=True)
+        self._show(c)
+
+    def _show(self, c: dict[str, int]) -> None:
+        self.bar.set_postfix(feasible=c["feasible"], running=c["running"], failed=c["fail"])
+
+    def update(self, *_: Any) -> None:
+        c = count_states(self.study)
+        n = min(c["complete"], self.target)
+        if n > self.bar.n:
+            self.bar.update(n - self.bar.n)
+        self._show(c)
+
+    def close(self) -> None:
+        self.bar.close()

@@ -1,0 +1,159 @@
+"""One trial of Algorithm 1: train from scratch, test on unseen seeds, write the artifacts.
+
+Artifacts are written into a temporary folder that is renamed into place only when complete,
+so a worker killed at any point never leaves a half-written folder that looks finished.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import time
+import uuid
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from envs import ScenarioConfig, SimResult, make_reference, simulate
+
+from ._algos import AlgoSpec
+
+MODEL_FILES = {"sb3": "model.zip", "ql": "model.npz", "reference": "model.json"}
+
+
+class TrialError(RuntimeError):
+    """A trial failed for a reason worth storing (diverged agent, NaN parameters, …)."""
+
+
+@dataclass(frozen=True)
+class TrialSpec:
+    """Everything one trial needs; picklable, so it can go to a worker process."""
+
+    algo: AlgoSpec
+    scenario: ScenarioConfig  # with this trial's ω1
+    train_episodes: int
+    test_seeds: tuple[int, ...]
+    train_seed: int
+    hyperparameters: dict[str, Any] = field(default_factory=dict)
+    params: dict[str, float] = field(default_factory=dict)  # reference sweep parameter
+
+
+@dataclass
+class TrialOutcome:
+    result: SimResult
+    curve: list[float]
+    train_steps: int
+    train_seconds: float
+    test_seconds: float
+    write_seconds: float = 0.0
+
+    def user_attrs(self) -> dict[str, Any]:
+        s = self.result.summary
+        attrs = {k: v for k, v in s.items() if k not in ("seed", "episodes", "steps")}
+        attrs.update(
+            test_episodes=s["episodes"],
+            test_slots_per_episode=s["steps"],
+            train_steps=self.train_steps,
+            train_seconds=self.train_seconds,
+            train_ms_per_step=1e3 * self.train_seconds / self.train_steps
+            if self.train_steps else None,
+            test_seconds=self.test_seconds,
+            write_seconds=self.write_seconds,
+        )
+        return attrs
+
+
+def _train(spec: TrialSpec, tmp: Path) -> tuple[Any, list[float], int, float]:
+    """Train the agent; save its model into ``tmp``; return (policy, curve, steps, seconds)."""
+    cfg, kind = spec.scenario, spec.algo.kind
+    steps = spec.train_episodes * cfg.episode_slots
+    if kind == "reference":
+        policy = make_reference(spec.algo.name, cfg, **_ref_kwargs(spec))
+        (tmp / MODEL_FILES[kind]).write_text(json.dumps({"params": spec.params}))
+        return policy, [], 0, 0.0
+    from envs import InXLinkEnv
+
+    env = InXLinkEnv(cfg)
+    if kind == "ql":
+        from ._ql import QLearner
+
+        hp = {k: v for k, v in spec.hyperparameters.items()}
+        agent = QLearner(grid=cfg.ql_bins, seed=spec.train_seed, **hp)
+        t0 = time.perf_counter()
+        curve = agent.learn(env, steps)
+        seconds = time.perf_counter() - t0
+        agent.save(tmp / MODEL_FILES[kind])
+        return agent, curve, steps, seconds
+    from stable_baselines3.common.monitor import Monitor
+
+    from ._sb3 import SB3Policy, build_model, parameters_finite
+
+    menv = Monitor(env)
+    menv.reset(seed=spec.train_seed)
+    model = build_model(spec.algo.name, menv, spec.hyperparameters, spec.train_seed, steps)
+    t0 = time.perf_counter()
+    model.learn(total_timesteps=steps, progress_bar=False)
+    seconds = time.perf_counter() - t0
+    if not parameters_finite(model):
+        raise TrialError(f"{spec.algo.name} diverged: non-finite policy parameters")
+    rewards, lengths = menv.get_episode_rewards(), menv.get_episode_lengths()
+    curve = [r / n for r, n in zip(rewards, lengths, strict=True)]
+    model.save(str(tmp / MODEL_FILES[kind]))
+    return SB3Policy(model), curve, model.num_timesteps, seconds
+
+
+def _ref_kwargs(spec: TrialSpec) -> dict[str, Any]:
+    kw: dict[str, Any] = dict(spec.params)
+    if spec.algo.name == "ra":
+        kw["seed"] = spec.train_seed
+    return kw
+
+
+def run_trial(spec: TrialSpec, artifact_dir: Path, meta: dict[str, Any]) -> TrialOutcome:
+    """Run one trial and place its artifacts atomically in ``artifact_dir``."""
+    artifact_dir.parent.mkdir(parents=True, exist_ok=True)
+    tmp = artifact_dir.parent / f".{artifact_dir.name}.partial-{os.getpid()}-{uuid.uuid4().hex[:8]}"
+    tmp.mkdir()
+    try:
+        policy, curve, steps, train_s = _train(spec, tmp)
+        t0 = time.perf_counter()
+        res = simulate(policy, spec.scenario, seeds=list(spec.test_seeds))
+        test_s = time.perf_counter() - t0
+        if not np.isfinite(res.summary["energy_fraction"]):
+            raise TrialError("test phase produced non-finite energy")
+        out = TrialOutcome(res, curve, steps, train_s, test_s)
+        t1 = time.perf_counter()
+        write_artifacts(tmp, out, meta)
+        out.write_seconds = time.perf_counter() - t1
+        if artifact_dir.exists():  # left by an attempt killed between rename and tell
+            shutil.rmtree(artifact_dir)
+        os.replace(tmp, artifact_dir)
+        return out
+    finally:
+        if tmp.exists():
+            shutil.rmtree(tmp, ignore_errors=True)
+
+
+def write_artifacts(folder: Path, out: TrialOutcome, meta: dict[str, Any]) -> None:
+    """Per-episode metrics, burst histogram, training curve, metrics and trial metadata."""
+    pd.DataFrame(out.result.episodes).to_csv(folder / "episodes.csv", index=False)
+    hist = out.result.bursts
+    lengths = np.nonzero(hist)[0]
+    pd.DataFrame({"length": lengths, "count": hist[lengths]}).to_csv(
+        folder / "bursts.csv", index=False
+    )
+    if meta.get("kind") != "reference":
+        pd.DataFrame(
+            {"episode": np.arange(1, len(out.curve) + 1), "mean_reward": out.curve}
+        ).to_csv(folder / "train_curve.csv", index=False)
+    metrics = out.user_attrs()
+    with open(folder / "metrics.json", "w") as f:
+        json.dump(metrics, f, indent=1, default=float)
+    with open(folder / "trial.json", "w") as f:
+        json.dump(meta, f, indent=1, default=str)
+        f.flush()
+        os.fsync(f.fileno())
