@@ -77,4 +77,4 @@ def hypervolume_2d(
     front = np.unique(front, axis=0)  # sorted by x ascending, hence y descending
     widths = np.diff(np.append(front[:, 0], r[0]))
     heights = r[1] - front[:, 1]
-    return float(np.sum(widths * heights * 1.0001))
+    return float(np.sum(widths * heights))

@@ -13,7 +13,7 @@ import math
 from typing import Literal
 
 import numpy as np
-from scipy.special import ndtr, ndtri
+from scipy.special import ndtr
 
 Formula = Literal["normal", "paper"]
 
@@ -80,8 +80,8 @@ def required_sinr(
     """Least SINR ρ (linear) with ``outage_probability(ρ, m) <= eps``: the FBL inversion.
 
     ε is strictly decreasing in ρ, so a vectorised bisection on log ρ is exact to float
-    precision after ``iters`` halvings of [1e-12, 1e12]. The result is the upper end of the
-    bracket, so it always meets ``eps``.
+    precision after ``iters`` halvings of [1e-12, 1e12]. Each step tests the kernel that decides
+    an outage itself, and the result is the upper end of the bracket, so it always meets ``eps``.
     """
     if not 0.0 < eps < 1.0:
         raise ValueError("eps must lie in (0, 1)")
@@ -89,11 +89,9 @@ def required_sinr(
     m = np.asarray(blocklength, dtype=float)
     lo = np.full(m.shape, np.log(1e-12))
     hi = np.full(m.shape, np.log(1e12))
-    target = ndtri(eps)  # ε <= eps  ⇔  −x <= Φ⁻¹(eps)
     for _ in range(iters):
         mid = 0.5 * (lo + hi)
-        ok = outage_kernel(np.exp(mid), m, bits, scale) <= eps
-        ok |= neg_q_argument(np.exp(mid), m, bits, scale) <= target
+        ok = outage_kernel(np.exp(mid), m, bits, scale) <= eps  # the very test of an outage
         hi = np.where(ok, mid, hi)
         lo = np.where(ok, lo, mid)
     return np.exp(hi)

@@ -220,7 +220,9 @@ def open_study(cfg: StudyConfig, create: bool = True) -> optuna.Study:
         study = optuna.load_study(study_name=name, storage=storage, sampler=sampler)
         stored = study.user_attrs.get("linkadapt")
         if stored is None:
-            raise LinkadaptError(f"study '{name}' in {redact(cfg.storage)} is not a linkadapt study")
+            raise LinkadaptError(
+                f"study '{name}' in {redact(cfg.storage)} is not a linkadapt study"
+            )
         _check_metadata(stored, wanted, name)
         return study
     if not create:
@@ -342,7 +344,7 @@ def run_worker(cfg: StudyConfig, on_trial: Any = None) -> WorkerReport:
         finished: list[optuna.trial.FrozenTrial] = []
         try:
             study.optimize(objective, n_trials=1, catch=(Exception,), gc_after_trial=False,
-                           callbacks=[lambda _s, t: finished.append(t)])
+                           callbacks=[_Collect(finished)])
         except KeyboardInterrupt:
             _requeue_interrupted(study)
             report.interrupted = True
@@ -363,6 +365,16 @@ def run_worker(cfg: StudyConfig, on_trial: Any = None) -> WorkerReport:
                 )
         if on_trial is not None:
             on_trial(last)
+
+
+class _Collect:
+    """Optuna callback keeping the trials a worker finished."""
+
+    def __init__(self, into: list[optuna.trial.FrozenTrial]) -> None:
+        self.into = into
+
+    def __call__(self, study: optuna.Study, trial: optuna.trial.FrozenTrial) -> None:
+        self.into.append(trial)
 
 
 def _requeue_interrupted(study: optuna.Study) -> None:

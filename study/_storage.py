@@ -56,7 +56,8 @@ def open_storage(
         path = Path(url)
         try:
             path.parent.mkdir(parents=True, exist_ok=True)
-            return JournalStorage(JournalFileBackend(str(path), lock_obj=JournalFileOpenLock(str(path))))
+            lock = JournalFileOpenLock(str(path))
+            return JournalStorage(JournalFileBackend(str(path), lock_obj=lock))
         except OSError as e:
             raise LinkadaptError(f"cannot open journal storage {url}: {e.strerror}") from None
     if "://" not in url:

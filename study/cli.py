@@ -1,4 +1,4 @@
-"""``linkadapt`` command line: a thin layer over the library API in ``envs``, ``study``, ``analysis``.
+"""``linkadapt`` command line: a thin layer over the library APIs of envs, study and analysis.
 
 Every user error ends in one line on stderr and a non-zero exit; set ``LINKADAPT_DEBUG=1`` to
 see the traceback of an unexpected one.
