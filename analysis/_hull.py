@@ -81,7 +81,7 @@ def _edge_weight(p: np.ndarray, q: np.ndarray, scale: np.ndarray) -> float:
     """ω1 at which vertices ``p`` (smaller f1) and ``q`` tie in the normalised weighted sum."""
     da = (q[0] - p[0]) / scale[0]
     db = (p[1] - q[1]) / scale[1]
-    return float(da / (da + db))
+    return float(db / (da + db))
 
 
 def lower_hull(

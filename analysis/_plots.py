@@ -14,6 +14,7 @@ from pathlib import Path
 import matplotlib as mpl
 import numpy as np
 import pandas as pd
+from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
@@ -52,13 +53,13 @@ def _rc() -> Iterator[None]:
         yield
 
 
-def _figure(height_in: float = 2.6) -> tuple[Figure, object]:
+def _figure(height_in: float = 2.6) -> tuple[Figure, Axes]:
     fig = Figure(figsize=(COLUMN_WIDTH_IN, height_in), layout="constrained")
     FigureCanvasAgg(fig)
     return fig, fig.add_subplot()
 
 
-def _legend(fig: Figure, ax: object, inside_loc: str) -> None:
+def _legend(fig: Figure, ax: Axes, inside_loc: str) -> None:
     """Small legends go inside the axes; long ones (many algorithms) below them."""
     handles, labels = ax.get_legend_handles_labels()
     if not handles:
@@ -71,7 +72,7 @@ def _legend(fig: Figure, ax: object, inside_loc: str) -> None:
                handlelength=1.8, columnspacing=0.8)  # fmt: skip
 
 
-def _no_data(ax: object, what: str) -> None:
+def _no_data(ax: Axes, what: str) -> None:
     ax.text(0.5, 0.5, f"no {what} available", ha="center", va="center", transform=ax.transAxes)
 
 

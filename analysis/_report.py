@@ -129,7 +129,9 @@ def _algo_front(g: pd.DataFrame, scale: tuple[float, float]) -> pd.DataFrame:
     return g
 
 
-def _summary_row(algo: str, all_rows: pd.DataFrame, front: pd.DataFrame, ref) -> dict:
+def _summary_row(
+    algo: str, all_rows: pd.DataFrame, front: pd.DataFrame, ref: tuple[float, float]
+) -> dict:
     complete = all_rows[all_rows["state"] == "COMPLETE"]
     ms = complete["train_ms_per_step"].to_numpy(dtype=float)
     ms = ms[np.isfinite(ms)]

@@ -1,1 +1,35 @@
-"""linkadapt.study — Optuna studies of link adaptation (SPEC §4)."""
+"""linkadapt.study — Algorithm 1 as resumable Optuna studies (SPEC §4).
+
+Library API::
+
+    from study import StudyConfig, run_study
+    run_study(StudyConfig(algo="sac", trials=20, w1=0.3))
+"""
+
+from ._algos import ALGORITHMS, LEARNERS, AlgoSpec, get_algo
+from ._errors import LinkadaptError
+from ._evaluate import EvalRequest, evaluate
+from ._presets import PRESETS, Preset, get_preset
+from ._runner import StudyConfig, StudyResult, count_states, open_study, run_study
+from ._storage import DEFAULT_STORAGE, open_storage, redact
+
+__all__ = [
+    "ALGORITHMS",
+    "DEFAULT_STORAGE",
+    "LEARNERS",
+    "PRESETS",
+    "AlgoSpec",
+    "EvalRequest",
+    "LinkadaptError",
+    "Preset",
+    "StudyConfig",
+    "StudyResult",
+    "count_states",
+    "evaluate",
+    "get_algo",
+    "get_preset",
+    "open_storage",
+    "open_study",
+    "redact",
+    "run_study",
+]

@@ -95,11 +95,22 @@ def cmd_report(a: argparse.Namespace) -> int:
         res = write_report(storage, studies=a.studies or None, out_dir=a.out, formats=formats)
     except ReportError as e:
         raise LinkadaptError(str(e)) from None
-    print(format_summary(res.summary))
+    print(format_summary(res.fronts.summary))
     missing = getattr(res, "missing_artifacts", [])
     if missing:
         print(f"\n{len(missing)} trial(s) have missing artifacts (listed in REPORT.md)")
     print(f"\nreport written to {a.out}")
+    return 0
+
+
+def cmd_demo(a: argparse.Namespace) -> int:
+    from analysis import format_summary
+
+    from ._demo import run_demo
+
+    res = run_demo(a.storage, a.results, a.jobs, a.out, progress=not a.no_progress)
+    print(format_summary(res.fronts.summary))
+    print(f"\nreport: {res.report_md}")
     return 0
 
 
@@ -125,3 +136,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     rp.add_argument("--out", default="results/report")
     rp.add_argument("--format", default="png", help="comma-separated: png,pdf")
     rp.set_defaults(func=cmd_report)
+
+    dm = sub.add_parser("demo", help="quick studies of sac, ql and the references, then a report")
+    dm.add_argument("--storage", default=DEFAULT_STORAGE)
+    dm.add_argument("--results", default="results")
+    dm.add_argument("--jobs", type=int, default=2)
+    dm.add_argument("--out", default="results/report")
+    dm.add_argument("--no-progress", action="store_true")
+    dm.set_defaults(func=cmd_demo)

@@ -32,7 +32,7 @@ class Preset:
 
 PRESETS: dict[str, Preset] = {
     "paper": Preset("paper", trials=100, train_episodes=50, test_episodes=1000),
-    "quick": Preset("quick", trials=6, train_episodes=4, test_episodes=200),
+    "quick": Preset("quick", trials=4, train_episodes=2, test_episodes=200),
 }
 
 #: Preset fields a user may override from the CLI (``--train-episodes`` …).

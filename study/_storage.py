@@ -10,6 +10,7 @@ from __future__ import annotations
 import re
 import sqlite3
 import time
+import warnings
 from collections.abc import Callable
 from pathlib import Path
 from typing import TypeVar
@@ -22,6 +23,8 @@ from optuna.storages.journal import JournalFileBackend, JournalFileOpenLock
 from ._errors import LinkadaptError
 
 DEFAULT_STORAGE = "sqlite:///results/studies.db"
+# Heartbeats and the retry callback are marked experimental; they are the documented mechanism.
+warnings.filterwarnings("ignore", category=optuna.exceptions.ExperimentalWarning)
 T = TypeVar("T")
 
 _PASSWORD = re.compile(r"(?P<head>[a-zA-Z][\w+.-]*://[^:/@\s]*:)(?P<pw>[^@\s]*)(?P<tail>@)")

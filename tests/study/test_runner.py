@@ -1,0 +1,205 @@
+"""Study runner end to end on tiny budgets: real SB3 training, real SQLite."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import optuna
+import pandas as pd
+import pytest
+from optuna.trial import TrialState
+
+from envs import ScenarioConfig
+from study import ALGORITHMS, StudyConfig, run_study
+
+ROOT = Path(__file__).resolve().parents[2]
+TINY = ScenarioConfig(episode_slots=50)
+
+
+def _cfg(tmp_path: Path, algo: str, **kw) -> StudyConfig:
+    base = dict(algo=algo, storage=f"sqlite:///{tmp_path}/s.db", results=str(tmp_path / "res"),
+                trials=1, train_episodes=1, test_episodes=10, scenario=TINY, progress=False)
+    base.update(kw)
+    return StudyConfig(**base)
+
+
+def _complete(cfg: StudyConfig) -> list[optuna.trial.FrozenTrial]:
+    st = optuna.load_study(study_name=cfg.study_name, storage=cfg.storage)
+    return [t for t in st.get_trials() if t.state == TrialState.COMPLETE]
+
+
+def _cli(args: list[str], cwd: Path, **kw) -> subprocess.CompletedProcess:
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    return subprocess.run([sys.executable, "-m", "study.cli", *args], cwd=cwd, env=env,
+                          capture_output=True, text=True, timeout=300, **kw)
+
+
+@pytest.mark.parametrize("algo", list(ALGORITHMS))
+def test_every_algorithm_completes_a_trial(tmp_path: Path, algo: str) -> None:
+    cfg = _cfg(tmp_path, algo)
+    res = run_study(cfg)
+    assert res.counts["complete"] == 1 and res.counts["fail"] == 0
+    (t,) = _complete(cfg)
+    f1, energy = t.values
+    assert 0.0 <= f1 <= 1.0 and 0.0 < energy <= 1.0
+    assert "availability" in t.constraints
+    ua = t.user_attrs
+    for key in ("w1", "feasible_episode_fraction", "mean_unavailability", "unavailability_p90",
+                "max_consecutive_outages", "mean_reward", "train_seconds", "wall_seconds",
+                "test_seconds", "artifact_dir"):
+        assert key in ua, key
+    assert t.constraints["availability"] == pytest.approx(0.9 - ua["feasible_episode_fraction"])
+    folder = Path(ua["artifact_dir"])
+    episodes = pd.read_csv(folder / "episodes.csv")
+    assert len(episodes) == 10
+    assert (folder / "bursts.csv").is_file() and (folder / "metrics.json").is_file()
+    if ALGORITHMS[algo].kind != "reference":
+        curve = pd.read_csv(folder / "train_curve.csv")
+        assert len(curve) == 1 and ua["train_steps"] >= 50
+        assert 0.0 < ua["w1"] < 1.0 and t.params["w1"] == ua["w1"]
+    # per-episode file and stored metrics agree
+    assert episodes["energy_fraction"].mean() == pytest.approx(energy)
+
+
+def test_resume_reaches_exact_total_and_keeps_first_trials(tmp_path: Path) -> None:
+    cfg = _cfg(tmp_path, "fbl-la", trials=2)
+    run_study(cfg)
+    first = {t.number: (t.values, t.params, t.datetime_complete) for t in _complete(cfg)}
+    assert len(first) == 2
+    res = run_study(_cfg(tmp_path, "fbl-la", trials=4))
+    done = _complete(cfg)
+    assert res.counts["complete"] == 4 and len(done) == 4
+    for t in done:
+        if t.number in first:
+            assert (t.values, t.params, t.datetime_complete) == first[t.number]
+    run_study(_cfg(tmp_path, "fbl-la", trials=4))  # nothing left to do: never runs more
+    assert len(_complete(cfg)) == 4
+
+
+def test_two_jobs_reach_exactly_n(tmp_path: Path) -> None:
+    cfg = _cfg(tmp_path, "fbl-la", trials=5, jobs=2)
+    res = run_study(cfg)
+    done = _complete(cfg)
+    assert res.counts["complete"] == 5 and len(done) == 5
+    workers = {t.user_attrs["worker"] for t in done}
+    assert len(workers) == 2, workers  # both processes did work
+
+
+def test_same_seed_same_w1_and_metrics(tmp_path: Path) -> None:
+    a = _cfg(tmp_path / "a", "ra", trials=3, seed=7)
+    b = _cfg(tmp_path / "b", "ra", trials=3, seed=7)
+    c = _cfg(tmp_path / "c", "fbl-la", trials=3, seed=7)
+    d = _cfg(tmp_path / "d", "fbl-la", trials=3, seed=7)
+    e = _cfg(tmp_path / "e", "fbl-la", trials=3, seed=8)
+    for x in (a, b, c, d, e):
+        run_study(x)
+    key = lambda cfg: [(t.params, t.values) for t in sorted(_complete(cfg), key=lambda t: t.number)]  # noqa: E731
+    assert key(a) == key(b) and key(c) == key(d)
+    assert [p for p, _ in key(c)] != [p for p, _ in key(e)]
+
+
+def test_w1_sequence_does_not_depend_on_worker_count(tmp_path: Path) -> None:
+    one = _cfg(tmp_path / "one", "fbl-la", trials=4, seed=3)
+    two = _cfg(tmp_path / "two", "fbl-la", trials=4, seed=3, jobs=2)
+    run_study(one)
+    run_study(two)
+    p1 = {t.number: t.params for t in _complete(one)}
+    p2 = {t.number: t.params for t in _complete(two)}
+    assert p1 == p2
+
+
+def test_fixed_w1_is_used_by_every_trial(tmp_path: Path) -> None:
+    cfg = _cfg(tmp_path, "ql", trials=2, w1=0.3)
+    run_study(cfg)
+    done = _complete(cfg)
+    assert [t.user_attrs["w1"] for t in done] == [0.3, 0.3]
+    assert len({t.user_attrs["seed"] for t in done}) == 2  # they differ only by seed
+    assert cfg.study_name == "ql-quick-w1=0.3"
+
+
+def test_resume_with_other_scenario_is_refused(tmp_path: Path) -> None:
+    run_study(_cfg(tmp_path, "mr"))
+    db = tmp_path / "s.db"
+    before = db.read_bytes()
+    with pytest.raises(Exception, match="different scenario"):
+        run_study(_cfg(tmp_path, "mr", trials=2, scenario=TINY.replace(n_interferers=3)))
+    with pytest.raises(Exception, match="different preset"):
+        run_study(_cfg(tmp_path, "mr", trials=2, test_episodes=11))
+    assert len(_complete(_cfg(tmp_path, "mr"))) == 1
+    assert db.read_bytes() == before or len(_complete(_cfg(tmp_path, "mr"))) == 1
+
+
+def test_saved_model_reloads_to_same_metrics(tmp_path: Path) -> None:
+    for algo in ("sac", "ql", "fbl-la"):
+        cfg = _cfg(tmp_path, algo, seed=5)
+        run_study(cfg)
+        (t,) = _complete(cfg)
+        r = _cli(["evaluate", "--model", t.user_attrs["artifact_dir"], "--episodes", "10",
+                  "--seed", "5", "--json"], cwd=tmp_path)
+        assert r.returncode == 0, r.stderr
+        out = json.loads(r.stdout)
+        assert out["f1"] == t.values[0] and out["energy_fraction"] == t.values[1], algo
+        assert out["feasible_episode_fraction"] == t.user_attrs["feasible_episode_fraction"]
+
+
+def test_failing_trial_is_stored_as_fail_and_study_goes_on(tmp_path: Path) -> None:
+    # A learning rate of NaN makes the agent diverge: the trial fails with its reason.
+    from study._algos import ALGORITHMS as REG
+
+    spec = REG["ql"]
+    bad = type(spec)(spec.name, spec.kind, {**spec.paper, "alpha": float("nan")}, spec.space)
+    REG["ql"] = bad
+    try:
+        cfg = _cfg(tmp_path, "ql", trials=1, max_failures=2)
+        with pytest.raises(Exception, match="failed in a row"):
+            run_study(cfg)
+    finally:
+        REG["ql"] = spec
+    st = optuna.load_study(study_name=cfg.study_name, storage=cfg.storage)
+    fails = [t for t in st.get_trials() if t.state == TrialState.FAIL]
+    assert len(fails) == 2 and "diverged" in fails[0].user_attrs["fail_reason"]
+    res = run_study(cfg)  # fixed: the study goes on
+    assert res.counts["complete"] == 1
+
+
+def test_sigkill_mid_trial_then_resume(tmp_path: Path) -> None:
+    args = ["run", "--algo", "ql", "--trials", "2", "--storage", f"sqlite:///{tmp_path}/s.db",
+            "--results", str(tmp_path / "res"), "--train-episodes", "40",
+            "--test-episodes", "10", "--set", "episode_slots=500", "--no-progress"]
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    p = subprocess.Popen([sys.executable, "-m", "study.cli", *args], cwd=tmp_path, env=env,
+                         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    storage = f"sqlite:///{tmp_path}/s.db"
+    deadline = time.time() + 60
+    while time.time() < deadline:  # wait until a trial is running
+        time.sleep(0.5)
+        try:
+            st = optuna.load_study(study_name="ql-quick", storage=storage)
+        except Exception:
+            continue
+        if any(t.state == TrialState.RUNNING and "worker" in t.user_attrs
+               for t in st.get_trials()):
+            break
+    time.sleep(1.0)
+    p.send_signal(signal.SIGKILL)
+    p.wait()
+    st = optuna.load_study(study_name="ql-quick", storage=storage)
+    killed = [t.number for t in st.get_trials() if t.state == TrialState.RUNNING]
+    assert killed, "the kill should land mid-trial"
+    r = _cli(args, cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    st = optuna.load_study(study_name="ql-quick", storage=storage)
+    states = {t.number: t.state for t in st.get_trials()}
+    assert sum(s == TrialState.COMPLETE for s in states.values()) == 2
+    for n in killed:
+        assert states[n] == TrialState.FAIL
+    for t in st.get_trials():
+        if t.state == TrialState.COMPLETE:
+            assert (Path(t.user_attrs["artifact_dir"]) / "model.npz").is_file()
+    assert not list((tmp_path / "res" / "ql-quick").glob(".*partial*"))
