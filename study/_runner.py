@@ -9,8 +9,8 @@ its worker waits while the trials in flight finish, then asks again if one of th
 from __future__ import annotations
 
 import dataclasses
+import errno
 import os
-import socket
 import threading
 import time
 import warnings
@@ -28,8 +28,15 @@ from ._algos import get_algo, hyperparameters
 from ._errors import LinkadaptError
 from ._presets import Preset, get_preset
 from ._sampling import SAMPLERS, make_sampler
-from ._storage import DEFAULT_STORAGE, open_storage, redact, retry_callback, with_retries
-from ._trial import TrialSpec, run_trial
+from ._storage import (
+    DEFAULT_STORAGE,
+    host_name,
+    open_storage,
+    redact,
+    retry_callback,
+    with_retries,
+)
+from ._trial import PARTIAL_GLOB, TrialSpec, parse_partial, run_trial
 
 optuna.logging.set_verbosity(optuna.logging.ERROR)
 # Heartbeats and the retry callback are marked experimental; they are the documented mechanism.
@@ -139,8 +146,12 @@ def _check_metadata(stored: dict[str, Any], wanted: dict[str, Any], name: str) -
         )
 
 
+#: Errors of the machine, not of the trial: the next trial would fail the same way.
+_FATAL_ERRNOS = (errno.ENOSPC, errno.EDQUOT, errno.EROFS)
+
+
 def _host_tag() -> str:
-    return f"{socket.gethostname()}:{os.getpid()}"
+    return f"{host_name()}:{os.getpid()}"
 
 
 def _pid_alive(pid: int) -> bool:
@@ -179,7 +190,7 @@ def reap_dead_workers(study: optuna.Study) -> list[int]:
     Heartbeats catch dead workers on any host after the grace period; this catches those on
     this host at once (a killed ``linkadapt run`` followed by a resume).
     """
-    host = socket.gethostname()
+    host = host_name()
     reaped = []
     retry = retry_callback()
     for t in with_retries(lambda: study.get_trials(deepcopy=False, states=(TrialState.RUNNING,))):
@@ -199,14 +210,14 @@ def reap_dead_workers(study: optuna.Study) -> list[int]:
 
 
 def _clean_partials(folder: Path) -> None:
-    """Remove partial artifact folders of dead processes on this host."""
+    """Remove partial artifact folders of dead processes on this host (not other hosts')."""
     import shutil
 
     if not folder.is_dir():
         return
-    for p in folder.glob(".trial-*.partial-*"):
-        pid = p.name.split(".partial-")[1].split("-")[0]
-        if pid.isdigit() and not _pid_alive(int(pid)):
+    for p in folder.glob(PARTIAL_GLOB):
+        host, pid = parse_partial(p.name)
+        if host in (None, host_name()) and pid is not None and not _pid_alive(pid):
             shutil.rmtree(p, ignore_errors=True)
 
 
@@ -296,9 +307,11 @@ class _Objective:
         except Exception as e:
             msg = str(e).strip().splitlines()
             trial.set_user_attr("fail_reason", f"{type(e).__name__}: {msg[0] if msg else ''}")
+            if isinstance(e, OSError) and e.errno in _FATAL_ERRNOS:
+                trial.set_user_attr("fatal", True)  # disk full etc.: stop, re-queue, resume
             raise
         attrs = out.user_attrs()
-        attrs.update(w1=w1, seed=train_seed, artifact_dir=str(artifact_dir),
+        attrs.update(w1=w1, seed=train_seed, artifact_dir=str(artifact_dir.absolute()),
                      wall_seconds=time.perf_counter() - t_start)
         for k, v in attrs.items():
             trial.set_user_attr(k, v)
@@ -358,6 +371,12 @@ def run_worker(cfg: StudyConfig, on_trial: Any = None) -> WorkerReport:
         elif last.state == TrialState.FAIL:
             report.failed += 1
             consecutive_failures += 1
+            if last.user_attrs.get("fatal"):
+                retry_callback()(study, last)
+                raise LinkadaptError(
+                    f"trial {last.number} failed: {last.user_attrs.get('fail_reason')}; "
+                    "its configuration is re-queued: fix the cause and run the same command"
+                )
             if consecutive_failures >= cfg.max_failures:
                 reason = last.user_attrs.get("fail_reason", "unknown")
                 raise LinkadaptError(

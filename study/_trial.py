@@ -1,7 +1,11 @@
 """One trial of Algorithm 1: train from scratch, test on unseen seeds, write the artifacts.
 
-Artifacts are written into a temporary folder that is renamed into place only when complete,
-so a worker killed at any point never leaves a half-written folder that looks finished.
+Artifacts are written into a hidden temporary folder ``.trial-N.partial-PID-XXXXXXXX@HOST``
+next to their final place; every file in it is fsynced, then the folder is renamed into place
+with ``os.replace`` (atomic on one filesystem) and the parent directory is fsynced. A worker
+killed at any point therefore never leaves a half-written folder that looks finished: either
+``trial-N/`` holds every artifact, or it does not exist (the partial folder is removed by the
+next run on the same host, see :func:`parse_partial`).
 """
 
 from __future__ import annotations
@@ -21,6 +25,7 @@ import pandas as pd
 from envs import ScenarioConfig, SimResult, make_reference, simulate
 
 from ._algos import AlgoSpec
+from ._storage import host_name
 
 MODEL_FILES = {"sb3": "model.zip", "ql": "model.npz", "reference": "model.json"}
 
@@ -113,10 +118,42 @@ def _ref_kwargs(spec: TrialSpec) -> dict[str, Any]:
     return kw
 
 
+PARTIAL_GLOB = ".trial-*.partial-*"
+
+
+def partial_name(final_name: str) -> str:
+    """Hidden name of the temporary folder of ``final_name``, tagged with this PID and host."""
+    return f".{final_name}.partial-{os.getpid()}-{uuid.uuid4().hex[:8]}@{host_name()}"
+
+
+def parse_partial(name: str) -> tuple[str | None, int | None]:
+    """(host, pid) of a partial folder name; host is None for names without one (old runs)."""
+    tail = name.partition(".partial-")[2]
+    tail, _, host = tail.partition("@")
+    pid = tail.split("-")[0]
+    return (host or None), (int(pid) if pid.isdigit() else None)
+
+
+def _fsync_path(path: Path) -> None:
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+def _fsync_tree(folder: Path) -> None:
+    """Flush every file of ``folder`` (and the folder itself) to stable storage."""
+    for p in folder.rglob("*"):
+        if p.is_file():
+            _fsync_path(p)
+    _fsync_path(folder)
+
+
 def run_trial(spec: TrialSpec, artifact_dir: Path, meta: dict[str, Any]) -> TrialOutcome:
     """Run one trial and place its artifacts atomically in ``artifact_dir``."""
     artifact_dir.parent.mkdir(parents=True, exist_ok=True)
-    tmp = artifact_dir.parent / f".{artifact_dir.name}.partial-{os.getpid()}-{uuid.uuid4().hex[:8]}"
+    tmp = artifact_dir.parent / partial_name(artifact_dir.name)
     tmp.mkdir()
     try:
         policy, curve, steps, train_s = _train(spec, tmp)
@@ -128,10 +165,12 @@ def run_trial(spec: TrialSpec, artifact_dir: Path, meta: dict[str, Any]) -> Tria
         out = TrialOutcome(res, curve, steps, train_s, test_s)
         t1 = time.perf_counter()
         write_artifacts(tmp, out, meta)
-        out.write_seconds = time.perf_counter() - t1
+        _fsync_tree(tmp)  # data on disk before the rename makes it visible
         if artifact_dir.exists():  # left by an attempt killed between rename and tell
             shutil.rmtree(artifact_dir)
         os.replace(tmp, artifact_dir)
+        _fsync_path(artifact_dir.parent)  # the rename itself survives a power cut
+        out.write_seconds = time.perf_counter() - t1
         return out
     finally:
         if tmp.exists():
@@ -155,5 +194,3 @@ def write_artifacts(folder: Path, out: TrialOutcome, meta: dict[str, Any]) -> No
         json.dump(metrics, f, indent=1, default=float)
     with open(folder / "trial.json", "w") as f:
         json.dump(meta, f, indent=1, default=str)
-        f.flush()
-        os.fsync(f.fileno())

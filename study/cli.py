@@ -56,11 +56,25 @@ def _cmd_scenario(a: argparse.Namespace) -> int:
     if a.json:
         print(cfg.to_json())
         return 0
+    if a.markdown:
+        print(scenario_markdown(cfg))
+        return 0
     docs = field_docs()
     width = max(map(len, docs))
     for k, v in cfg.to_dict().items():
         print(f"{k.ljust(width)}  {str(v).ljust(10)}  {docs[k]}")
     return 0
+
+
+def scenario_markdown(cfg: object | None = None) -> str:
+    """The README's scenario table, generated from ``ScenarioConfig``."""
+    from envs import ScenarioConfig, field_docs
+
+    cfg = cfg or ScenarioConfig()
+    docs = field_docs()
+    rows = ["| setting | default | meaning |", "|---|---|---|"]
+    rows += [f"| `{k}` | `{v}` | {docs[k]} |" for k, v in cfg.to_dict().items()]
+    return "\n".join(rows)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -83,6 +97,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     sc = sub.add_parser("scenario", help="list every scenario setting with its default")
     sc.add_argument("--json", action="store_true")
+    sc.add_argument("--markdown", action="store_true", help="the README table")
     _add_scenario(sc)
     sc.set_defaults(func=_cmd_scenario)
 

@@ -1,0 +1,60 @@
+"""`linkadapt run`, `status`, `report` and `scenario` end to end through subprocess."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def _cli(args: list[str], cwd: Path) -> subprocess.CompletedProcess:
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    return subprocess.run([sys.executable, "-m", "study.cli", *args], cwd=cwd, env=env,
+                          capture_output=True, text=True, timeout=300)
+
+
+def test_run_status_report_on_default_storage(tmp_path: Path) -> None:
+    common = ["--test-episodes", "20", "--set", "episode_slots=50"]
+    r = _cli(["run", "--algo", "fbl-la", "--trials", "3", *common], tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert "3/3 complete" in r.stdout
+    assert (tmp_path / "results" / "studies.db").is_file()  # the embedded default
+    assert "trial" in r.stderr and "%" in r.stderr  # the progress bar
+    r = _cli(["run", "--algo", "ql", "--trials", "1", "--train-episodes", "1", *common], tmp_path)
+    assert r.returncode == 0, r.stderr
+    r = _cli(["status", "--json"], tmp_path)
+    assert r.returncode == 0, r.stderr
+    rows = {row["study"]: row for row in json.loads(r.stdout)}
+    assert set(rows) == {"fbl-la-quick", "ql-quick"}
+    for key in ("study", "algo", "complete", "running", "failed", "feasible"):
+        assert key in rows["fbl-la-quick"]
+    assert rows["fbl-la-quick"]["complete"] == 3 and rows["ql-quick"]["algo"] == "ql"
+    r = _cli(["status"], tmp_path)
+    assert r.returncode == 0 and "fbl-la-quick" in r.stdout
+    r = _cli(["report", "--out", "rep"], tmp_path)
+    assert r.returncode == 0, r.stderr
+    for name in ("trials.csv", "fronts.csv", "summary.csv", "pareto.png", "REPORT.md"):
+        assert (tmp_path / "rep" / name).is_file(), name
+
+
+def test_report_on_empty_storage_fails_cleanly(tmp_path: Path) -> None:
+    r = _cli(["run", "--algo", "nope"], tmp_path)
+    assert r.returncode != 0 and len(r.stderr.strip().splitlines()) == 1
+    r = _cli(["report", "--storage", f"sqlite:///{tmp_path}/empty.db"], tmp_path)
+    assert r.returncode != 0
+    assert "Traceback" not in r.stderr and len(r.stderr.strip().splitlines()) == 1
+
+
+def test_readme_scenario_table_is_generated_from_config() -> None:
+    from study.cli import scenario_markdown
+
+    assert scenario_markdown() in (ROOT / "README.md").read_text()
+
+
+def test_ci_runs_the_readme_test_command() -> None:
+    assert "make test" in (ROOT / ".ci" / "run").read_text()
+    assert "make test" in (ROOT / "README.md").read_text()
