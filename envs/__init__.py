@@ -12,11 +12,13 @@ from ._batch import (
     TRAIN_STREAM,
     SimResult,
     SlotArrays,
+    draw_gains,
+    episode_rng,
     episode_seeds,
     simulate,
     summarize,
 )
-from ._channel import EpisodeChannel, draw_episode, sinr
+from ._channel import EpisodeChannel, draw_episode, draw_episodes, sinr
 from ._config import ConfigError, ScenarioConfig, field_docs, field_names, parse_overrides
 from ._env import InXLinkEnv
 from ._fading import ar1_correlation, ar1_fading, block_fading
@@ -61,6 +63,9 @@ __all__ = [
     "ar1_fading",
     "block_fading",
     "draw_episode",
+    "draw_episodes",
+    "draw_gains",
+    "episode_rng",
     "episode_seeds",
     "field_docs",
     "field_names",

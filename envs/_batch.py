@@ -1,6 +1,7 @@
 """Batched simulator: E episodes side by side as arrays, slot for slot identical to InXLinkEnv.
 
-Episode i is drawn from ``gymnasium.utils.seeding.np_random(seeds[i])`` exactly as
+Episode i is drawn from :func:`episode_rng` ``(seeds[i])`` — the very generator
+``gymnasium.utils.seeding.np_random(seeds[i])`` builds — exactly as
 ``InXLinkEnv.reset(seed=seeds[i])`` draws it, and every slot goes through the same
 ``link_step``/``observe`` kernels, so stepping the env E times gives the same numbers. Because
 the channel does not depend on the actions, all policies tested on the same seeds face the same
@@ -13,10 +14,9 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from gymnasium.utils import seeding
 
 from . import _metrics as mx
-from ._channel import draw_episode
+from ._channel import draw_episodes
 from ._config import ScenarioConfig
 from ._link import PILOT_ACTION, link_constants, link_step, observe
 from ._policies import Policy
@@ -30,6 +30,29 @@ def episode_seeds(seed: int, n: int, stream: int = TEST_STREAM) -> list[int]:
     """``n`` episode seeds derived from ``seed`` for one stream (test by default)."""
     ss = np.random.SeedSequence(seed, spawn_key=(stream,))
     return [int(s) for s in ss.generate_state(n, dtype=np.uint64)]
+
+
+def episode_rng(seed: int) -> np.random.Generator:
+    """The generator of an episode seeded with ``seed``.
+
+    ``Generator(PCG64(SeedSequence(seed)))`` is what ``gymnasium.utils.seeding.np_random(seed)``
+    returns (and ``InXLinkEnv.reset(seed=seed)`` installs as ``np_random``), built without its
+    argument checks and its RandomNumberGenerator subclass (tests check the two are identical).
+    """
+    return np.random.Generator(np.random.PCG64(np.random.SeedSequence(seed)))
+
+
+#: Episodes whose channel is drawn at once (bounds the (E, N, S+1) interferer arrays' memory).
+DRAW_CHUNK = 1024
+
+
+def draw_gains(cfg: ScenarioConfig, seeds: list[int]) -> np.ndarray:
+    """g_t of every episode, shape (E, S + 1), drawn as ``InXLinkEnv.reset(seed)`` draws it."""
+    parts = [
+        draw_episodes(cfg, [episode_rng(s) for s in seeds[i : i + DRAW_CHUNK]]).gain
+        for i in range(0, len(seeds), DRAW_CHUNK)
+    ]
+    return np.concatenate(parts) if parts else np.zeros((0, cfg.episode_slots + 1))
 
 
 @dataclass(frozen=True)
@@ -108,22 +131,24 @@ def simulate(
     seeds = list(seeds) if seeds is not None else episode_seeds(seed, episodes)
     n, steps = len(seeds), cfg.episode_slots
     k = link_constants(cfg)
-    gain = np.stack([draw_episode(cfg, seeding.np_random(s)[0]).gain for s in seeds])
+    gain = draw_gains(cfg, seeds)
+    gain_t = np.ascontiguousarray(gain.T)  # (S + 1, E): slot t is one contiguous row
     run = np.zeros(n, dtype=np.int64)
     outage = np.zeros((steps, n), dtype=bool)
     runs = np.zeros((steps, n), dtype=np.int64)
     energy = np.zeros((steps, n))
     reward = np.zeros((steps, n))
     rec: dict[str, list[np.ndarray]] = {}
-    g0 = gain[:, 0]
+    g0 = gain_t[0]
     prev = np.broadcast_to(PILOT_ACTION, (n, 2))
     obs = observe(k, k.zeta_max * g0, g0, prev, run)
     policy.reset(n)
     oracle = bool(getattr(policy, "oracle", False))
+    w1 = cfg.w1
     for t in range(1, steps + 1):
-        g = gain[:, t]
+        g = gain_t[t]
         a = np.asarray(policy.act(obs, g if oracle else None), dtype=float)
-        s = link_step(k, a, g, run, cfg.w1)
+        s = link_step(k, a, g, run, w1)
         run = s.run
         outage[t - 1], runs[t - 1], energy[t - 1], reward[t - 1] = (
             s.outage, s.run, s.energy, s.reward,

@@ -9,7 +9,8 @@ import numpy as np
 
 from ._channel import EpisodeChannel, draw_episode
 from ._config import ScenarioConfig
-from ._link import PILOT_ACTION, link_constants, link_step, observe
+from ._link import PILOT_ACTION, link_constants, observation_features, slot_kernel
+from ._ops import SCALAR
 
 
 class InXLinkEnv(gym.Env):
@@ -30,6 +31,8 @@ class InXLinkEnv(gym.Env):
 
     Seeding: ``reset(seed=s)`` reseeds ``self.np_random``; each reset draws the whole
     exogenous channel of the episode from it, so ``simulate`` with the same seeds is identical.
+    A step runs the shared slot kernels of ``_link`` on Python scalars (``_ops.SCALAR``), the
+    batched simulator runs them on arrays: the same code and the same numbers.
     """
 
     metadata = {"render_modes": []}
@@ -42,8 +45,10 @@ class InXLinkEnv(gym.Env):
         self.observation_space = gym.spaces.Box(-1.0, 1.0, (self.config.obs_dim,), np.float32)
         self.action_space = gym.spaces.Box(-1.0, 1.0, (2,), np.float32)
         self._channel: EpisodeChannel | None = None
+        self._slots = int(self.config.episode_slots)
+        self._gain: list[float] = []
         self._t = 0
-        self._run = np.zeros(1, dtype=np.int64)
+        self._run = 0
 
     @property
     def channel(self) -> EpisodeChannel:
@@ -57,31 +62,38 @@ class InXLinkEnv(gym.Env):
     ) -> tuple[np.ndarray, dict[str, Any]]:
         super().reset(seed=seed)
         self._channel = draw_episode(self.config, self.np_random)
+        self._gain = self._channel.gain.tolist()  # Python floats: cheap to index per step
         self._t = 0
-        self._run = np.zeros(1, dtype=np.int64)
-        g0 = self._channel.gain[:1]
-        obs = observe(self._k, self._k.zeta_max * g0, g0, PILOT_ACTION[None, :], self._run)
-        return obs[0], {"gain": float(g0[0])}
+        self._run = 0
+        g0 = self._gain[0]
+        p0, p1 = PILOT_ACTION.tolist()
+        obs = observation_features(self._k, self._k.zeta_max * g0, g0, p0, p1, 0, SCALAR)
+        return np.array(obs, dtype=np.float32), {"gain": g0}
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
-        ch = self.channel
-        if self._t >= self.config.episode_slots:
+        if self._channel is None:
+            raise RuntimeError("call reset() first")
+        if self._t >= self._slots:
             raise RuntimeError("episode is over; call reset()")
+        a = np.asarray(action, dtype=float)
+        if a.size != 2:
+            raise ValueError(f"action must have 2 components, got shape {a.shape}")
+        a0, a1 = a.ravel().tolist()
         self._t += 1
-        a = np.asarray(action, dtype=float).reshape(1, 2)
-        g = ch.gain[self._t : self._t + 1]
-        s = link_step(self._k, a, g, self._run, self._w1)
-        self._run = s.run
-        obs = observe(self._k, s.sinr, g, a, s.run)
+        g = self._gain[self._t]
+        k = self._k
+        s = slot_kernel(k, a0, a1, g, self._run, self._w1, SCALAR)
+        run = int(s.run)
+        self._run = run
+        obs = np.array(observation_features(k, s.sinr, g, a0, a1, run, SCALAR), dtype=np.float32)
         info = {
-            "eps": float(s.eps[0]),
-            "outage": bool(s.outage[0]),
-            "run_length": int(s.run[0]),
-            "zeta": float(s.zeta[0]),
-            "blocklength": int(s.m[0]),
-            "energy": float(s.energy[0]),
-            "sinr": float(s.sinr[0]),
-            "gain": float(g[0]),
+            "eps": float(s.eps),
+            "outage": bool(s.outage),
+            "run_length": run,
+            "zeta": float(s.zeta),
+            "blocklength": int(s.m),
+            "energy": float(s.energy),
+            "sinr": float(s.sinr),
+            "gain": g,
         }
-        truncated = self._t >= self.config.episode_slots
-        return obs[0], float(s.reward[0]), False, truncated, info
+        return obs, float(s.reward), False, self._t >= self._slots, info

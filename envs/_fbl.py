@@ -1,8 +1,8 @@
 """Finite-blocklength (FBL) outage model — paper eq. (3), SPEC §1 "Outage probability".
 
 All functions are pure and vectorised: arguments broadcast as numpy arrays. The kernel
-:func:`outage_kernel` also accepts plain Python floats (it only uses arithmetic operators and
-numpy ufuncs), so the per-step environment and the batched simulator run the same code.
+:func:`outage_kernel` also runs on plain Python floats (with ``ops=SCALAR``, see ``_ops``), so
+the per-step environment and the batched simulator run the same code.
 
 Units: ``sinr`` ρ is linear (not dB); ``blocklength`` m in channel uses; ``bits`` b in bits.
 """
@@ -13,7 +13,8 @@ import math
 from typing import Literal
 
 import numpy as np
-from scipy.special import ndtr
+
+from ._ops import ARRAY, Ops
 
 Formula = Literal["normal", "paper"]
 
@@ -34,22 +35,22 @@ def fbl_scale(formula: Formula) -> float:
     raise ValueError(f"unknown FBL formula '{formula}' (normal or paper)")
 
 
-def neg_q_argument(sinr, blocklength, bits: float, scale: float):
+def neg_q_argument(sinr, blocklength, bits: float, scale: float, ops: Ops = ARRAY):
     """−x, where ε = Q(x) = ndtr(−x), for ρ > 0 (ρ is floored at :data:`SINR_FLOOR`).
 
     x = (C − b/m)·sqrt(m/V) with C = log2(1+ρ) and V = (log2 e)²·(1 − (1+ρ)⁻²); the log2 e
     factors cancel, so x = (ln(1+ρ) − b·ln2/m)·sqrt(m/(1 − (1+ρ)⁻²)). ``log1p``/``expm1`` keep
     C and V accurate at small ρ, where 1 − (1+ρ)⁻² would cancel to 0.
     """
-    lp = np.log1p(np.maximum(sinr, SINR_FLOOR))
-    disp = -np.expm1(-2.0 * lp)  # 1 − (1+ρ)⁻² = V / (log2 e)²
-    x = (bits * _LN2 / blocklength - lp) * np.sqrt(blocklength / disp)
+    lp = ops.log1p(ops.maximum(sinr, SINR_FLOOR))
+    disp = -ops.expm1(-2.0 * lp)  # 1 − (1+ρ)⁻² = V / (log2 e)²
+    x = (bits * _LN2 / blocklength - lp) * ops.sqrt(blocklength / disp)
     return x * scale if scale != 1.0 else x
 
 
-def outage_kernel(sinr, blocklength, bits: float, scale: float):
-    """ε = Q(x) for scalars or arrays (no broadcasting checks, no copies): the hot path."""
-    return ndtr(neg_q_argument(sinr, blocklength, bits, scale))
+def outage_kernel(sinr, blocklength, bits: float, scale: float, ops: Ops = ARRAY):
+    """ε = Q(x) = ndtr(−x) on arrays (or scalars with ``ops=SCALAR``): the hot path."""
+    return ops.ndtr(neg_q_argument(sinr, blocklength, bits, scale, ops))
 
 
 def outage_probability(

@@ -1,8 +1,10 @@
 """One slot of the link: action mapping, outage, run length, energy, reward and observation.
 
 These kernels are the only implementation of the slot dynamics. ``InXLinkEnv`` calls them on
-arrays of shape (1,), the batched simulator on arrays of shape (E,), so both are identical slot
-for slot. Shapes: ``action`` (B, 2) in [−1, 1]; every per-link quantity (B,).
+Python scalars, the batched simulator on arrays of shape (E,), so both are identical slot for
+slot (arithmetic is IEEE either way, and numpy/scipy ufuncs run the same loop on a scalar as on
+each element of an array). Shapes of the array wrappers: ``action`` (B, 2) in [−1, 1]; every
+per-link quantity (B,).
 """
 
 from __future__ import annotations
@@ -12,7 +14,8 @@ from typing import NamedTuple
 import numpy as np
 
 from ._config import ScenarioConfig
-from ._fbl import outage_probability, required_sinr_table
+from ._fbl import fbl_scale, outage_kernel, required_sinr_table
+from ._ops import ARRAY, Ops
 
 
 class LinkConstants(NamedTuple):
@@ -26,10 +29,51 @@ class LinkConstants(NamedTuple):
     ee_low: float  # b / E_max
     ee_high: float  # b / E_min
     rho_req: np.ndarray  # least SINR meeting ε_th for m = m_min..M_max (decreasing)
+    # ---- plain-float copies of the settings the slot kernels read (no attribute chains) ----
+    bits: float = 50.0
+    fbl_scale: float = 1.0  # factor on the Q argument (1, or ln 2 for fbl='paper')
+    eps_th: float = 1e-5
+    burst_th: int = 2
+    db_power: bool = False  # power_scale == 'db'
+    zeta_span: float = 0.0  # ζ_max − ζ_min (linear)
+    zeta_db_min: float = 0.0
+    zeta_db_span: float = 0.0
+    m_min: float = 0.0
+    m_span: float = 0.0  # M_max − m_min
+    energy_mode: str = "paper"
+    obs_gain: bool = False  # obs_signal == 'gain'
+    obs_low_db: float = -30.0
+    obs_high_db: float = 50.0
+    obs_span_db: float = 80.0
+    run_cap: int = 10
+    energy_req: np.ndarray | None = None  # ρ_req(m)·m, the least ζ·m·g per blocklength
+    # Sparse table, row l: argmin of energy_req on [i, i + 2^l); None when energy_req falls
+    # strictly with m (fbl='normal'), where the argmin of any range is its last index.
+    energy_argmin: np.ndarray | None = None
+    energy_level: np.ndarray | None = None  # ⌊log2 L⌋ for L = 0..len(rho_req) (0 at L = 0)
+
+
+def _argmin_table(values: np.ndarray) -> np.ndarray:
+    """Sparse table for range-argmin queries: row l holds argmin over [i, i + 2^l) (clamped)."""
+    n = values.size
+    rows = [np.arange(n)]
+    span = 1
+    while 2 * span <= n:
+        prev = rows[-1]
+        right = prev[np.minimum(np.arange(n) + span, n - 1)]
+        rows.append(np.where(values[right] < values[prev], right, prev))
+        span *= 2
+    return np.stack(rows)
 
 
 def link_constants(cfg: ScenarioConfig) -> LinkConstants:
     b = cfg.packet_bits
+    rho_req = required_sinr_table(cfg.eps_th, cfg.m_min, cfg.m_max, b, cfg.fbl)
+    energy_req = rho_req * np.arange(cfg.m_min, cfg.m_max + 1)
+    decreasing = bool(np.all(np.diff(energy_req) < 0))
+    lengths = np.arange(energy_req.size + 1)
+    level = np.zeros(lengths.size, dtype=np.int64)
+    level[1:] = [int(x).bit_length() - 1 for x in lengths[1:]]
     return LinkConstants(
         cfg,
         cfg.zeta_min,
@@ -38,44 +82,78 @@ def link_constants(cfg: ScenarioConfig) -> LinkConstants:
         cfg.e_max,
         b / cfg.e_max,
         b / cfg.e_min,
-        required_sinr_table(cfg.eps_th, cfg.m_min, cfg.m_max, b, cfg.fbl),
+        rho_req,
+        bits=float(b),
+        fbl_scale=fbl_scale(cfg.fbl),
+        eps_th=float(cfg.eps_th),
+        burst_th=int(cfg.burst_th),
+        db_power=cfg.power_scale == "db",
+        zeta_span=cfg.zeta_max - cfg.zeta_min,
+        zeta_db_min=float(cfg.zeta_min_db),
+        zeta_db_span=float(cfg.zeta_max_db - cfg.zeta_min_db),
+        m_min=float(cfg.m_min),
+        m_span=float(cfg.m_max - cfg.m_min),
+        energy_mode=cfg.energy_reward,
+        obs_gain=cfg.obs_signal == "gain",
+        obs_low_db=float(cfg.obs_low_db),
+        obs_high_db=float(cfg.obs_high_db),
+        obs_span_db=float(cfg.obs_high_db - cfg.obs_low_db),
+        run_cap=int(cfg.run_length_cap),
+        energy_req=energy_req,
+        energy_argmin=None if decreasing else _argmin_table(energy_req),
+        energy_level=level,
     )
+
+
+# ---- slot kernels -------------------------------------------------------------------------
+# Each kernel below takes numpy arrays of shape (B,) with ``ops=ARRAY``, or Python floats/ints
+# with ``ops=SCALAR`` (see ``_ops``), and otherwise uses only arithmetic operators.
+# ``InXLinkEnv`` runs them on scalars (a numpy call on a shape-(1,) array costs ~1 µs), the
+# batched simulator on arrays of shape (E,): the same code, hence the same numbers slot for slot.
+
+
+def _clip1(x, ops: Ops):
+    return ops.minimum(ops.maximum(x, -1.0), 1.0)
+
+
+def physical_kernel(k: LinkConstants, a0, a1, ops: Ops = ARRAY):
+    """(ζ, m) of action components ``a0`` (power) and ``a1`` (blocklength), each in [−1, 1]."""
+    u = 0.5 * (_clip1(a0, ops) + 1.0)
+    if k.db_power:
+        zeta = ops.exp10((k.zeta_db_min + u * k.zeta_db_span) / 10.0)
+    else:
+        zeta = k.zeta_min + u * k.zeta_span
+    m = ops.rint(k.m_min + 0.5 * (_clip1(a1, ops) + 1.0) * k.m_span)
+    return zeta, m
 
 
 def action_to_physical(k: LinkConstants, action: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Map a (B, 2) action in [−1, 1]² to transmit SNR ζ (linear) and integer blocklength m."""
-    a = np.clip(action, -1.0, 1.0)
-    u = 0.5 * (a[:, 0] + 1.0)
-    c = k.cfg
-    if c.power_scale == "linear":
-        zeta = k.zeta_min + u * (k.zeta_max - k.zeta_min)
-    else:
-        zeta = 10.0 ** ((c.zeta_min_db + u * (c.zeta_max_db - c.zeta_min_db)) / 10.0)
-    m = np.rint(c.m_min + 0.5 * (a[:, 1] + 1.0) * (c.m_max - c.m_min))
-    return zeta, m
+    a = np.asarray(action, dtype=float)
+    return physical_kernel(k, a[:, 0], a[:, 1])
 
 
 def physical_to_action(k: LinkConstants, zeta: np.ndarray, m: np.ndarray) -> np.ndarray:
     """Inverse of :func:`action_to_physical`, shape (B, 2); ζ is clipped to [ζ_min, ζ_max]."""
-    c = k.cfg
-    zeta = np.clip(zeta, k.zeta_min, k.zeta_max)
-    if c.power_scale == "linear":
-        a0 = 2.0 * (zeta - k.zeta_min) / (k.zeta_max - k.zeta_min) - 1.0
+    zeta = np.minimum(np.maximum(zeta, k.zeta_min), k.zeta_max)
+    m = np.asarray(m, dtype=float)
+    out = np.empty(zeta.shape + (2,))
+    if k.db_power:
+        out[..., 0] = 2.0 * (10.0 * np.log10(zeta) - k.zeta_db_min) / k.zeta_db_span - 1.0
     else:
-        a0 = 2.0 * (10.0 * np.log10(zeta) - c.zeta_min_db) / (c.zeta_max_db - c.zeta_min_db) - 1
-    span = max(c.m_max - c.m_min, 1)
-    a1 = 2.0 * (np.asarray(m, dtype=float) - c.m_min) / span - 1.0
-    return np.clip(np.stack([a0, a1], axis=-1), -1.0, 1.0)
+        out[..., 0] = 2.0 * (zeta - k.zeta_min) / k.zeta_span - 1.0
+    out[..., 1] = 2.0 * (m - k.m_min) / max(k.m_span, 1.0) - 1.0
+    return np.minimum(np.maximum(out, -1.0, out=out), 1.0, out=out)
 
 
-def energy_reward(k: LinkConstants, energy: np.ndarray) -> np.ndarray:
+def energy_reward(k: LinkConstants, energy: np.ndarray, ops: Ops = ARRAY) -> np.ndarray:
     """Normalised energy term of eq. (11), in [0, 1] (1 at E_min)."""
-    mode = k.cfg.energy_reward
+    mode = k.energy_mode
     if mode == "paper":  # min-max normalised EE = b/E over [b/E_max, b/E_min]
-        return (k.cfg.packet_bits / energy - k.ee_low) / (k.ee_high - k.ee_low)
+        return (k.bits / energy - k.ee_low) / (k.ee_high - k.ee_low)
     if mode == "linear":
         return 1.0 - (energy - k.e_min) / (k.e_max - k.e_min)
-    return 1.0 - np.log(energy / k.e_min) / np.log(k.e_max / k.e_min)
+    return 1.0 - ops.log(energy / k.e_min) / np.log(k.e_max / k.e_min)
 
 
 class SlotResult(NamedTuple):
@@ -89,19 +167,45 @@ class SlotResult(NamedTuple):
     reward: np.ndarray  # r_t (eq. 11)
 
 
+def slot_kernel(k: LinkConstants, a0, a1, gain, run, w1: float, ops: Ops = ARRAY) -> SlotResult:
+    """One slot: action components ``a0``, ``a1``, gain g_t and run C_{t−1}, arrays or scalars."""
+    zeta, m = physical_kernel(k, a0, a1, ops)
+    rho = zeta * gain
+    eps = outage_kernel(rho, m, k.bits, k.fbl_scale, ops)
+    outage = eps > k.eps_th
+    new_run = (run + 1) * outage  # C_t = (C_{t−1} + 1)·1{outage}
+    energy = zeta * m
+    reward = -w1 * (new_run > k.burst_th) + (1.0 - w1) * energy_reward(k, energy, ops)
+    return SlotResult(zeta, m, rho, eps, outage, new_run, energy, reward)
+
+
 def link_step(
     k: LinkConstants, action: np.ndarray, gain: np.ndarray, run: np.ndarray, w1: float
 ) -> SlotResult:
-    """Apply ``action`` in a slot with channel ``gain`` g_t, after outage run ``run``."""
+    """Apply ``action`` (B, 2) in a slot with gain g_t ``gain`` (B,) after outage run C_{t−1}."""
+    a = np.asarray(action, dtype=float)
+    return slot_kernel(k, a[:, 0], a[:, 1], gain, run, w1)
+
+
+def observation_features(
+    k: LinkConstants, sinr, gain, prev0, prev1, run, ops: Ops = ARRAY
+) -> list:
+    """The observation's columns (scalars or (B,) arrays), in float64, before the float32 cast.
+
+    Column 0: last slot's SINR (or g) in dB, clipped to [obs_low_db, obs_high_db] and scaled to
+    [−1, 1]; then optionally the previous action (``prev0``, ``prev1``, clipped) and the run
+    length scaled by ``run_length_cap``.
+    """
+    sig = gain if k.obs_gain else sinr
+    db = 10.0 * ops.log10(ops.maximum(sig, 1e-300))  # floored: no log10(0) warning to silence
+    lo = k.obs_low_db
+    cols = [2.0 * (ops.minimum(ops.maximum(db, lo), k.obs_high_db) - lo) / k.obs_span_db - 1.0]
     c = k.cfg
-    zeta, m = action_to_physical(k, action)
-    rho = zeta * gain
-    eps = outage_probability(rho, m, c.packet_bits, c.fbl)
-    outage = eps > c.eps_th
-    new_run = np.where(outage, run + 1, 0)
-    energy = zeta * m
-    reward = -w1 * (new_run > c.burst_th) + (1.0 - w1) * energy_reward(k, energy)
-    return SlotResult(zeta, m, rho, eps, outage, new_run, energy, reward)
+    if c.obs_prev_action:
+        cols += [_clip1(prev0, ops), _clip1(prev1, ops)]
+    if c.obs_run_length:
+        cols.append(2.0 * (ops.minimum(run, k.run_cap) / k.run_cap) - 1.0)
+    return cols
 
 
 def observe(
@@ -116,21 +220,12 @@ def observe(
     Optional extras (SPEC §1): the previous action (2 columns) and the run length scaled by
     ``run_length_cap``.
     """
-    c = k.cfg
-    sig = sinr if c.obs_signal == "sinr" else gain
-    with np.errstate(divide="ignore"):
-        db = 10.0 * np.log10(np.maximum(sig, 1e-300))
-    x = 2.0 * (np.clip(db, c.obs_low_db, c.obs_high_db) - c.obs_low_db) / (
-        c.obs_high_db - c.obs_low_db
-    ) - 1.0
-    cols = [x[:, None]]
-    if c.obs_prev_action:
-        cols.append(np.clip(prev_action, -1.0, 1.0))
-    if c.obs_run_length:
-        r = np.minimum(run, c.run_length_cap) / c.run_length_cap
-        cols.append((2.0 * r - 1.0)[:, None])
-    obs = cols[0] if len(cols) == 1 else np.concatenate(cols, axis=1)
-    return obs.astype(np.float32)
+    prev = np.asarray(prev_action, dtype=float)
+    cols = observation_features(k, sinr, gain, prev[:, 0], prev[:, 1], run)
+    obs = np.empty((np.shape(cols[0])[0], len(cols)), dtype=np.float32)
+    for j, col in enumerate(cols):
+        obs[:, j] = col  # float64 → float32, rounded to nearest (as astype)
+    return obs
 
 
 def decode_signal(k: LinkConstants, obs: np.ndarray) -> np.ndarray:

@@ -32,27 +32,47 @@ class Policy(Protocol):
     def act(self, obs: np.ndarray, gain: np.ndarray | None = None) -> np.ndarray: ...
 
 
-def least_energy(k: LinkConstants, gain: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Least-ζ·m choice (ζ, m) meeting ε_th at gain g; MR where nothing meets it.
+#: Safety factor on the genie's SINR: the action round trip may lose an ulp of ζ; never land
+#: just short of ε_th.
+_SAFETY = 1.0 + 1e-9
 
-    ζ·ρ_req(m)·m falls with m, so m = M_max with the least sufficient ζ is optimal unless ζ_min
-    binds; then ζ = ζ_min with the shortest m whose ρ_req(m) ≤ ζ_min·g is cheaper.
+
+def least_energy(k: LinkConstants, gain: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Least-ζ·m choice (ζ, m) meeting ε_th at gain g; MR (ζ_max, M_max) where nothing meets it.
+
+    With ρ_req(m) the least SINR at blocklength m (decreasing in m), the cost of m is
+    E(m) = m·max(ρ_req(m)/g, ζ_min), feasible when ρ_req(m)/g ≤ ζ_max. Let ``hi`` be the first
+    m with ρ_req(m)/g ≤ ζ_min: from there ζ_min binds and E = ζ_min·m grows, so ``hi`` is the best
+    of them. Below it E = ρ_req(m)·m/g, minimised by a range-argmin of ρ_req(m)·m over the
+    feasible m < ``hi`` (a sparse table, exact for any shape of ρ_req(m)·m: under
+    ``fbl='normal'`` it falls with m so the answer is m = hi − 1, under ``fbl='paper'`` it does
+    not). The cheaper of the two wins.
     """
     c = k.cfg
-    g = np.maximum(np.asarray(gain, dtype=float), 1e-300)
-    # (1 + 1e-9): the action round trip may lose an ulp; never land just short of ε_th.
-    zeta = k.rho_req[-1] / g * (1.0 + 1e-9)
-    m = np.full(g.shape, float(c.m_max))
-    floor = zeta < k.zeta_min
-    if np.any(floor):
-        x = k.zeta_min * g[floor] / (1.0 + 1e-9)
-        idx = np.searchsorted(-k.rho_req, -x, side="left")  # first m with ρ_req(m) ≤ x
-        m[floor] = c.m_min + np.minimum(idx, k.rho_req.size - 1)
-        zeta[floor] = k.zeta_min
-    hopeless = zeta > k.zeta_max
-    zeta[hopeless] = k.zeta_max
-    m[hopeless] = c.m_max
-    return zeta, m
+    g = np.maximum(np.asarray(gain, dtype=float), 1e-300) / _SAFETY
+    shape = g.shape
+    g = g.ravel()
+    neg_req = -k.rho_req  # increasing
+    n = neg_req.size
+    lo = np.searchsorted(neg_req, -k.zeta_max * g)  # first m with ρ_req ≤ ζ_max·g
+    hi = np.searchsorted(neg_req, -k.zeta_min * g)  # first m with ρ_req ≤ ζ_min·g (lo ≤ hi)
+    # Candidate B: least ρ_req(m)·m over m in [lo, hi), valid when lo < hi.
+    if k.energy_argmin is None:  # ρ_req(m)·m falls with m: the argmin is the last one, hi − 1
+        best = np.maximum(hi - 1, 0)
+    else:
+        length = np.maximum(hi - lo, 1)
+        level = k.energy_level[length]  # ⌊log2 length⌋
+        table = k.energy_argmin.ravel()
+        i1 = table[level * n + np.minimum(lo, n - 1)]
+        i2 = table[level * n + np.maximum(hi - (1 << level), 0)]
+        best = np.where(k.energy_req[i2] < k.energy_req[i1], i2, i1)
+    # Candidate A: ζ_min at blocklength hi, valid when hi < n. B wins if A is invalid or dearer.
+    use_b = (hi > lo) & ((hi == n) | (k.energy_req[best] / g < k.zeta_min * (c.m_min + hi)))
+    zeta = np.where(use_b, k.rho_req[best] / g, k.zeta_min)
+    m = (np.where(use_b, best, np.minimum(hi, n - 1)) + c.m_min).astype(float)
+    # Nothing feasible (lo = hi = n): then use_b is False and m = M_max already; ζ = ζ_max.
+    zeta = np.where(lo >= n, k.zeta_max, zeta)
+    return zeta.reshape(shape), m.reshape(shape)
 
 
 def _to_action(k: LinkConstants, zeta: np.ndarray, m: np.ndarray) -> np.ndarray:
@@ -117,6 +137,8 @@ class _FromLastSlot:
     def __init__(self, cfg: ScenarioConfig) -> None:
         self.cfg = cfg
         self.k = link_constants(cfg)
+        span = cfg.obs_high_db - cfg.obs_low_db  # float32 rounding: ≤ span/2·2^-24 dB
+        self._quant = 10.0 ** (span * 2.0**-21 / 10.0)
 
     def reset(self, n: int) -> None:
         self._zeta = np.full(n, self.k.zeta_max)  # the pilot went out at ζ_max
@@ -126,6 +148,16 @@ class _FromLastSlot:
     def _gain_estimate(self, obs: np.ndarray) -> np.ndarray:
         sig = decode_signal(self.k, obs)
         return sig if self.cfg.obs_signal == "gain" else sig / self._zeta
+
+    def _plan(self, g: np.ndarray, margin_db) -> np.ndarray:
+        """Action for the least energy meeting ε_th at estimate ``g`` backed off by ``margin_db``.
+
+        The observation is float32: the decoded g may be off by a few 1e-7 (relative). A back-off
+        of 16× the worst rounding keeps a zero margin from landing a hair short of ε_th when the
+        channel did not change since the last slot.
+        """
+        g = g * 10.0 ** (-np.asarray(margin_db) / 10.0) / self._quant
+        return self._remember(_to_action(self.k, *least_energy(self.k, g)))
 
     def _remember(self, action: np.ndarray) -> np.ndarray:
         self._zeta, self._m = action_to_physical(self.k, action)
@@ -141,8 +173,7 @@ class FblLinkAdaptation(_FromLastSlot):
         self.margin_db = float(margin_db)
 
     def act(self, obs: np.ndarray, gain: np.ndarray | None = None) -> np.ndarray:
-        g = self._gain_estimate(obs) * 10.0 ** (-self.margin_db / 10.0)
-        return self._remember(_to_action(self.k, *least_energy(self.k, g)))
+        return self._plan(self._gain_estimate(obs), self.margin_db)
 
 
 class OuterLoop(_FromLastSlot):
@@ -173,8 +204,7 @@ class OuterLoop(_FromLastSlot):
             self.margin = np.where(
                 eps > c.eps_th, self.margin + self.step_up_db, self.margin - self.step_down_db
             )
-        g = g_last * 10.0 ** (-self.margin / 10.0)
-        return self._remember(_to_action(self.k, *least_energy(self.k, g)))
+        return self._plan(g_last, self.margin)
 
 
 REFERENCE_POLICIES: dict[str, type] = {
@@ -190,8 +220,9 @@ SWEEP_PARAMS: dict[str, tuple[str, float, float] | None] = {
     "mr": None,
     "ra": None,
     "genie": None,
-    "fbl-la": ("margin_db", -3.0, 15.0),
-    "olla": ("step_up_db", 0.01, 3.0),
+    # Ranges reach past the feasibility edge (≈ 9 dB and ≈ 2 dB in the default scenario).
+    "fbl-la": ("margin_db", 0.0, 25.0),
+    "olla": ("step_up_db", 0.05, 10.0),
 }
 
 

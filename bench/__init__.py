@@ -1,0 +1,1 @@
+"""Speed measurements (``make bench``): printed and saved to results/bench.json, never asserted."""
