@@ -11,6 +11,7 @@ from __future__ import annotations
 import dataclasses
 import errno
 import os
+import signal
 import threading
 import time
 import warnings
@@ -106,6 +107,11 @@ class StudyConfig:
             raise LinkadaptError("--trials must be >= 1")
         if self.jobs < 1:
             raise LinkadaptError("--jobs must be >= 1")
+        if self.heartbeat_interval < 1 or self.grace_period <= self.heartbeat_interval:
+            raise LinkadaptError(
+                "need --heartbeat-interval >= 1 and --grace-period > --heartbeat-interval, got "
+                f"{self.heartbeat_interval} and {self.grace_period}"
+            )
         if not self.study_name or "/" in self.study_name:
             raise LinkadaptError(f"invalid study name '{self.study_name}'")
 
@@ -209,15 +215,26 @@ def reap_dead_workers(study: optuna.Study) -> list[int]:
     return reaped
 
 
-def _clean_partials(folder: Path) -> None:
-    """Remove partial artifact folders of dead processes on this host (not other hosts')."""
+def _clean_partials(folder: Path, study: optuna.Study | None = None) -> None:
+    """Remove partial artifact folders nobody will finish.
+
+    Those of dead processes on this host, and (on any host) those of trials that are no longer
+    RUNNING in ``study``: a live process on another host keeps its partial folder.
+    """
     import shutil
 
     if not folder.is_dir():
         return
+    running = None
+    if study is not None:
+        running = {t.number for t in with_retries(
+            lambda: study.get_trials(deepcopy=False, states=(TrialState.RUNNING,)))}
     for p in folder.glob(PARTIAL_GLOB):
         host, pid = parse_partial(p.name)
-        if host in (None, host_name()) and pid is not None and not _pid_alive(pid):
+        number = p.name[len(".trial-"):].partition(".partial-")[0]
+        dead_here = host in (None, host_name()) and pid is not None and not _pid_alive(pid)
+        finished = running is not None and number.isdigit() and int(number) not in running
+        if dead_here or finished:
             shutil.rmtree(p, ignore_errors=True)
 
 
@@ -230,6 +247,11 @@ def open_study(cfg: StudyConfig, create: bool = True) -> optuna.Study:
     if name in existing:
         study = optuna.load_study(study_name=name, storage=storage, sampler=sampler)
         stored = study.user_attrs.get("linkadapt")
+        deadline = time.monotonic() + 10
+        while stored is None and time.monotonic() < deadline and not study.get_trials(
+                deepcopy=False):  # created a moment ago by a worker about to set its metadata
+            time.sleep(0.2)
+            stored = study.user_attrs.get("linkadapt")
         if stored is None:
             raise LinkadaptError(
                 f"study '{name}' in {redact(cfg.storage)} is not a linkadapt study"
@@ -268,6 +290,7 @@ class _Objective:
         self.preset = cfg.resolved_preset()
         self.test_seeds = tuple(episode_seeds(cfg.seed, self.preset.test_episodes, TEST_STREAM))
         self.folder = Path(cfg.results) / cfg.study_name
+        self.current: int | None = None  # storage id of the trial being run
 
     def _reserved(self, trial: optuna.Trial) -> bool:
         ahead = [t for t in _live_states(self.study) if t._trial_id < trial._trial_id]
@@ -278,6 +301,7 @@ class _Objective:
         if not self._reserved(trial):
             trial.set_user_attr("surplus", True)
             raise optuna.TrialPruned("surplus: the study already has its trials in flight")
+        self.current = trial._trial_id
         trial.set_user_attr("worker", _host_tag())
         cfg, spec = self.cfg, self.spec
         scenario = cfg.scenario
@@ -359,7 +383,7 @@ def run_worker(cfg: StudyConfig, on_trial: Any = None) -> WorkerReport:
             study.optimize(objective, n_trials=1, catch=(Exception,), gc_after_trial=False,
                            callbacks=[_Collect(finished)])
         except KeyboardInterrupt:
-            _requeue_interrupted(study)
+            _requeue_interrupted(study, objective.current)
             report.interrupted = True
             return report
         if not finished:
@@ -396,18 +420,32 @@ class _Collect:
         self.into.append(trial)
 
 
-def _requeue_interrupted(study: optuna.Study) -> None:
-    tag = _host_tag()
-    retry = retry_callback()
-    for t in with_retries(lambda: study.get_trials(deepcopy=False, states=(TrialState.FAIL,))):
-        if t.user_attrs.get("worker") == tag and t.user_attrs.get("fail_reason") == "interrupted" \
-                and not t.user_attrs.get("requeued"):
-            study._storage.set_trial_user_attr(t._trial_id, "requeued", True)
-            retry(study, t)
+def _requeue_interrupted(study: optuna.Study, trial_id: int | None) -> None:
+    """Re-queue the configuration of the trial an interrupt cut short (once it is FAIL)."""
+    if trial_id is None:
+        return
+    storage = study._storage
+    t = with_retries(lambda: storage.get_trial(trial_id))
+    if t.state == TrialState.RUNNING:  # interrupted outside Optuna's bookkeeping
+        storage.set_trial_user_attr(trial_id, "fail_reason", "interrupted")
+        storage.set_trial_state_values(trial_id, state=TrialState.FAIL)
+        t = storage.get_trial(trial_id)
+    if t.state == TrialState.FAIL:
+        retry_callback()(study, t)
+
+
+def _first_interrupt_only(signum: int, frame: Any) -> None:
+    """SIGINT in a worker: raise once, ignore the repeats (terminal + parent both send one)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    raise KeyboardInterrupt
 
 
 def _worker_entry(cfg: StudyConfig) -> WorkerReport:
-    return run_worker(dataclasses.replace(cfg, progress=False))
+    signal.signal(signal.SIGINT, _first_interrupt_only)
+    try:
+        return run_worker(dataclasses.replace(cfg, progress=False))
+    except KeyboardInterrupt:  # between trials: nothing in flight to record
+        return WorkerReport(interrupted=True)
 
 
 @dataclass
@@ -423,9 +461,9 @@ def run_study(cfg: StudyConfig) -> StudyResult:
     cfg.validate()
     _check_results_writable(Path(cfg.results))
     study = open_study(cfg)
-    _clean_partials(Path(cfg.results) / cfg.study_name)
     optuna.storages.fail_stale_trials(study)
     reap_dead_workers(study)
+    _clean_partials(Path(cfg.results) / cfg.study_name, study)
     bar = _Progress(cfg, study) if cfg.progress else None
     reports: list[WorkerReport] = []
     interrupted = False
@@ -465,25 +503,27 @@ def _run_parallel(cfg: StudyConfig, bar: _Progress | None) -> tuple[list[WorkerR
                 bar.update()
     except KeyboardInterrupt:
         _interrupt_children()
-        th.join(timeout=60)
+        th.join(timeout=60)  # workers record their trials as FAIL, re-queue them and return
+        reap_dead_workers(optuna.load_study(study_name=cfg.study_name, storage=open_storage(
+            cfg.storage, cfg.heartbeat_interval, cfg.grace_period)))
         return box.get("reports", []), True
     if "error" in box:
         err = box["error"]
         if isinstance(err, LinkadaptError):
             raise err
-        raise LinkadaptError(f"a worker failed: {type(err).__name__}: {err}") from None
+        msg = redact(str(err).strip().splitlines()[0] if str(err).strip() else "")
+        raise LinkadaptError(f"a worker failed: {type(err).__name__}: {msg}") from None
     return box["reports"], any(r.interrupted for r in box["reports"])
 
 
 def _interrupt_children() -> None:
     """Send SIGINT to this process's worker processes so they fail and re-queue cleanly."""
-    import signal
-
     me = os.getpid()
     for stat in Path("/proc").glob("[0-9]*/stat"):
         try:
             fields = stat.read_text().rsplit(")", 1)[1].split()
-            if int(fields[1]) == me:
+            cmdline = (stat.parent / "cmdline").read_bytes()
+            if int(fields[1]) == me and b"LokyProcess" in cmdline:  # not loky's tracker
                 os.kill(int(stat.parent.name), signal.SIGINT)
         except (OSError, ValueError, IndexError):
             continue

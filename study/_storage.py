@@ -17,6 +17,7 @@ import re
 import socket
 import sqlite3
 import time
+import warnings
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any, TypeVar
@@ -29,16 +30,22 @@ from optuna.trial import FrozenTrial, TrialState
 
 from ._errors import LinkadaptError
 
+# Heartbeats and the retry callback are marked experimental; they are the documented mechanism.
+warnings.filterwarnings("ignore", category=optuna.exceptions.ExperimentalWarning)
+
 DEFAULT_STORAGE = "sqlite:///results/studies.db"
 T = TypeVar("T")
 
-_PASSWORD = re.compile(r"(?P<head>[a-zA-Z][\w+.-]*://[^:/@\s]*:)(?P<pw>[^@\s]*)(?P<tail>@)")
+# The password runs to the *last* "@" of the URL token, so one holding "@" is hidden whole.
+_PASSWORD = re.compile(r"(?P<head>[a-zA-Z][\w+.-]*://[^:/@\s]*:)(?P<pw>\S*)(?P<tail>@)")
+_QUERY_PASSWORD = re.compile(r"(?P<head>[?&]password=)(?P<pw>[^&\s'\"]*)", re.IGNORECASE)
 
 
 
 def redact(text: str) -> str:
     """Replace every password in ``scheme://user:password@host`` URLs inside ``text``."""
-    return _PASSWORD.sub(lambda m: f"{m['head']}***{m['tail']}", str(text))
+    text = _PASSWORD.sub(lambda m: f"{m['head']}***{m['tail']}", str(text))
+    return _QUERY_PASSWORD.sub(lambda m: f"{m['head']}***", text)
 
 
 def host_name() -> str:
@@ -82,7 +89,9 @@ class RequeueCallback(_Retry):
 
 def retry_callback() -> RequeueCallback:
     """Re-queue a dead worker's trial configuration, at most 3 times per trial."""
-    return RequeueCallback(max_retry=3)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
+        return RequeueCallback(max_retry=3)
 
 
 def _first_line(e: BaseException) -> str:
@@ -213,13 +222,20 @@ def open_storage(
     driver_url = _driver_url(url)
     for attempt in range(5):
         try:
-            return RetryingRDBStorage(
-                driver_url,
-                engine_kwargs=engine_kwargs,
-                heartbeat_interval=heartbeat_interval,
-                grace_period=grace_period,
-                heartbeat_stale_trial_callback=retry_callback(),
-            )
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
+                return RetryingRDBStorage(
+                    driver_url,
+                    engine_kwargs=engine_kwargs,
+                    heartbeat_interval=heartbeat_interval,
+                    grace_period=grace_period,
+                    heartbeat_stale_trial_callback=retry_callback(),
+                )
+        except ImportError:
+            raise LinkadaptError(
+                f"cannot open storage {redact(url)}: no database driver for '{scheme}' is "
+                "installed (PostgreSQL: pip install psycopg2-binary)"
+            ) from None
         except Exception as e:  # sqlalchemy raises a zoo of types for bad/unreachable URLs
             # Workers started together race to create the schema: the losers see "table
             # exists" / "duplicate key"; the tables are there now, so opening again succeeds.

@@ -203,3 +203,48 @@ def test_sigkill_mid_trial_then_resume(tmp_path: Path) -> None:
         if t.state == TrialState.COMPLETE:
             assert (Path(t.user_attrs["artifact_dir"]) / "model.npz").is_file()
     assert not list((tmp_path / "res" / "ql-quick").glob(".*partial*"))
+
+
+@pytest.mark.parametrize("jobs", [1, 2])
+def test_ctrl_c_keeps_finished_trials_and_resume_completes(tmp_path: Path, jobs: int) -> None:
+    storage = f"sqlite:///{tmp_path}/s.db"
+    args = ["run", "--algo", "ql", "--trials", "3", "--jobs", str(jobs), "--storage", storage,
+            "--results", str(tmp_path / "res"), "--train-episodes", "60",
+            "--test-episodes", "10", "--no-progress"]
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+
+    def _restore_sigint() -> None:  # a shell's background job would start with SIGINT ignored
+        signal.signal(signal.SIGINT, signal.SIG_DFL)
+        os.setpgrp()
+
+    p = subprocess.Popen([sys.executable, "-m", "study.cli", *args], cwd=tmp_path, env=env,
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                         preexec_fn=_restore_sigint)
+    deadline = time.time() + 90
+    while time.time() < deadline:
+        time.sleep(0.3)
+        try:
+            st = optuna.load_study(study_name="ql-quick", storage=storage)
+            if any(t.state == TrialState.RUNNING and "worker" in t.user_attrs
+                   for t in st.get_trials()):
+                break
+        except Exception:
+            continue
+    time.sleep(1.0)
+    os.killpg(p.pid, signal.SIGINT)  # what Ctrl-C in a terminal does
+    _, err = p.communicate(timeout=90)
+    assert p.returncode == 130, err
+    assert "Traceback" not in err
+    st = optuna.load_study(study_name="ql-quick", storage=storage)
+    assert not [t for t in st.get_trials() if t.state == TrialState.RUNNING]
+    interrupted = [t for t in st.get_trials() if t.state == TrialState.FAIL]
+    assert interrupted
+    waiting = [t for t in st.get_trials() if t.state == TrialState.WAITING]
+    assert {t.params["w1"] for t in waiting} <= {t.params["w1"] for t in interrupted}
+    r = _cli(args, cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    st = optuna.load_study(study_name="ql-quick", storage=storage)
+    done = [t for t in st.get_trials() if t.state == TrialState.COMPLETE]
+    assert len(done) == 3
+    # the interrupted configurations were redone
+    assert {t.params["w1"] for t in interrupted} <= {t.params["w1"] for t in done}
