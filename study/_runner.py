@@ -9,6 +9,7 @@ its worker waits while the trials in flight finish, then asks again if one of th
 from __future__ import annotations
 
 import dataclasses
+import datetime
 import errno
 import os
 import signal
@@ -190,23 +191,32 @@ def count_states(study: optuna.Study) -> dict[str, int]:
     return out
 
 
-def reap_dead_workers(study: optuna.Study) -> list[int]:
+def reap_dead_workers(study: optuna.Study, orphan_after: float | None = None) -> list[int]:
     """Fail RUNNING trials of dead worker processes on this host and re-queue their configs.
 
     Heartbeats catch dead workers on any host after the grace period; this catches those on
-    this host at once (a killed ``linkadapt run`` followed by a resume).
+    this host at once (a killed ``linkadapt run`` followed by a resume). With ``orphan_after``
+    it also fails trials that carry no worker tag that many seconds after they started: a worker
+    killed between ``ask`` and tagging its trial (and before its first heartbeat) leaves such a
+    trial, which would otherwise stay RUNNING, and hold a slot of the study, forever.
     """
     host = host_name()
     reaped = []
     retry = retry_callback()
+    now = datetime.datetime.now()
     for t in with_retries(lambda: study.get_trials(deepcopy=False, states=(TrialState.RUNNING,))):
         tag = str(t.user_attrs.get("worker", ""))
         h, _, pid = tag.rpartition(":")
-        if h != host or not pid.isdigit() or _pid_alive(int(pid)):
+        if not tag and orphan_after is not None and t.datetime_start is not None \
+                and (now - t.datetime_start).total_seconds() > orphan_after:
+            reason = "its worker vanished before tagging it"
+        elif h != host or not pid.isdigit() or _pid_alive(int(pid)):
             continue
+        else:
+            reason = f"worker {tag} died"
         storage = study._storage
         try:
-            storage.set_trial_user_attr(t._trial_id, "fail_reason", f"worker {tag} died")
+            storage.set_trial_user_attr(t._trial_id, "fail_reason", reason)
             if storage.set_trial_state_values(t._trial_id, state=TrialState.FAIL):
                 retry(study, storage.get_trial(t._trial_id))
                 reaped.append(t.number)
@@ -375,7 +385,7 @@ def run_worker(cfg: StudyConfig, on_trial: Any = None) -> WorkerReport:
             return report
         if len(counts) >= cfg.target:  # all remaining slots are in flight elsewhere
             optuna.storages.fail_stale_trials(study)
-            reap_dead_workers(study)
+            reap_dead_workers(study, orphan_after=cfg.grace_period)
             time.sleep(1.0)
             continue
         finished: list[optuna.trial.FrozenTrial] = []
@@ -462,7 +472,7 @@ def run_study(cfg: StudyConfig) -> StudyResult:
     _check_results_writable(Path(cfg.results))
     study = open_study(cfg)
     optuna.storages.fail_stale_trials(study)
-    reap_dead_workers(study)
+    reap_dead_workers(study, orphan_after=cfg.grace_period)
     _clean_partials(Path(cfg.results) / cfg.study_name, study)
     bar = _Progress(cfg, study) if cfg.progress else None
     reports: list[WorkerReport] = []

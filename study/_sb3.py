@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -11,6 +12,7 @@ import torch
 from stable_baselines3 import A2C, DDPG, PPO, SAC, TD3
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.noise import NormalActionNoise
+from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 
 SB3_CLASSES: dict[str, type[BaseAlgorithm]] = {
@@ -68,20 +70,77 @@ def build_model(
     return SB3_CLASSES[algo]("MlpPolicy", env, **kw)
 
 
+def _deterministic_forward(policy: BasePolicy) -> Callable[[torch.Tensor], torch.Tensor] | None:
+    """The deterministic action of ``policy`` as a plain forward of its actor, or None.
+
+    The same modules in the same order as ``policy._predict(obs, deterministic=True)`` — without
+    the distribution objects, the observation copy and the checks around them — for the
+    policies built here: SAC (tanh of the actor mean), TD3/DDPG (the actor net ends in tanh)
+    and A2C/PPO (the Gaussian mean of the action net). Observations must be a float32 Box that
+    ``preprocess_obs`` leaves unchanged. None for anything else (gSDE, discrete actions, …).
+    """
+    from gymnasium import spaces
+    from stable_baselines3.common.distributions import DiagGaussianDistribution
+    from stable_baselines3.common.policies import ActorCriticPolicy
+    from stable_baselines3.common.preprocessing import is_image_space
+    from stable_baselines3.sac.policies import SACPolicy
+    from stable_baselines3.td3.policies import TD3Policy
+
+    space = policy.observation_space
+    if not isinstance(space, spaces.Box) or space.dtype != np.float32 or is_image_space(space):
+        return None
+    if not isinstance(policy.action_space, spaces.Box):
+        return None
+    if isinstance(policy, SACPolicy) and not policy.actor.use_sde:
+        actor = policy.actor
+        fe, latent, mu = actor.features_extractor, actor.latent_pi, actor.mu
+        return lambda x: torch.tanh(mu(latent(fe(x))))
+    if isinstance(policy, TD3Policy):  # DDPG too
+        actor = policy.actor
+        fe, mu = actor.features_extractor, actor.mu
+        return lambda x: mu(fe(x))
+    if (isinstance(policy, ActorCriticPolicy) and not policy.use_sde
+            and type(policy.action_dist) is DiagGaussianDistribution):
+        fe, mlp, head = policy.pi_features_extractor, policy.mlp_extractor, policy.action_net
+        return lambda x: head(mlp.forward_actor(fe(x)))
+    return None
+
+
 class SB3Policy:
-    """Deterministic actions of a trained SB3 model on a batch of observations (B, obs_dim)."""
+    """Deterministic actions of a trained SB3 model on a batch of observations (B, obs_dim).
+
+    ``act`` equals ``model.predict(obs, deterministic=True)[0]`` (same modules, same float32
+    arithmetic, tested) but runs the actor directly on a float32 tensor sharing the
+    observation's memory, under ``torch.inference_mode``, then rescales (squashed policies) or
+    clips exactly as ``predict`` does. Policies without a direct forward use ``predict``.
+    """
 
     oracle = False
 
     def __init__(self, model: BaseAlgorithm) -> None:
         self.model = model
+        policy = model.policy
+        self._forward = _deterministic_forward(policy)
+        self._obs_shape = tuple(policy.observation_space.shape)
+        self._act_shape = tuple(policy.action_space.shape)
+        self._squash = bool(policy.squash_output)
+        self._low, self._high = policy.action_space.low, policy.action_space.high
+        self._span = self._high - self._low
 
     def reset(self, n: int) -> None:
-        pass
+        self.model.policy.set_training_mode(False)  # as predict does (no dropout/batch norm)
 
     def act(self, obs: np.ndarray, gain: np.ndarray | None = None) -> np.ndarray:
-        action, _ = self.model.predict(obs, deterministic=True)
-        return action
+        if self._forward is None:
+            action, _ = self.model.predict(obs, deterministic=True)
+            return action
+        x = np.ascontiguousarray(obs, dtype=np.float32).reshape((-1, *self._obs_shape))
+        with torch.inference_mode():
+            a = self._forward(torch.from_numpy(x))
+        a = a.numpy().reshape((-1, *self._act_shape))
+        if self._squash:  # BasePolicy.unscale_action
+            return self._low + (0.5 * (a + 1.0) * self._span)
+        return np.clip(a, self._low, self._high)
 
 
 def parameters_finite(model: BaseAlgorithm) -> bool:

@@ -111,6 +111,8 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     from envs import ConfigError
 
+    from ._storage import redact
+
     def _terminate(signum: int, frame: object) -> None:  # a scheduler's stop, like Ctrl-C
         raise KeyboardInterrupt
 
@@ -119,7 +121,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         args = build_parser().parse_args(argv)
         return int(args.func(args) or 0)
     except (LinkadaptError, ConfigError) as e:
-        print(f"linkadapt: error: {e}", file=sys.stderr)
+        print(f"linkadapt: error: {redact(str(e))}", file=sys.stderr)
         return getattr(e, "exit_code", 2)
     except KeyboardInterrupt:
         print("linkadapt: interrupted", file=sys.stderr)
@@ -128,7 +130,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         if os.environ.get("LINKADAPT_DEBUG"):
             raise
         msg = str(e).splitlines()[0] if str(e) else ""
-        print(f"linkadapt: error: {type(e).__name__}: {msg}", file=sys.stderr)
+        print(f"linkadapt: error: {type(e).__name__}: {redact(msg)}", file=sys.stderr)
         return 1
 
 

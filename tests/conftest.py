@@ -1,0 +1,226 @@
+"""Shared fixtures: the ``linkadapt`` CLI as a subprocess, and a PostgreSQL database per test.
+
+``pg_url`` creates a fresh database on the server at ``LINKADAPT_TEST_PG`` (default
+``postgresql://postgres@127.0.0.1:5432/test``) and drops it afterwards. Where the role may not
+create databases it falls back to the ``test`` database itself; tests then keep to study names
+holding their ``uid`` (see ``study_name``), and those studies are deleted afterwards. With no
+server answering, every test that asks for ``pg_url`` is skipped, saying why.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import uuid
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+# pytest puts this folder (tests/) on sys.path for this conftest; its sub-folders tests/envs,
+# tests/study and tests/analysis would then shadow the real packages as namespace packages.
+if str(ROOT) not in sys.path[:1]:
+    sys.path.insert(0, str(ROOT))
+PG_SERVER = os.environ.get("LINKADAPT_TEST_PG", "postgresql://postgres@127.0.0.1:5432/test")
+
+CliResult = tuple[int, str, str]
+
+
+def cli_env(extra: dict[str, str] | None = None) -> dict[str, str]:
+    """Environment of a CLI subprocess: this checkout first on the path, no debug tracebacks."""
+    env = dict(os.environ)
+    env.pop("LINKADAPT_DEBUG", None)
+    env.pop("LINKADAPT_HOSTNAME", None)
+    env["PYTHONPATH"] = os.pathsep.join([str(ROOT), env.get("PYTHONPATH", "")]).rstrip(os.pathsep)
+    env.update(extra or {})
+    return env
+
+
+def cli_command(*args: str) -> list[str]:
+    return [sys.executable, "-m", "study.cli", *map(str, args)]
+
+
+def run_cli_in(cwd: Path, *args: str, env: dict[str, str] | None = None,
+               timeout: float = 180) -> CliResult:
+    """Run ``python -m study.cli ARGS`` in ``cwd``; return (exit code, stdout, stderr)."""
+    p = subprocess.run(cli_command(*args), cwd=cwd, env=cli_env(env), capture_output=True,
+                       text=True, timeout=timeout)
+    return p.returncode, p.stdout, p.stderr
+
+
+def start_cli_in(cwd: Path, *args: str, env: dict[str, str] | None = None,
+                 argv: list[str] | None = None, new_session: bool = False) -> subprocess.Popen:
+    """Start the CLI (or ``argv``) in the background, stdout and stderr captured as text.
+
+    ``new_session`` puts it in its own process group, so ``os.killpg`` reaches its workers.
+    """
+    return subprocess.Popen(argv or cli_command(*args), cwd=cwd, env=cli_env(env),
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            start_new_session=new_session)
+
+
+@pytest.fixture
+def run_cli(tmp_path: Path) -> Callable[..., CliResult]:
+    """``run_cli(*args, env=None, timeout=180) -> (rc, stdout, stderr)``, cwd = tmp_path."""
+
+    def run(*args: str, env: dict[str, str] | None = None, timeout: float = 180) -> CliResult:
+        return run_cli_in(tmp_path, *args, env=env, timeout=timeout)
+
+    return run
+
+
+@pytest.fixture(scope="session")
+def cli_in() -> Callable[..., CliResult]:
+    """``cli_in(cwd, *args, env=None, timeout=180)``: ``run_cli`` with an explicit cwd, for
+    module-scoped fixtures."""
+    return run_cli_in
+
+
+@pytest.fixture
+def start_cli(tmp_path: Path) -> Callable[..., subprocess.Popen]:
+    """``start_cli(*args, env=None, argv=None, new_session=False) -> Popen``, cwd = tmp_path.
+
+    Processes still running at teardown are killed (with their group, if they have one).
+    """
+    procs: list[tuple[subprocess.Popen, bool]] = []
+
+    def start(*args: str, env: dict[str, str] | None = None, argv: list[str] | None = None,
+              new_session: bool = False) -> subprocess.Popen:
+        p = start_cli_in(tmp_path, *args, env=env, argv=argv, new_session=new_session)
+        procs.append((p, new_session))
+        return p
+
+    yield start
+    for p, group in procs:
+        if p.poll() is None:
+            p.kill()
+        p.communicate(timeout=30)
+        if group:  # stray workers of a killed group
+            try:
+                os.killpg(p.pid, signal.SIGKILL)
+            except (ProcessLookupError, PermissionError):
+                pass
+
+
+@pytest.fixture
+def uid() -> str:
+    return uuid.uuid4().hex[:10]
+
+
+@pytest.fixture
+def study_name(uid: str) -> str:
+    """A study name unique to this test (and run), safe to use on a shared database."""
+    return f"t-{uid}"
+
+
+def _pg_connect(url: str):  # noqa: ANN202
+    psycopg2 = pytest.importorskip("psycopg2", reason="psycopg2 is not installed (test extra)")
+    try:
+        return psycopg2.connect(url, connect_timeout=3)
+    except psycopg2.OperationalError as e:
+        first = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
+        pytest.skip(f"no PostgreSQL server answers at {url.split('@')[-1]} ({first})")
+
+
+@pytest.fixture
+def pg_url(uid: str) -> str:
+    """URL of a fresh, empty PostgreSQL database (or the shared one, see the module doc)."""
+    import psycopg2
+
+    con = _pg_connect(PG_SERVER)
+    con.autocommit = True
+    db = f"linkadapt_t_{uid}"
+    try:
+        with con.cursor() as cur:
+            cur.execute(f'CREATE DATABASE "{db}"')
+        url, fresh = f"{PG_SERVER.rsplit('/', 1)[0]}/{db}", True
+    except psycopg2.Error:
+        url, fresh = PG_SERVER, False
+    try:
+        yield url
+    finally:
+        if fresh:
+            with con.cursor() as cur:
+                cur.execute(f'DROP DATABASE IF EXISTS "{db}" WITH (FORCE)')
+        else:
+            import optuna
+
+            from study._storage import open_storage
+
+            storage = open_storage(url)
+            for s in optuna.get_all_study_summaries(storage):
+                if uid in s.study_name:
+                    optuna.delete_study(study_name=s.study_name, storage=storage)
+        con.close()
+
+
+# --- study checks shared by tests/study, as fixtures: ``load_trials``, ``check_exact`` ---
+
+REF_FILES = ("episodes.csv", "bursts.csv", "metrics.json", "trial.json", "model.json")
+
+
+def _load_trials(url: str, name: str) -> list:
+    import optuna
+
+    from study._storage import open_storage
+
+    study = optuna.load_study(study_name=name, storage=open_storage(url))
+    return study.get_trials(deepcopy=False)
+
+
+def params_key(t: Any) -> tuple:
+    return tuple(sorted(t.params.items()))
+
+
+def _check_exact(trials: list[Any], n: int, folder: Path, test_episodes: int,
+                 files: tuple[str, ...] = REF_FILES) -> None:
+    """Exactly n COMPLETE, distinct numbers and configurations, every artifact in place.
+
+    ``files`` default to a reference trial's; the same params may appear twice only where one
+    trial is the re-queued retry of the other (a failed attempt).
+    """
+    import pandas as pd
+    from optuna.trial import TrialState
+
+    from study._trial import PARTIAL_GLOB
+
+    complete = [t for t in trials if t.state == TrialState.COMPLETE]
+    assert len(complete) == n, [(t.number, t.state.name) for t in trials]
+    assert len({t.number for t in trials}) == len(trials), "duplicated trial number"
+    assert len({params_key(t) for t in complete}) == n, "a configuration completed twice"
+    assert not [t for t in trials if t.state == TrialState.RUNNING]
+    by_params: dict[tuple, list] = {}
+    for t in trials:
+        if t.params:
+            by_params.setdefault(params_key(t), []).append(t)
+    for group in by_params.values():
+        for t in group[1:]:
+            assert t.user_attrs.get("retry_of") in {g.number for g in group}, group
+    for t in complete:
+        adir = Path(t.user_attrs["artifact_dir"])
+        assert adir.is_absolute() and adir.parent == folder, adir
+        for f in files:
+            assert (adir / f).is_file(), (adir, f)
+        assert json.loads((adir / "trial.json").read_text())["number"] == t.number
+        assert len(pd.read_csv(adir / "episodes.csv")) == test_episodes
+        json.loads((adir / "metrics.json").read_text())
+    assert not list(folder.glob(PARTIAL_GLOB)), "partial folder left"
+
+
+
+
+@pytest.fixture
+def load_trials() -> Callable[[str, str], list]:
+    """``load_trials(storage_url, study_name)``: every trial of the study."""
+    return _load_trials
+
+
+@pytest.fixture
+def check_exact() -> Callable[..., None]:
+    """``check_exact(trials, n, artifact_folder, test_episodes, files=REF_FILES)``."""
+    return _check_exact

@@ -1,0 +1,179 @@
+"""Many workers, many (simulated) hosts, one study: exactly N trials, nothing lost.
+
+A "host" is a ``linkadapt run`` process with its own ``LINKADAPT_HOSTNAME``: its worker tags
+name that host, so the reaper of dead local PIDs in any other process cannot touch its trials,
+which is what workers on real separate machines see.
+"""
+
+from __future__ import annotations
+
+import time
+
+import optuna
+import pytest
+from optuna.trial import TrialState
+
+from study._storage import open_storage, retry_callback
+from study._trial import PARTIAL_GLOB
+
+TEST_EPISODES = 5
+REF = ["--algo", "fbl-la", "--test-episodes", str(TEST_EPISODES), "--set", "episode_slots=20",
+       "--no-progress"]
+REF_FILES = ("episodes.csv", "bursts.csv", "metrics.json", "trial.json", "model.json")
+
+def wait_all(procs, timeout: float = 150) -> list[tuple[int, str, str]]:
+    out = []
+    for p in procs:
+        o, e = p.communicate(timeout=timeout)
+        out.append((p.returncode, o, e))
+    return out
+
+
+@pytest.mark.postgres
+@pytest.mark.parametrize(("workers", "n"), [(2, 10), (3, 12), (3, 2)])
+def test_concurrent_hosts_on_postgres_complete_exactly_n(
+    pg_url, study_name, start_cli, tmp_path, workers, n, load_trials, check_exact
+):
+    """Processes started together on an empty database (they race to create its schema too)."""
+    res = tmp_path / "shared-results"
+    args = ["run", "--storage", pg_url, "--study", study_name, "--trials", str(n),
+            "--results", str(res), *REF]
+    t0 = time.perf_counter()
+    procs = [start_cli(*args, env={"LINKADAPT_HOSTNAME": f"host-{i}"}) for i in range(workers)]
+    outs = wait_all(procs)
+    elapsed = time.perf_counter() - t0
+    for rc, o, e in outs:
+        assert rc == 0, e
+        assert f"{n}/{n} complete" in o
+        assert "Traceback" not in e
+    trials = load_trials(pg_url, study_name)
+    check_exact(trials, n, res / study_name, TEST_EPISODES)
+    hosts = {t.user_attrs["worker"].rsplit(":", 1)[0] for t in trials
+             if t.state == TrialState.COMPLETE}
+    if n >= 10:
+        assert len(hosts) >= 2, hosts  # the work was really shared
+    surplus = sum(1 for t in trials if t.user_attrs.get("surplus"))
+    print(f"\n{workers} hosts, {n} trials on PostgreSQL: {elapsed:.1f} s, "
+          f"{surplus} surplus trial(s) pruned, trials by host: "
+          f"{ {h: sum(1 for t in trials if t.user_attrs.get('worker', '').startswith(h + ':')) for h in sorted(hosts)} }")  # noqa: E501
+
+
+def test_journal_file_two_processes_one_machine(
+    start_cli, tmp_path, study_name, load_trials, check_exact
+):
+    journal = tmp_path / "studies.log"
+    res = tmp_path / "res"
+    args = ["run", "--storage", str(journal), "--study", study_name, "--trials", "8",
+            "--results", str(res), *REF]
+    outs = wait_all([start_cli(*args), start_cli(*args)])
+    for rc, _o, e in outs:
+        assert rc == 0, e
+    check_exact(load_trials(str(journal), study_name), 8, res / study_name, TEST_EPISODES)
+
+
+def test_sqlite_two_processes_two_jobs_never_locked(
+    start_cli, tmp_path, study_name, load_trials, check_exact
+):
+    """Four workers hammering one SQLite file with short trials: no 'database is locked'."""
+    db = f"sqlite:///{tmp_path / 's.db'}"
+    res = tmp_path / "res"
+    args = ["run", "--storage", db, "--study", study_name, "--trials", "16", "--jobs", "2",
+            "--results", str(res), *REF]
+    t0 = time.perf_counter()
+    outs = wait_all([start_cli(*args), start_cli(*args)])
+    elapsed = time.perf_counter() - t0
+    for rc, o, e in outs:
+        assert rc == 0, e
+        assert "locked" not in (o + e)
+    check_exact(load_trials(db, study_name), 16, res / study_name, TEST_EPISODES)
+    print(f"\nSQLite, 2 processes x --jobs 2, 16 trials: {elapsed:.1f} s")
+
+
+@pytest.mark.postgres
+def test_heartbeat_fails_dead_worker_of_other_host_and_requeues(
+    pg_url, study_name, start_cli, run_cli, tmp_path, load_trials, check_exact
+):
+    """Host A is SIGKILLed mid-training; host B's heartbeat check (not the PID reaper, which
+    only trusts tags of its own host) fails the trial after the grace period and re-runs the
+    same configuration."""
+    interval, grace = 1, 3
+    res = tmp_path / "shared-results"
+    args = ["run", "--storage", pg_url, "--study", study_name, "--trials", "1",
+            "--results", str(res), "--algo", "ql", "--train-episodes", "30",
+            "--test-episodes", str(TEST_EPISODES), "--set", "episode_slots=1000",
+            "--heartbeat-interval", str(interval), "--grace-period", str(grace), "--no-progress"]
+    a = start_cli(*args, env={"LINKADAPT_HOSTNAME": "host-a"})
+    folder = res / study_name
+    deadline = time.monotonic() + 90
+    while not list(folder.glob(PARTIAL_GLOB)):  # training has started
+        assert a.poll() is None and time.monotonic() < deadline, a.communicate()
+        time.sleep(0.1)
+    time.sleep(0.5)
+    a.kill()
+    a.wait()
+    t_kill = time.monotonic()
+    (dead,) = [t for t in load_trials(pg_url, study_name) if t.state == TrialState.RUNNING]
+    assert dead.user_attrs["worker"] == f"host-a:{a.pid}"
+
+    b = start_cli(*args, env={"LINKADAPT_HOSTNAME": "host-b"})
+    detection = None
+    while detection is None:
+        assert time.monotonic() < t_kill + 90, "dead trial never failed"
+        states = {t.number: t.state for t in load_trials(pg_url, study_name)}
+        if states[dead.number] == TrialState.FAIL:
+            detection = time.monotonic() - t_kill
+        time.sleep(0.1)
+    o, e = b.communicate(timeout=120)
+    assert b.returncode == 0, e
+
+    trials = load_trials(pg_url, study_name)
+    complete = [t for t in trials if t.state == TrialState.COMPLETE]
+    assert len(complete) == 1
+    (retry,) = complete
+    failed = next(t for t in trials if t.number == dead.number)
+    assert failed.state == TrialState.FAIL
+    assert retry.params == failed.params and "w1" in retry.params  # same configuration
+    assert retry.user_attrs["retry_of"] == dead.number
+    assert retry.system_attrs["failed_trial"] == dead.number
+    assert retry.user_attrs["worker"].startswith("host-b:")
+    assert "fail_reason" not in retry.user_attrs  # the dead attempt's attrs are not inherited
+    # the heartbeat did it: not before the grace period, and within it plus polling slack
+    assert grace - interval - 0.5 <= detection <= grace + interval + 6, detection
+    print(f"\nheartbeat detection of a SIGKILLed worker on another host: {detection:.1f} s "
+          f"(interval {interval} s, grace {grace} s)")
+
+    # host A's orphaned partial folder goes at the next run, whichever host runs it
+    assert list(folder.glob(PARTIAL_GLOB))
+    rc, o, e = run_cli(*args, env={"LINKADAPT_HOSTNAME": "host-c"})
+    assert rc == 0, e
+    check_exact(load_trials(pg_url, study_name), 1, folder, TEST_EPISODES,
+                files=(*REF_FILES[:4], "model.npz", "train_curve.csv"))
+
+
+@pytest.mark.filterwarnings("ignore:Heartbeat of storage")
+def test_requeued_trial_does_not_inherit_attempt_attrs(tmp_path):
+    """A retry popped by a live worker must not carry the dead worker's tag (the reaper would
+    fail it under the live worker) nor its failure or metrics."""
+    storage = open_storage(f"sqlite:///{tmp_path / 's.db'}")
+    study = optuna.create_study(storage=storage, directions=["minimize", "minimize"])
+    t = study.ask()
+    t.suggest_float("w1", 0.1, 0.9)
+    for k, v in {"worker": "gone:1", "fail_reason": "worker gone:1 died", "f1": 0.5}.items():
+        t.set_user_attr(k, v)
+    study.tell(t, state=TrialState.FAIL)
+    failed = study.trials[0]
+    cb = retry_callback()
+    cb(study, failed)
+    waiting = study.get_trials(states=(TrialState.WAITING,))
+    assert len(waiting) == 1
+    assert waiting[0].params == failed.params
+    assert waiting[0].user_attrs == {"retry_of": 0}
+    assert waiting[0].system_attrs["retry_history"] == [0]
+    while waiting := study.get_trials(states=(TrialState.WAITING,)):  # it fails again, and again
+        tid = waiting[0]._trial_id
+        study._storage.set_trial_state_values(tid, TrialState.RUNNING)
+        study._storage.set_trial_state_values(tid, TrialState.FAIL)
+        cb(study, study._storage.get_trial(tid))
+        assert len(study.trials) <= 4  # at most 3 retries per original trial
+    assert len(study.trials) == 4
+    assert study.trials[-1].system_attrs["retry_history"] == [0, 1, 2]
