@@ -157,6 +157,13 @@ def _check_metadata(stored: dict[str, Any], wanted: dict[str, Any], name: str) -
 _FATAL_ERRNOS = (errno.ENOSPC, errno.EDQUOT, errno.EROFS)
 
 
+def _fail_stale(study: optuna.Study) -> None:
+    """Fail trials whose heartbeat stopped (Optuna's mechanism; marked experimental there)."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
+        optuna.storages.fail_stale_trials(study)
+
+
 def _host_tag() -> str:
     return f"{host_name()}:{os.getpid()}"
 
@@ -384,7 +391,7 @@ def run_worker(cfg: StudyConfig, on_trial: Any = None) -> WorkerReport:
         if complete >= cfg.target:
             return report
         if len(counts) >= cfg.target:  # all remaining slots are in flight elsewhere
-            optuna.storages.fail_stale_trials(study)
+            _fail_stale(study)
             reap_dead_workers(study, orphan_after=cfg.grace_period)
             time.sleep(1.0)
             continue
@@ -471,7 +478,7 @@ def run_study(cfg: StudyConfig) -> StudyResult:
     cfg.validate()
     _check_results_writable(Path(cfg.results))
     study = open_study(cfg)
-    optuna.storages.fail_stale_trials(study)
+    _fail_stale(study)
     reap_dead_workers(study, orphan_after=cfg.grace_period)
     _clean_partials(Path(cfg.results) / cfg.study_name, study)
     bar = _Progress(cfg, study) if cfg.progress else None
