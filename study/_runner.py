@@ -352,14 +352,15 @@ class _Objective:
                 trial.set_user_attr("fatal", True)  # disk full etc.: stop, re-queue, resume
             raise
         attrs = out.user_attrs()
-        attrs.update(w1=w1, seed=train_seed, artifact_dir=str(artifact_dir.absolute()),
-                     wall_seconds=time.perf_counter() - t_start)
+        attrs.update(w1=w1, seed=train_seed, artifact_dir=str(artifact_dir.absolute()))
         for k, v in attrs.items():
             trial.set_user_attr(k, v)
         s = out.result.summary
         trial.set_constraint(
             "availability", scenario.feasible_fraction - s["feasible_episode_fraction"]
         )
+        # Last, so that it includes the storage writes above.
+        trial.set_user_attr("wall_seconds", time.perf_counter() - t_start)
         return s["f1"], s["energy_fraction"]
 
 
@@ -370,17 +371,19 @@ class WorkerReport:
     interrupted: bool = False
 
 
-def _set_threads() -> None:
+def _prepare_sb3() -> None:
+    """One torch thread per worker; import SB3 here so no trial pays for it."""
     import torch
 
     torch.set_num_threads(1)
+    from . import _sb3  # noqa: F401
 
 
 def run_worker(cfg: StudyConfig, on_trial: Any = None) -> WorkerReport:
     """One worker: run trials until the study has ``cfg.target`` complete ones."""
     warnings.filterwarnings("ignore", category=optuna.exceptions.ExperimentalWarning)
     if get_algo(cfg.algo).kind == "sb3":
-        _set_threads()
+        _prepare_sb3()
     study = open_study(cfg)
     objective = _Objective(cfg, study)
     report = WorkerReport()
@@ -393,7 +396,7 @@ def run_worker(cfg: StudyConfig, on_trial: Any = None) -> WorkerReport:
         if len(counts) >= cfg.target:  # all remaining slots are in flight elsewhere
             _fail_stale(study)
             reap_dead_workers(study, orphan_after=cfg.grace_period)
-            time.sleep(1.0)
+            time.sleep(0.2)
             continue
         finished: list[optuna.trial.FrozenTrial] = []
         try:
