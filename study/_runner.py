@@ -487,6 +487,10 @@ def run_study(cfg: StudyConfig) -> StudyResult:
     bar = _Progress(cfg, study) if cfg.progress else None
     reports: list[WorkerReport] = []
     interrupted = False
+    # No more workers than trials left: an idle extra worker would only prune surplus trials.
+    left = cfg.target - count_states(study)["complete"]
+    if left > 0 and cfg.jobs > left:
+        cfg = dataclasses.replace(cfg, jobs=left)
     try:
         if cfg.jobs == 1:
             reports.append(run_worker(cfg, on_trial=bar.update if bar else None))
