@@ -142,10 +142,11 @@ def test_heartbeat_fails_dead_worker_of_other_host_and_requeues(
     print(f"\nheartbeat detection of a SIGKILLed worker on another host: {detection:.1f} s "
           f"(interval {interval} s, grace {grace} s)")
 
-    # host A's orphaned partial folder goes at the next run, whichever host runs it
-    assert list(folder.glob(PARTIAL_GLOB))
+    # host A's orphaned partial folder goes at the latest with the next run, whichever host
+    # runs it (host B removes it itself when its start already found the trial stale)
     rc, o, e = run_cli(*args, env={"LINKADAPT_HOSTNAME": "host-c"})
     assert rc == 0, e
+    assert not list(folder.glob(PARTIAL_GLOB))
     check_exact(load_trials(pg_url, study_name), 1, folder, TEST_EPISODES,
                 files=(*REF_FILES[:4], "model.npz", "train_curve.csv"))
 
