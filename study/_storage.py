@@ -78,6 +78,10 @@ class RequeueCallback(_Retry):
                                          trial.number]
         if self._max_retry is not None and self._max_retry < len(system_attrs["retry_history"]):
             return
+        # A trial failed by two paths (heartbeat and reaper) is still re-queued once.
+        if any(t.user_attrs.get("retry_of") == trial.number
+               for t in study.get_trials(deepcopy=False)):
+            return
         study.add_trial(optuna.create_trial(  # Optuna retries trial creation itself
             state=TrialState.WAITING,
             params=trial.params,
@@ -162,6 +166,28 @@ _SCHEMA_RACE = re.compile(r"already exists|duplicate key|UNIQUE constraint|uniqu
                           re.IGNORECASE)
 
 
+def _serialize_sqlite(engine: Any) -> None:
+    """Make every SQLite transaction ``BEGIN IMMEDIATE``.
+
+    Optuna's read-check-write updates (pop a WAITING trial, fail a stale one) rely on
+    ``SELECT … FOR UPDATE``, which SQLite ignores, and pysqlite only opens a transaction at the
+    first write. Two processes could then both "pop" one WAITING trial and run it twice. Taking
+    the write lock when the transaction begins makes each such update atomic (SQLAlchemy's
+    recipe for serializable SQLite).
+    """
+    from sqlalchemy import event
+
+    @event.listens_for(engine, "connect")
+    def _no_implicit_begin(dbapi_connection: Any, record: Any) -> None:
+        dbapi_connection.isolation_level = None
+
+    @event.listens_for(engine, "begin")
+    def _begin_immediate(conn: Any) -> None:
+        conn.exec_driver_sql("BEGIN IMMEDIATE")
+
+    engine.dispose()  # connections made before the listeners would keep the old behaviour
+
+
 def _driver_url(url: str) -> str:
     """Pick an installed PostgreSQL driver for a driver-less ``postgresql://`` URL.
 
@@ -224,13 +250,16 @@ def open_storage(
         try:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
-                return RetryingRDBStorage(
+                storage = RetryingRDBStorage(
                     driver_url,
                     engine_kwargs=engine_kwargs,
                     heartbeat_interval=heartbeat_interval,
                     grace_period=grace_period,
                     heartbeat_stale_trial_callback=retry_callback(),
                 )
+            if url.startswith("sqlite:"):
+                _serialize_sqlite(storage.engine)
+            return storage
         except ImportError:
             raise LinkadaptError(
                 f"cannot open storage {redact(url)}: no database driver for '{scheme}' is "
