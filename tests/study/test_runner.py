@@ -248,3 +248,22 @@ def test_ctrl_c_keeps_finished_trials_and_resume_completes(tmp_path: Path, jobs:
     assert len(done) == 3
     # the interrupted configurations were redone
     assert {t.params["w1"] for t in interrupted} <= {t.params["w1"] for t in done}
+
+
+@pytest.mark.parametrize("sampler", ["tpe", "nsga2"])
+def test_model_based_samplers_run_with_the_constraint(tmp_path: Path, sampler: str) -> None:
+    cfg = _cfg(tmp_path, "fbl-la", trials=3, sampler=sampler)
+    assert run_study(cfg).counts["complete"] == 3
+    assert all("margin_db" in t.params for t in _complete(cfg))
+
+
+@pytest.mark.parametrize("algo", ["sac", "ppo", "ql"])
+def test_tune_space_samples_and_stores_hyperparameters(tmp_path: Path, algo: str) -> None:
+    cfg = _cfg(tmp_path, algo, space="tune")
+    run_study(cfg)
+    (t,) = _complete(cfg)
+    space = set(t.params) - {"w1"}
+    assert space and ("learning_rate" in space or "alpha" in space)
+    meta = json.loads((Path(t.user_attrs["artifact_dir"]) / "trial.json").read_text())
+    for name in space:
+        assert meta["hyperparameters"][name] == t.params[name]
