@@ -41,23 +41,23 @@ def _det_space(trial: optuna.Trial, total_steps: int) -> dict[str, Any]:
     return hp
 
 
-def _a2c_space(trial: optuna.Trial, total_steps: int) -> dict[str, Any]:
+def _on_policy_space(trial: optuna.Trial, n_steps: list[int]) -> dict[str, Any]:
     return {
         "learning_rate": trial.suggest_float("learning_rate", 1e-5, 3e-3, log=True),
-        "n_steps": trial.suggest_categorical("n_steps", [5, 8, 16, 32, 64]),
+        "n_steps": trial.suggest_categorical("n_steps", n_steps),
         "gamma": trial.suggest_float("gamma", 0.5, 0.999),
         "ent_coef": trial.suggest_float("ent_coef", 1e-8, 1e-1, log=True),
     }
+
+
+def _a2c_space(trial: optuna.Trial, total_steps: int) -> dict[str, Any]:
+    return _on_policy_space(trial, [5, 8, 16, 32, 64])
 
 
 def _ppo_space(trial: optuna.Trial, total_steps: int) -> dict[str, Any]:
-    return {
-        "learning_rate": trial.suggest_float("learning_rate", 1e-5, 3e-3, log=True),
-        "n_steps": trial.suggest_categorical("n_steps", [128, 256, 512, 1024, 2048]),
-        "gamma": trial.suggest_float("gamma", 0.5, 0.999),
-        "ent_coef": trial.suggest_float("ent_coef", 1e-8, 1e-1, log=True),
-        "clip_range": trial.suggest_float("clip_range", 0.1, 0.4),
-    }
+    hp = _on_policy_space(trial, [128, 256, 512, 1024, 2048])
+    hp["clip_range"] = trial.suggest_float("clip_range", 0.1, 0.4)
+    return hp
 
 
 def _ql_space(trial: optuna.Trial, total_steps: int) -> dict[str, Any]:
