@@ -17,21 +17,6 @@ from ._common import PAPER_TEST_EPISODES, PAPER_TRAIN_STEPS, Timer, median_of, p
 TARGET_SPEEDUP, TARGET_SECONDS = 50.0, 5.0
 
 
-class PredictPolicy:
-    """The batched policy through ``model.predict`` (``SB3Policy`` before the fast path)."""
-
-    oracle = False
-
-    def __init__(self, model) -> None:
-        self.model = model
-
-    def reset(self, n: int) -> None:
-        pass
-
-    def act(self, obs: np.ndarray, gain: np.ndarray | None = None) -> np.ndarray:
-        return self.model.predict(obs, deterministic=True)[0]
-
-
 def trained_sac(train_steps: int):
     """A SAC model with the paper's settings (nets 256×256, buffer 1e6) after a short training."""
     from stable_baselines3.common.monitor import Monitor
@@ -69,7 +54,7 @@ def measure_test_phase(quick: bool = False) -> dict:
     from stable_baselines3.common.monitor import Monitor
 
     from envs import InXLinkEnv, ScenarioConfig, simulate
-    from study._sb3 import SB3Policy
+    from study._sb3 import PredictPolicy, SB3Policy
 
     threads = pin_threads()
     cfg = ScenarioConfig()

@@ -18,7 +18,7 @@ from ._batch import (
     simulate,
     summarize,
 )
-from ._channel import EpisodeChannel, draw_episode, draw_episodes, sinr
+from ._channel import EpisodeChannel, draw_episode, draw_episodes
 from ._config import ConfigError, ScenarioConfig, field_docs, field_names, parse_overrides
 from ._env import InXLinkEnv
 from ._fading import ar1_correlation, ar1_fading, block_fading
@@ -83,6 +83,5 @@ __all__ = [
     "required_sinr",
     "required_sinr_table",
     "simulate",
-    "sinr",
     "summarize",
 ]

@@ -69,8 +69,3 @@ def draw_episodes(cfg: ScenarioConfig, rngs: Sequence[np.random.Generator]) -> E
 def draw_episode(cfg: ScenarioConfig, rng: np.random.Generator) -> EpisodeChannel:
     """Draw one episode's channel from ``rng`` (the env's ``np_random`` after reset)."""
     return EpisodeChannel(*(x[0] for x in draw_episodes(cfg, [rng])))
-
-
-def sinr(zeta: np.ndarray, gain: np.ndarray) -> np.ndarray:
-    """ρ = ζ·g (linear), with ζ the transmit SNR and g the gain-to-interference-plus-noise."""
-    return zeta * gain

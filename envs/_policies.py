@@ -75,10 +75,6 @@ def least_energy(k: LinkConstants, gain: np.ndarray) -> tuple[np.ndarray, np.nda
     return zeta.reshape(shape), m.reshape(shape)
 
 
-def _to_action(k: LinkConstants, zeta: np.ndarray, m: np.ndarray) -> np.ndarray:
-    return physical_to_action(k, zeta, m)
-
-
 class MaxResource:
     """MR: ζ_max and M_max in every slot — the reliability bound."""
 
@@ -126,7 +122,7 @@ class Genie:
     def act(self, obs: np.ndarray, gain: np.ndarray | None = None) -> np.ndarray:
         if gain is None:
             raise ValueError("genie needs the current gain")
-        return _to_action(self.k, *least_energy(self.k, gain))
+        return physical_to_action(self.k, *least_energy(self.k, gain))
 
 
 class _FromLastSlot:
@@ -157,7 +153,7 @@ class _FromLastSlot:
         channel did not change since the last slot.
         """
         g = g * 10.0 ** (-np.asarray(margin_db) / 10.0) / self._quant
-        return self._remember(_to_action(self.k, *least_energy(self.k, g)))
+        return self._remember(physical_to_action(self.k, *least_energy(self.k, g)))
 
     def _remember(self, action: np.ndarray) -> np.ndarray:
         self._zeta, self._m = action_to_physical(self.k, action)

@@ -106,6 +106,21 @@ def _deterministic_forward(policy: BasePolicy) -> Callable[[torch.Tensor], torch
     return None
 
 
+class PredictPolicy:
+    """The batched policy through ``model.predict``: the reference the fast path must equal."""
+
+    oracle = False
+
+    def __init__(self, model: BaseAlgorithm) -> None:
+        self.model = model
+
+    def reset(self, n: int) -> None:
+        pass
+
+    def act(self, obs: np.ndarray, gain: np.ndarray | None = None) -> np.ndarray:
+        return self.model.predict(obs, deterministic=True)[0]
+
+
 class SB3Policy:
     """Deterministic actions of a trained SB3 model on a batch of observations (B, obs_dim).
 

@@ -8,15 +8,11 @@ import numpy as np
 import optuna
 from optuna.trial import TrialState
 
+from analysis import non_dominated
+
 from ._errors import LinkadaptError
 from ._runner import count_states
 from ._storage import open_storage, redact, with_retries
-
-
-def _pareto_mask(points: np.ndarray) -> np.ndarray:
-    from analysis import non_dominated
-
-    return non_dominated(points)
 
 
 def study_status(storage_url: str, study: str | None = None, best: int = 5) -> list[dict[str, Any]]:
@@ -37,7 +33,7 @@ def study_status(storage_url: str, study: str | None = None, best: int = 5) -> l
         front: list[dict[str, Any]] = []
         if feas:
             pts = np.array([t.values for t in feas], dtype=float)
-            mask = _pareto_mask(pts)
+            mask = non_dominated(pts)
             chosen = sorted((t for t, m in zip(feas, mask, strict=True) if m),
                             key=lambda t: t.values[1])[:best]
             sweep = meta.get("sweep_param")

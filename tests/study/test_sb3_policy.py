@@ -7,7 +7,7 @@ import pytest
 
 from envs import InXLinkEnv, ScenarioConfig, simulate
 from study._algos import ALGORITHMS
-from study._sb3 import SB3Policy, build_model
+from study._sb3 import PredictPolicy, SB3Policy, build_model
 
 TINY = {"sac": [8, 8], "ddpg": [8, 6], "td3": [8, 6], "a2c": [8], "ppo": [8]}
 
@@ -51,21 +51,9 @@ def test_fast_path_equals_predict(algo: str, extra_obs: bool) -> None:
 def test_simulate_with_fast_path_equals_predict() -> None:
     """A whole test phase gives the same metrics through the fast path and through predict."""
 
-    class Predict:
-        oracle = False
-
-        def __init__(self, model) -> None:
-            self.model = model
-
-        def reset(self, n: int) -> None:
-            pass
-
-        def act(self, obs, gain=None):
-            return self.model.predict(obs, deterministic=True)[0]
-
     cfg = ScenarioConfig(episode_slots=40)
     model = _model("sac", cfg)
     a = simulate(SB3Policy(model), cfg, episodes=30, seed=2, record=True)
-    b = simulate(Predict(model), cfg, episodes=30, seed=2, record=True)
+    b = simulate(PredictPolicy(model), cfg, episodes=30, seed=2, record=True)
     assert a.summary == b.summary
     np.testing.assert_array_equal(a.slots.action, b.slots.action)
