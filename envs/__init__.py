@@ -19,7 +19,17 @@ from ._batch import (
     summarize,
 )
 from ._channel import EpisodeChannel, draw_episode, draw_episodes
-from ._config import ConfigError, ScenarioConfig, field_docs, field_names, parse_overrides
+from ._config import (
+    FORMULATIONS,
+    ConfigError,
+    ScenarioConfig,
+    field_docs,
+    field_names,
+    formulation,
+    parse_overrides,
+)
+from ._diagnostics import obs_dependence_db, policy_diagnostics
+from ._edge import Edge, feasibility_edge
 from ._env import InXLinkEnv
 from ._fading import ar1_correlation, ar1_fading, block_fading
 from ._fbl import outage_probability, required_sinr, required_sinr_table
@@ -27,6 +37,7 @@ from ._interference import interferer_power, mean_inrs
 from ._link import (
     LinkConstants,
     action_to_physical,
+    dual_update,
     link_constants,
     link_step,
     observe,
@@ -36,6 +47,7 @@ from ._policies import (
     REFERENCE_POLICIES,
     SWEEP_PARAMS,
     Policy,
+    SweepParam,
     least_energy,
     make_reference,
 )
@@ -46,6 +58,14 @@ if ENV_ID not in registry:
 
 __all__ = [
     "ENV_ID",
+    "FORMULATIONS",
+    "Edge",
+    "SweepParam",
+    "dual_update",
+    "feasibility_edge",
+    "obs_dependence_db",
+    "policy_diagnostics",
+    "formulation",
     "REFERENCE_POLICIES",
     "SWEEP_PARAMS",
     "TEST_STREAM",

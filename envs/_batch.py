@@ -59,7 +59,7 @@ def draw_gains(cfg: ScenarioConfig, seeds: list[int]) -> np.ndarray:
 class SlotArrays:
     """Per-slot arrays, each of shape (E, S)."""
 
-    action: np.ndarray  # (E, S, 2)
+    action: np.ndarray  # (E, S, A): A = 2, or the policy's 1 under blocklength='max'
     zeta: np.ndarray
     blocklength: np.ndarray
     sinr: np.ndarray
@@ -144,11 +144,11 @@ def simulate(
     obs = observe(k, k.zeta_max * g0, g0, prev, run)
     policy.reset(n)
     oracle = bool(getattr(policy, "oracle", False))
-    w1 = cfg.w1
+    w1, price = cfg.w1, cfg.outage_price  # the test reward prices outages at the start λ
     for t in range(1, steps + 1):
         g = gain_t[t]
         a = np.asarray(policy.act(obs, g if oracle else None), dtype=float)
-        s = link_step(k, a, g, run, w1)
+        s = link_step(k, a, g, run, w1, price)
         run = s.run
         outage[t - 1], runs[t - 1], energy[t - 1], reward[t - 1] = (
             s.outage, s.run, s.energy, s.reward,

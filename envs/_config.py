@@ -6,19 +6,18 @@ from :class:`ScenarioConfig` — its fields, types, defaults and docstrings — 
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import json
+import math
 import typing
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
-_DOCS: dict[str, str] = {}
-
-
 def _f(default: Any, doc: str, **kw: Any) -> Any:
     """A dataclass field carrying its documentation in ``metadata['doc']``."""
     if isinstance(default, list | dict):
-        return field(default_factory=lambda: default, metadata={"doc": doc, **kw})
+        return field(default_factory=lambda: copy.deepcopy(default), metadata={"doc": doc, **kw})
     return field(default=default, metadata={"doc": doc, **kw})
 
 
@@ -78,6 +77,26 @@ class ScenarioConfig:
     obs_high_db: float = _f(50.0, "observation clip, high end [dB]")
     run_length_cap: int = _f(10, "run length at which the observed run length saturates")
     ql_bins: int = _f(10, "action grid points per dimension for discrete agents (QL)")
+    # ---- the aligned formulation (docs/model.md §5); the defaults are the paper's ----------
+    reward: Literal["paper", "aligned"] = _f(
+        "paper",
+        "paper: eq. (11); aligned: also charges every outage at the price λ (outage_price)",
+    )
+    outage_price: float = _f(
+        20.0, "λ: price of one outage, times ω1, in the aligned reward (start of dual ascent)"
+    )
+    dual_lr: float = _f(
+        0.0, "dual-ascent step on λ per training episode (aligned; 0 keeps λ fixed)"
+    )
+    outage_budget_share: float = _f(
+        0.5, "outage budget β as a share of 1 − A_th: dual ascent and olla steer to it"
+    )
+    blocklength: Literal["action", "max"] = _f(
+        "action", "action: the agent picks m (2-D action); max: m = M_max, 1-D power action"
+    )
+    genie_hopeless: Literal["min", "mr"] = _f(
+        "min", "what genie spends in a slot no action can rescue: least energy, or MR's"
+    )
 
     def __post_init__(self) -> None:
         _validate(self)
@@ -106,8 +125,18 @@ class ScenarioConfig:
         return 1.0 - self.w1
 
     @property
+    def action_dim(self) -> int:
+        """2 (power, blocklength), or 1 (power) when ``blocklength='max'``."""
+        return 1 if self.blocklength == "max" else 2
+
+    @property
     def obs_dim(self) -> int:
-        return 1 + 2 * int(self.obs_prev_action) + int(self.obs_run_length)
+        return 1 + self.action_dim * int(self.obs_prev_action) + int(self.obs_run_length)
+
+    @property
+    def outage_budget(self) -> float:
+        """β = share·(1 − A_th): the mean outage rate dual ascent and olla steer to."""
+        return self.outage_budget_share * (1.0 - self.availability_th)
 
     # ---- (de)serialisation ----------------------------------------------------------------
     def to_dict(self) -> dict[str, Any]:
@@ -129,6 +158,30 @@ class ScenarioConfig:
     def with_overrides(self, items: list[str] | tuple[str, ...]) -> ScenarioConfig:
         """Apply ``key=value`` strings (the CLI's ``--set``), parsed by each field's type."""
         return self.replace(**parse_overrides(items))
+
+
+#: Named formulations: the scenario settings each one changes from the defaults (the paper's).
+#: ``aligned`` (docs/model.md §5) is the formulation whose return a feasible, low-energy link
+#: maximises; which ingredients it keeps was decided by the ablation in docs/results.md.
+FORMULATIONS: dict[str, dict[str, Any]] = {
+    "paper": {},
+    "aligned": {
+        "reward": "aligned",  # every outage costs λ (availability enters the return)
+        "energy_reward": "log",  # linear in log E: each dB of power costs the same
+        "outage_price": 20.0,  # ω1 sweeps the outage/energy trade-off around the edge
+        "obs_signal": "gain",  # last slot's pilot g: does not depend on the agent's own action
+        "obs_run_length": True,
+        "power_scale": "db",  # efficient powers are not squeezed into 0.07 of the action box
+        "blocklength": "max",  # E per unit gain is within 2 % of its least for m >= 300
+    },
+}
+
+
+def formulation(name: str) -> ScenarioConfig:
+    """The scenario of a named formulation (``paper`` or ``aligned``)."""
+    if name not in FORMULATIONS:
+        raise ConfigError(f"unknown formulation '{name}' (choose from {', '.join(FORMULATIONS)})")
+    return ScenarioConfig(**FORMULATIONS[name])
 
 
 def field_names() -> list[str]:
@@ -172,10 +225,13 @@ def parse_value(key: str, text: str) -> Any:
             raise ValueError
         if tp is int:
             v = float(text)
-            if v != int(v):
+            if not math.isfinite(v) or v != int(v):
                 raise ValueError
             return int(v)
-        return tp(text)
+        v = tp(text)
+        if tp is float and not math.isfinite(v):
+            raise ConfigError(f"{key} must be a finite number, got '{text}'")
+        return v
     except ConfigError:
         raise
     except (TypeError, ValueError):
@@ -208,7 +264,7 @@ def _validate(c: ScenarioConfig) -> None:
             if isinstance(v, bool) or not isinstance(v, int):
                 raise ConfigError(f"{f.name} must be an integer, got {v!r}")
         elif tp is float:
-            if isinstance(v, bool) or not isinstance(v, int | float) or v != v:
+            if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
                 raise ConfigError(f"{f.name} must be a finite number, got {v!r}")
 
     def need(ok: bool, msg: str) -> None:
@@ -235,3 +291,7 @@ def _validate(c: ScenarioConfig) -> None:
     need(c.obs_low_db < c.obs_high_db, "obs_low_db must be < obs_high_db")
     need(c.run_length_cap >= 1, "run_length_cap must be >= 1")
     need(c.ql_bins >= 2, "ql_bins must be >= 2")
+    need(0.0 <= c.outage_price <= 1e6, f"outage_price must lie in [0, 1e6], got {c.outage_price}")
+    need(0.0 <= c.dual_lr <= 1e6, f"dual_lr must lie in [0, 1e6], got {c.dual_lr}")
+    need(0.0 < c.outage_budget_share <= 1.0,
+         f"outage_budget_share must lie in (0, 1], got {c.outage_budget_share}")

@@ -9,7 +9,13 @@ import numpy as np
 
 from ._channel import EpisodeChannel, draw_episode
 from ._config import ScenarioConfig
-from ._link import PILOT_ACTION, link_constants, observation_features, slot_kernel
+from ._link import (
+    PILOT_ACTION,
+    dual_update,
+    link_constants,
+    observation_features,
+    slot_kernel,
+)
 from ._ops import SCALAR
 
 
@@ -22,12 +28,15 @@ class InXLinkEnv(gym.Env):
       saw in the slot before the episode. Options append the previous action (2 columns) and
       the outage-run length (1 column), or observe g instead of ρ (``obs_signal='gain'``).
     - **Action space**: ``Box(-1, 1, (2,), float32)``: [transmit SNR, blocklength], mapped
-      linearly onto [ζ_min, ζ_max] (or linearly in dB) and onto the integers [m_min, M_max].
-    - **Reward** (eq. 11): −ω1·1{C_t > L_th} + ω2·EE_hat_t.
+      linearly onto [ζ_min, ζ_max] (or linearly in dB) and onto the integers [m_min, M_max];
+      ``Box(-1, 1, (1,), float32)`` (power only, m = M_max) under ``blocklength='max'``.
+    - **Reward** (eq. 11): −ω1·1{C_t > L_th} + ω2·EE_hat_t. Under ``reward='aligned'`` every
+      outage also costs λ (``outage_price``); with ``dual_lr > 0`` λ follows projected dual
+      ascent toward the outage budget β after each episode (``outage_price`` attribute).
     - **Episode**: ``episode_slots`` steps, then ``truncated=True`` (a time limit, never
       ``terminated``).
     - **info**: ``eps`` ε_t, ``outage``, ``run_length`` C_t, ``zeta`` ζ_t, ``blocklength`` m_t,
-      ``energy`` ζ_t·m_t, ``sinr`` ρ_t, ``gain`` g_t.
+      ``energy`` ζ_t·m_t, ``sinr`` ρ_t, ``gain`` g_t, ``outage_price`` λ.
 
     Seeding: ``reset(seed=s)`` reseeds ``self.np_random``; each reset draws the whole
     exogenous channel of the episode from it, so ``simulate`` with the same seeds is identical.
@@ -43,7 +52,12 @@ class InXLinkEnv(gym.Env):
         self._k = link_constants(self.config)
         self._w1 = float(self.config.w1)
         self.observation_space = gym.spaces.Box(-1.0, 1.0, (self.config.obs_dim,), np.float32)
-        self.action_space = gym.spaces.Box(-1.0, 1.0, (2,), np.float32)
+        self._adim = self.config.action_dim
+        self.action_space = gym.spaces.Box(-1.0, 1.0, (self._adim,), np.float32)
+        self.outage_price = float(self.config.outage_price)  # λ; dual ascent moves it
+        self._dual_lr = float(self.config.dual_lr) if self.config.reward == "aligned" else 0.0
+        self._budget = float(self.config.outage_budget)
+        self._outages = 0
         self._channel: EpisodeChannel | None = None
         self._slots = int(self.config.episode_slots)
         self._gain: list[float] = []
@@ -65,6 +79,7 @@ class InXLinkEnv(gym.Env):
         self._gain = self._channel.gain.tolist()  # Python floats: cheap to index per step
         self._t = 0
         self._run = 0
+        self._outages = 0
         g0 = self._gain[0]
         p0, p1 = PILOT_ACTION.tolist()
         obs = observation_features(self._k, self._k.zeta_max * g0, g0, p0, p1, 0, SCALAR)
@@ -76,15 +91,22 @@ class InXLinkEnv(gym.Env):
         if self._t >= self._slots:
             raise RuntimeError("episode is over; call reset()")
         a = np.asarray(action, dtype=float)
-        if a.size != 2:
-            raise ValueError(f"action must have 2 components, got shape {a.shape}")
-        a0, a1 = a.ravel().tolist()
+        if a.size != self._adim:
+            raise ValueError(f"action must have {self._adim} components, got shape {a.shape}")
+        a0, a1 = a.ravel().tolist() if self._adim == 2 else (float(a.flat[0]), 1.0)
         self._t += 1
         g = self._gain[self._t]
         k = self._k
-        s = slot_kernel(k, a0, a1, g, self._run, self._w1, SCALAR)
+        s = slot_kernel(k, a0, a1, g, self._run, self._w1, self.outage_price, SCALAR)
         run = int(s.run)
         self._run = run
+        self._outages += bool(s.outage)
+        done = self._t >= self._slots
+        price = self.outage_price
+        if done and self._dual_lr > 0.0:  # λ for the next episode (RCPO's slower timescale)
+            self.outage_price = dual_update(
+                price, self._outages / self._slots, self._budget, self._dual_lr
+            )
         obs = np.array(observation_features(k, s.sinr, g, a0, a1, run, SCALAR), dtype=np.float32)
         info = {
             "eps": float(s.eps),
@@ -95,5 +117,6 @@ class InXLinkEnv(gym.Env):
             "energy": float(s.energy),
             "sinr": float(s.sinr),
             "gain": g,
+            "outage_price": price,
         }
-        return obs, float(s.reward), False, self._t >= self._slots, info
+        return obs, float(s.reward), False, done, info

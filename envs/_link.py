@@ -41,6 +41,9 @@ class LinkConstants(NamedTuple):
     m_min: float = 0.0
     m_span: float = 0.0  # M_max − m_min
     energy_mode: str = "paper"
+    aligned: bool = False  # reward == 'aligned': every outage is charged λ
+    fixed_m: bool = False  # blocklength == 'max': m = M_max whatever the action
+    m_max: float = 1000.0
     obs_gain: bool = False  # obs_signal == 'gain'
     obs_low_db: float = -30.0
     obs_high_db: float = 50.0
@@ -94,6 +97,9 @@ def link_constants(cfg: ScenarioConfig) -> LinkConstants:
         m_min=float(cfg.m_min),
         m_span=float(cfg.m_max - cfg.m_min),
         energy_mode=cfg.energy_reward,
+        aligned=cfg.reward == "aligned",
+        fixed_m=cfg.blocklength == "max",
+        m_max=float(cfg.m_max),
         obs_gain=cfg.obs_signal == "gain",
         obs_low_db=float(cfg.obs_low_db),
         obs_high_db=float(cfg.obs_high_db),
@@ -123,14 +129,23 @@ def physical_kernel(k: LinkConstants, a0, a1, ops: Ops = ARRAY):
         zeta = ops.exp10((k.zeta_db_min + u * k.zeta_db_span) / 10.0)
     else:
         zeta = k.zeta_min + u * k.zeta_span
+    if k.fixed_m:  # 1-D action: a1 is ignored
+        return zeta, k.m_max + 0.0 * zeta
     m = ops.rint(k.m_min + 0.5 * (_clip1(a1, ops) + 1.0) * k.m_span)
     return zeta, m
 
 
-def action_to_physical(k: LinkConstants, action: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Map a (B, 2) action in [−1, 1]² to transmit SNR ζ (linear) and integer blocklength m."""
+def _columns(action: np.ndarray) -> tuple[np.ndarray, np.ndarray | float]:
+    """(a0, a1) of a (B, 2) or (B, 1) action; a 1-D action's a1 is M_max (ignored anyway)."""
     a = np.asarray(action, dtype=float)
-    return physical_kernel(k, a[:, 0], a[:, 1])
+    return a[:, 0], (a[:, 1] if a.shape[1] > 1 else 1.0)
+
+
+def action_to_physical(k: LinkConstants, action: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Map a (B, 2) or (B, 1) action in [−1, 1] to transmit SNR ζ (linear) and integer m."""
+    a0, a1 = _columns(action)
+    zeta, m = physical_kernel(k, a0, a1)
+    return zeta, np.broadcast_to(m, zeta.shape).astype(float)
 
 
 def physical_to_action(k: LinkConstants, zeta: np.ndarray, m: np.ndarray) -> np.ndarray:
@@ -167,8 +182,16 @@ class SlotResult(NamedTuple):
     reward: np.ndarray  # r_t (eq. 11)
 
 
-def slot_kernel(k: LinkConstants, a0, a1, gain, run, w1: float, ops: Ops = ARRAY) -> SlotResult:
-    """One slot: action components ``a0``, ``a1``, gain g_t and run C_{t−1}, arrays or scalars."""
+def slot_kernel(
+    k: LinkConstants, a0, a1, gain, run, w1: float, price: float = 0.0, ops: Ops = ARRAY
+) -> SlotResult:
+    """One slot: action components ``a0``, ``a1``, gain g_t and run C_{t−1}, arrays or scalars.
+
+    ``price`` is λ, the charge of any outage under ``reward='aligned'`` (docs/model.md §5):
+    r_t = −ω1·(λ·1{outage} + 1{C_t > L_th}) + ω2·ê(E_t), so ω1 keeps its meaning (the weight
+    of the reliability side) and availability enters the return. Under ``paper`` it is
+    eq. (11), which charges only runs longer than L_th.
+    """
     zeta, m = physical_kernel(k, a0, a1, ops)
     rho = zeta * gain
     eps = outage_kernel(rho, m, k.bits, k.fbl_scale, ops)
@@ -176,15 +199,27 @@ def slot_kernel(k: LinkConstants, a0, a1, gain, run, w1: float, ops: Ops = ARRAY
     new_run = (run + 1) * outage  # C_t = (C_{t−1} + 1)·1{outage}
     energy = zeta * m
     reward = -w1 * (new_run > k.burst_th) + (1.0 - w1) * energy_reward(k, energy, ops)
+    if k.aligned:
+        reward = reward - (w1 * price) * outage
     return SlotResult(zeta, m, rho, eps, outage, new_run, energy, reward)
 
 
 def link_step(
-    k: LinkConstants, action: np.ndarray, gain: np.ndarray, run: np.ndarray, w1: float
+    k: LinkConstants, action: np.ndarray, gain: np.ndarray, run: np.ndarray, w1: float,
+    price: float = 0.0,
 ) -> SlotResult:
-    """Apply ``action`` (B, 2) in a slot with gain g_t ``gain`` (B,) after outage run C_{t−1}."""
-    a = np.asarray(action, dtype=float)
-    return slot_kernel(k, a[:, 0], a[:, 1], gain, run, w1)
+    """Apply ``action`` (B, 2) or (B, 1) in a slot with gain g_t (B,) after outage run C_{t−1}."""
+    a0, a1 = _columns(action)
+    return slot_kernel(k, a0, a1, gain, run, w1, price)
+
+
+def dual_update(price: float, outage_rate: float, budget: float, lr: float) -> float:
+    """One step of projected dual ascent on λ: λ ← max(0, λ + lr·(outage rate − β)).
+
+    The Lagrangian relaxation of "mean outage rate ≤ β" (RCPO, Tessler et al. 2019): λ rises
+    while the last training episode had more outages than the budget, and falls otherwise.
+    """
+    return max(0.0, price + lr * (outage_rate - budget))
 
 
 def observation_features(
@@ -193,8 +228,8 @@ def observation_features(
     """The observation's columns (scalars or (B,) arrays), in float64, before the float32 cast.
 
     Column 0: last slot's SINR (or g) in dB, clipped to [obs_low_db, obs_high_db] and scaled to
-    [−1, 1]; then optionally the previous action (``prev0``, ``prev1``, clipped) and the run
-    length scaled by ``run_length_cap``.
+    [−1, 1]; then optionally the previous action (``prev0``, and ``prev1`` unless the action is
+    1-D, clipped) and the run length scaled by ``run_length_cap``.
     """
     sig = gain if k.obs_gain else sinr
     db = 10.0 * ops.log10(ops.maximum(sig, 1e-300))  # floored: no log10(0) warning to silence
@@ -202,7 +237,9 @@ def observation_features(
     cols = [2.0 * (ops.minimum(ops.maximum(db, lo), k.obs_high_db) - lo) / k.obs_span_db - 1.0]
     c = k.cfg
     if c.obs_prev_action:
-        cols += [_clip1(prev0, ops), _clip1(prev1, ops)]
+        cols.append(_clip1(prev0, ops))
+        if not k.fixed_m:
+            cols.append(_clip1(prev1, ops))
     if c.obs_run_length:
         cols.append(2.0 * (ops.minimum(run, k.run_cap) / k.run_cap) - 1.0)
     return cols
@@ -220,8 +257,8 @@ def observe(
     Optional extras (SPEC §1): the previous action (2 columns) and the run length scaled by
     ``run_length_cap``.
     """
-    prev = np.asarray(prev_action, dtype=float)
-    cols = observation_features(k, sinr, gain, prev[:, 0], prev[:, 1], run)
+    p0, p1 = _columns(prev_action)
+    cols = observation_features(k, sinr, gain, p0, p1, run)
     obs = np.empty((np.shape(cols[0])[0], len(cols)), dtype=np.float32)
     for j, col in enumerate(cols):
         obs[:, j] = col  # float64 → float32, rounded to nearest (as astype)

@@ -9,7 +9,8 @@ remembers its own previous actions, as a real transmitter would.
 from __future__ import annotations
 
 import inspect
-from typing import Any, Protocol
+import math
+from typing import Any, NamedTuple, Protocol
 
 import numpy as np
 
@@ -37,8 +38,13 @@ class Policy(Protocol):
 _SAFETY = 1.0 + 1e-9
 
 
-def least_energy(k: LinkConstants, gain: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Least-ζ·m choice (ζ, m) meeting ε_th at gain g; MR (ζ_max, M_max) where nothing meets it.
+def least_energy(
+    k: LinkConstants, gain: np.ndarray, hopeless: str = "mr"
+) -> tuple[np.ndarray, np.ndarray]:
+    """Least-ζ·m choice (ζ, m) meeting ε_th at gain g; where nothing meets it, MR (ζ_max, M_max)
+    with ``hopeless='mr'``, or the least energy (ζ_min, m_min) with ``hopeless='min'``.
+
+    Under ``blocklength='max'`` m is M_max and ζ = max(ρ_req(M_max)/g, ζ_min).
 
     With ρ_req(m) the least SINR at blocklength m (decreasing in m), the cost of m is
     E(m) = m·max(ρ_req(m)/g, ζ_min), feasible when ρ_req(m)/g ≤ ζ_max. Let ``hi`` be the first
@@ -52,6 +58,11 @@ def least_energy(k: LinkConstants, gain: np.ndarray) -> tuple[np.ndarray, np.nda
     g = np.maximum(np.asarray(gain, dtype=float), 1e-300) / _SAFETY
     shape = g.shape
     g = g.ravel()
+    if k.fixed_m:
+        zeta = np.maximum(k.rho_req[-1] / g, k.zeta_min)
+        lost = zeta > k.zeta_max
+        zeta = np.where(lost, k.zeta_min if hopeless == "min" else k.zeta_max, zeta)
+        return zeta.reshape(shape), np.full(shape, float(c.m_max))
     neg_req = -k.rho_req  # increasing
     n = neg_req.size
     lo = np.searchsorted(neg_req, -k.zeta_max * g)  # first m with ρ_req ≤ ζ_max·g
@@ -71,7 +82,12 @@ def least_energy(k: LinkConstants, gain: np.ndarray) -> tuple[np.ndarray, np.nda
     zeta = np.where(use_b, k.rho_req[best] / g, k.zeta_min)
     m = (np.where(use_b, best, np.minimum(hi, n - 1)) + c.m_min).astype(float)
     # Nothing feasible (lo = hi = n): then use_b is False and m = M_max already; ζ = ζ_max.
-    zeta = np.where(lo >= n, k.zeta_max, zeta)
+    lost = lo >= n
+    if hopeless == "min":  # the outage happens anyway: spend the least energy on it
+        zeta = np.where(lost, k.zeta_min, zeta)
+        m = np.where(lost, float(c.m_min), m)
+    else:
+        zeta = np.where(lost, k.zeta_max, zeta)
     return zeta.reshape(shape), m.reshape(shape)
 
 
@@ -108,7 +124,11 @@ class RandomAction:
 
 
 class Genie:
-    """Knows the current g_t and spends the least ζ·m that meets ε_th (MR when nothing does)."""
+    """Knows the current g_t and spends the least ζ·m that meets ε_th.
+
+    In a slot no action can rescue it spends the least energy ζ_min·m_min (the outage happens
+    anyway), or MR's with ``genie_hopeless='mr'``. This is the limit of both objectives.
+    """
 
     oracle = True
 
@@ -122,7 +142,9 @@ class Genie:
     def act(self, obs: np.ndarray, gain: np.ndarray | None = None) -> np.ndarray:
         if gain is None:
             raise ValueError("genie needs the current gain")
-        return physical_to_action(self.k, *least_energy(self.k, gain))
+        return physical_to_action(
+            self.k, *least_energy(self.k, gain, self.cfg.genie_hopeless)
+        )
 
 
 class _FromLastSlot:
@@ -173,20 +195,25 @@ class FblLinkAdaptation(_FromLastSlot):
 
 
 class OuterLoop(_FromLastSlot):
-    """olla: fbl-la whose margin rises by Δup on an outage and falls by Δup·ε/(1−ε) otherwise.
+    """olla: fbl-la whose margin rises by Δup on an outage and falls by Δup·β/(1−β) otherwise.
 
-    The outage of the last slot is recomputed from its observed SINR and the transmitter's own
-    (ζ, m) — the ACK/NACK a real link gets.
+    β is the outage budget the availability target allows (``outage_budget``, a share of
+    1 − A_th), so the margin settles where the outage rate is β. With β = ε_th (1e-5) the step
+    down would be nil and the margin would only ratchet up. The outage of the last slot is
+    recomputed from its observed SINR and the transmitter's own (ζ, m): the ACK/NACK a real
+    link gets.
     """
 
     def __init__(
         self, cfg: ScenarioConfig, step_up_db: float = 1.0, init_margin_db: float = 0.0
     ) -> None:
         super().__init__(cfg)
+        if not step_up_db > 0:
+            raise ValueError(f"olla: step_up_db must be > 0, got {step_up_db}")
         self.step_up_db = float(step_up_db)
         self.init_margin_db = float(init_margin_db)
-        e = cfg.eps_th
-        self.step_down_db = self.step_up_db * e / (1.0 - e)
+        beta = cfg.outage_budget
+        self.step_down_db = self.step_up_db * beta / (1.0 - beta)
 
     def reset(self, n: int) -> None:
         super().reset(n)
@@ -203,22 +230,66 @@ class OuterLoop(_FromLastSlot):
         return self._plan(g_last, self.margin)
 
 
+class ConstantAction:
+    """const: the same transmit SNR ``power_db`` [dB] and blocklength ``blocklength`` always.
+
+    The best constant action (a sweep of ``power_db`` at M_max, the energy-optimal blocklength)
+    is the bar a learner must clear to count as adaptive.
+    """
+
+    oracle = False
+
+    def __init__(
+        self, cfg: ScenarioConfig, power_db: float = 0.0, blocklength: float | None = None
+    ) -> None:
+        self.cfg = cfg
+        self.k = link_constants(cfg)
+        self.power_db = float(power_db)
+        self.blocklength = float(cfg.m_max if blocklength is None else blocklength)
+        if not cfg.m_min <= self.blocklength <= cfg.m_max:
+            raise ValueError(
+                f"const: blocklength must lie in [{cfg.m_min}, {cfg.m_max}], got {blocklength}"
+            )
+
+    def reset(self, n: int) -> None:
+        z = np.full(n, 10.0 ** (self.power_db / 10.0))
+        self._a = physical_to_action(self.k, z, np.full(n, self.blocklength))
+
+    def act(self, obs: np.ndarray, gain: np.ndarray | None = None) -> np.ndarray:
+        return self._a[: obs.shape[0]]
+
+
 REFERENCE_POLICIES: dict[str, type] = {
     "mr": MaxResource,
     "ra": RandomAction,
     "genie": Genie,
     "fbl-la": FblLinkAdaptation,
     "olla": OuterLoop,
+    "const": ConstantAction,
 }
 
-#: The parameter each reference sweeps where learners sweep ω1, with its default search range.
-SWEEP_PARAMS: dict[str, tuple[str, float, float] | None] = {
+class SweepParam(NamedTuple):
+    """The parameter a reference sweeps where learners sweep ω1: its range and distribution.
+
+    Larger values are more reliable and dearer, so the feasibility edge is where the smallest
+    feasible value lies (``feasibility_edge`` bisects for it).
+    """
+
+    name: str
+    low: float
+    high: float
+    log: bool = False  # sampled uniformly in log (Optuna's ``log=True``)
+
+
+#: The parameter each reference sweeps, with its default search range (None: parameterless).
+SWEEP_PARAMS: dict[str, SweepParam | None] = {
     "mr": None,
     "ra": None,
     "genie": None,
-    # Ranges reach past the feasibility edge (≈ 9 dB and ≈ 2 dB in the default scenario).
-    "fbl-la": ("margin_db", 0.0, 25.0),
-    "olla": ("step_up_db", 0.05, 10.0),
+    # Ranges reach past the feasibility edge (≈ 10 dB, ≈ 1 dB and ≈ 15 dB by default).
+    "fbl-la": SweepParam("margin_db", 0.0, 25.0),
+    "olla": SweepParam("step_up_db", 0.05, 10.0, log=True),
+    "const": SweepParam("power_db", -20.0, 20.0),
 }
 
 
@@ -236,4 +307,7 @@ def make_reference(name: str, cfg: ScenarioConfig, **params: Any) -> Policy:
             f"policy '{name}' has no parameter {', '.join(sorted(bad))}"
             + (f" (it takes {', '.join(sorted(allowed))})" if allowed else " (it takes none)")
         )
+    for key, value in params.items():
+        if isinstance(value, float) and not math.isfinite(value):
+            raise ValueError(f"policy '{name}': {key} must be a finite number, got {value}")
     return cls(cfg, **params)

@@ -13,7 +13,7 @@ from typing import Any
 
 import optuna
 
-from envs import REFERENCE_POLICIES, SWEEP_PARAMS
+from envs import REFERENCE_POLICIES, SWEEP_PARAMS, SweepParam
 
 from ._errors import LinkadaptError
 
@@ -24,14 +24,17 @@ def _off_policy_space(trial: optuna.Trial, total_steps: int) -> dict[str, Any]:
     return {
         "learning_rate": trial.suggest_float("learning_rate", 1e-5, 3e-3, log=True),
         "batch_size": trial.suggest_categorical("batch_size", [64, 128, 256, 512]),
-        "gamma": trial.suggest_float("gamma", 0.5, 0.999),
+        "gamma": trial.suggest_float("gamma", 0.0, 0.999),
         "tau": trial.suggest_float("tau", 1e-3, 5e-2, log=True),
     }
 
 
 def _sac_space(trial: optuna.Trial, total_steps: int) -> dict[str, Any]:
     hp = _off_policy_space(trial, total_steps)
-    hp["ent_coef"] = trial.suggest_float("ent_coef", 1e-3, 0.5, log=True)
+    # "auto" (SB3's target-entropy tuning) or a fixed coefficient: a fixed 0.2 swamps rewards
+    # of order 1e-4 (issue: SAC stuck at the centre of the box), so both are searched.
+    auto = trial.suggest_categorical("ent_auto", [True, False])
+    hp["ent_coef"] = "auto" if auto else trial.suggest_float("ent_coef", 1e-4, 0.5, log=True)
     return hp
 
 
@@ -45,7 +48,7 @@ def _on_policy_space(trial: optuna.Trial, n_steps: list[int]) -> dict[str, Any]:
     return {
         "learning_rate": trial.suggest_float("learning_rate", 1e-5, 3e-3, log=True),
         "n_steps": trial.suggest_categorical("n_steps", n_steps),
-        "gamma": trial.suggest_float("gamma", 0.5, 0.999),
+        "gamma": trial.suggest_float("gamma", 0.0, 0.999),
         "ent_coef": trial.suggest_float("ent_coef", 1e-8, 1e-1, log=True),
     }
 
@@ -77,29 +80,43 @@ class AlgoSpec:
     kind: str  # "sb3" | "ql" | "reference"
     paper: dict[str, Any] = field(default_factory=dict)  # Table I (``--space paper``)
     space: SpaceFn | None = None  # ``--space tune``
+    aligned: dict[str, Any] = field(default_factory=dict)  # ``--space aligned``
 
     @property
-    def sweep(self) -> tuple[str, float, float] | None:
-        """(param, low, high) swept where learners sweep ω1; None for parameterless refs."""
+    def sweep(self) -> SweepParam | None:
+        """The parameter swept where learners sweep ω1; None for parameterless refs."""
         if self.kind == "reference":
             return SWEEP_PARAMS[self.name]
-        return ("w1", 1e-3, 1.0 - 1e-3)
+        return SweepParam("w1", 1e-3, 1.0 - 1e-3)
 
 
 # Table I. Where the paper is silent (discount, batch, exploration noise) SB3 defaults hold,
 # except DDPG/TD3 Gaussian action noise σ = 0.1 (rl-zoo's choice; without it they do not explore).
+#
+# ``aligned``: settings for the aligned formulation (docs/model.md §5). The objective of a slot
+# reaches about two slots ahead (the burst term), so the discount is 0.5; the state has 1-2
+# numbers, so 64×64 nets (2.5× cheaper per SB3 step than 256×256); SAC tunes its entropy.
+_OFF_ALIGNED = {"net": [64, 64], "learning_rate": 1e-3, "buffer_size": 200_000,
+                "batch_size": 256, "gamma": 0.5, "learning_starts": 2_000}
 ALGORITHMS: dict[str, AlgoSpec] = {
     "sac": AlgoSpec("sac", "sb3", {"net": [256, 256], "learning_rate": 3e-4,
-                                   "buffer_size": 1_000_000, "ent_coef": 0.2}, _sac_space),
+                                   "buffer_size": 1_000_000, "ent_coef": 0.2}, _sac_space,
+                    {**_OFF_ALIGNED, "ent_coef": "auto"}),
     "ddpg": AlgoSpec("ddpg", "sb3", {"net": [400, 300], "learning_rate": 1e-3,
-                                     "buffer_size": 1_000_000, "action_noise": 0.1}, _det_space),
+                                     "buffer_size": 1_000_000, "action_noise": 0.1}, _det_space,
+                     {**_OFF_ALIGNED, "action_noise": 0.1}),
     "td3": AlgoSpec("td3", "sb3", {"net": [400, 300], "learning_rate": 1e-3,
-                                   "buffer_size": 1_000_000, "action_noise": 0.1}, _det_space),
+                                   "buffer_size": 1_000_000, "action_noise": 0.1}, _det_space,
+                    {**_OFF_ALIGNED, "action_noise": 0.1}),
     "a2c": AlgoSpec("a2c", "sb3", {"net": [64, 64], "learning_rate": 7e-4,
-                                   "use_rms_prop": True}, _a2c_space),
-    "ppo": AlgoSpec("ppo", "sb3", {"net": [64, 64], "learning_rate": 3e-4}, _ppo_space),
+                                   "use_rms_prop": True}, _a2c_space,
+                    {"net": [64, 64], "learning_rate": 7e-4, "use_rms_prop": True,
+                     "gamma": 0.5, "n_steps": 32}),
+    "ppo": AlgoSpec("ppo", "sb3", {"net": [64, 64], "learning_rate": 3e-4}, _ppo_space,
+                    {"net": [64, 64], "learning_rate": 3e-4, "gamma": 0.5, "n_steps": 2048}),
     "ql": AlgoSpec("ql", "ql", {"alpha": 0.1, "gamma": 0.9, "explore_fraction": 0.5,
-                                "sinr_bins": 20}, _ql_space),
+                                "sinr_bins": 20}, _ql_space,
+                   {"alpha": 0.1, "gamma": 0.5, "explore_fraction": 0.5, "sinr_bins": 32}),
     **{name: AlgoSpec(name, "reference") for name in REFERENCE_POLICIES},
 }
 
@@ -112,9 +129,15 @@ def get_algo(name: str) -> AlgoSpec:
     return ALGORITHMS[name]
 
 
+SPACES = ("paper", "tune", "aligned")
+
+
 def hyperparameters(spec: AlgoSpec, space: str, trial: optuna.Trial, total_steps: int):
-    """The trial's hyperparameters: Table I (``paper``) or sampled (``tune``) over Table I."""
-    hp = dict(spec.paper)
+    """The trial's hyperparameters: Table I (``paper``), sampled over Table I (``tune``), or
+    the aligned formulation's settings (``aligned``)."""
+    hp = dict(spec.aligned if space == "aligned" else spec.paper)
     if space == "tune" and spec.space is not None:
         hp.update(spec.space(trial, total_steps))
+        if hp.pop("ent_auto", None) is not None and "ent_coef" not in hp:
+            hp["ent_coef"] = "auto"
     return hp

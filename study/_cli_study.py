@@ -35,14 +35,25 @@ def add_study_config_args(p: argparse.ArgumentParser) -> None:
                        help=f"{f.metadata['doc']} (default: {default})")
 
 
+def add_scenario_args(p: argparse.ArgumentParser) -> None:
+    """``--formulation NAME`` (the base scenario) and ``--set KEY=VALUE`` overrides on top."""
+    from envs import FORMULATIONS
+
+    p.add_argument("--formulation", default="paper", choices=list(FORMULATIONS),
+                   help="base scenario: paper (eq. 11, as published) or aligned "
+                        "(docs/model.md); --set overrides apply on top (default: paper)")
+    p.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a scenario setting (see `linkadapt scenario`)")
+
+
 def _study_config(a: argparse.Namespace) -> Any:
-    from envs import ScenarioConfig
+    from envs import formulation
 
     from ._runner import StudyConfig
 
     kw = {f.name: getattr(a, f.name) for f in dataclasses.fields(StudyConfig)
           if f.name not in _SKIP}
-    return StudyConfig(scenario=ScenarioConfig().with_overrides(a.sets),
+    return StudyConfig(scenario=formulation(a.formulation).with_overrides(a.sets),
                        progress=not a.no_progress, **kw)
 
 
@@ -119,8 +130,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
     run = sub.add_parser("run", help="run or resume a study (Algorithm 1)")
     add_study_config_args(run)
-    run.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",
-                     help="override a scenario setting (see `linkadapt scenario`)")
+    add_scenario_args(run)
     run.add_argument("--no-progress", action="store_true", help="no progress bar")
     run.set_defaults(func=cmd_run)
 

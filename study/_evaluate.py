@@ -2,12 +2,21 @@
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from envs import ConfigError, ScenarioConfig, SimResult, make_reference, simulate
+from envs import (
+    ConfigError,
+    ScenarioConfig,
+    SimResult,
+    formulation,
+    make_reference,
+    parse_overrides,
+    simulate,
+)
 
 from ._errors import LinkadaptError
 
@@ -22,6 +31,7 @@ class EvalRequest:
     episodes: int = 1000
     seed: int = 0
     scenario: ScenarioConfig = field(default_factory=ScenarioConfig)
+    overrides: tuple[str, ...] = ()  # the ``--set`` items given, applied to a model's scenario
 
 
 def parse_params(items: list[str]) -> dict[str, float]:
@@ -32,9 +42,12 @@ def parse_params(items: list[str]) -> dict[str, float]:
         if not sep or not key.strip():
             raise LinkadaptError(f"--param expects key=value, got '{item}'")
         try:
-            out[key.strip()] = float(text)
+            value = float(text)
         except ValueError:
             raise LinkadaptError(f"--param {key.strip()}: '{text}' is not a number") from None
+        if not math.isfinite(value):
+            raise LinkadaptError(f"--param {key.strip()}: '{text}' is not a finite number")
+        out[key.strip()] = value
     return out
 
 
@@ -46,7 +59,11 @@ def evaluate(req: EvalRequest) -> tuple[SimResult, dict[str, Any]]:
     if req.model is not None:
         from ._models import load_trial_policy  # imports torch only when a model is asked for
 
-        policy, scenario, label = load_trial_policy(Path(req.model), req.scenario)
+        try:
+            changes = parse_overrides(list(req.overrides))
+        except ConfigError as e:
+            raise LinkadaptError(str(e)) from None
+        policy, scenario, label = load_trial_policy(Path(req.model), changes)
     elif req.policy is not None:
         try:
             policy = make_reference(req.policy, req.scenario, **req.params)
@@ -61,9 +78,11 @@ def evaluate(req: EvalRequest) -> tuple[SimResult, dict[str, Any]]:
     return res, out
 
 
-def scenario_from_cli(sets: list[str], steps: int | None) -> ScenarioConfig:
+def scenario_from_cli(
+    sets: list[str], steps: int | None, name: str = "paper"
+) -> ScenarioConfig:
     try:
-        cfg = ScenarioConfig().with_overrides(sets)
+        cfg = formulation(name).with_overrides(sets)
         return cfg.replace(episode_slots=steps) if steps is not None else cfg
     except ConfigError as e:
         raise LinkadaptError(str(e)) from None

@@ -25,12 +25,13 @@ def _trial_meta(folder: Path) -> dict[str, Any]:
 
 
 def load_trial_policy(
-    path: Path, overrides: ScenarioConfig | None = None
+    path: Path, overrides: dict[str, Any] | None = None
 ) -> tuple[Any, ScenarioConfig, str]:
     """Policy, scenario and label of the trial whose model is ``path`` (file or folder).
 
-    The trial's own scenario (with its ω1) is used; ``overrides`` is ignored unless it differs
-    from the default scenario, in which case its non-default fields replace the trial's.
+    The trial's own scenario (with its ω1, its formulation and its observation) is used, and
+    every setting in ``overrides`` (the ``--set`` items given, parsed) replaces the trial's,
+    whether or not it equals the default.
     """
     if not path.exists():
         raise LinkadaptError(f"model path {path} does not exist")
@@ -41,10 +42,11 @@ def load_trial_policy(
         scenario = ScenarioConfig.from_dict(meta["scenario"])
     except (KeyError, ConfigError) as e:
         raise LinkadaptError(f"{folder}/trial.json is incomplete or invalid ({e})") from None
-    if overrides is not None:
-        base = ScenarioConfig()
-        changed = {k: v for k, v in overrides.to_dict().items() if base.to_dict()[k] != v}
-        scenario = scenario.replace(**changed)
+    if overrides:
+        try:
+            scenario = scenario.replace(**overrides)
+        except ConfigError as e:
+            raise LinkadaptError(str(e)) from None
     model_file = folder / MODEL_FILES[spec.kind]
     if not model_file.is_file():
         raise LinkadaptError(f"model file {model_file} is missing")

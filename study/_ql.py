@@ -10,7 +10,10 @@ import numpy as np
 
 
 class QLearner:
-    """Q-table over ``sinr_bins`` bins of the observed SINR × a ``grid × grid`` action grid.
+    """Q-table over ``sinr_bins`` bins of the observed SINR × an action grid.
+
+    The grid is ``grid × grid`` (power, blocklength), or ``grid`` powers when ``action_dims`` is
+    1 (``blocklength='max'``).
 
     Exploration ε falls linearly from 1 to ``eps_final`` over ``explore_fraction`` of training.
     ``act`` maps a batch of observations to the greedy grid actions in [−1, 1]².
@@ -27,19 +30,25 @@ class QLearner:
         explore_fraction: float = 0.5,
         eps_final: float = 0.05,
         seed: int = 0,
+        action_dims: int = 2,
     ) -> None:
         self.sinr_bins, self.grid = int(sinr_bins), int(grid)
         self.alpha, self.gamma = float(alpha), float(gamma)
         self.explore_fraction, self.eps_final = float(explore_fraction), float(eps_final)
         self.seed = int(seed)
+        self.action_dims = int(action_dims)
+        if self.action_dims not in (1, 2):
+            raise ValueError(f"action_dims must be 1 or 2, got {action_dims}")
         self.levels = np.linspace(-1.0, 1.0, self.grid)
-        self.q = np.zeros((self.sinr_bins, self.grid * self.grid))
+        self.q = np.zeros((self.sinr_bins, self.grid ** self.action_dims))
 
     def _state(self, obs: np.ndarray) -> np.ndarray:
         x = np.atleast_2d(obs)[:, 0]
         return np.clip(((x + 1.0) * 0.5 * self.sinr_bins).astype(int), 0, self.sinr_bins - 1)
 
     def _action(self, index: np.ndarray) -> np.ndarray:
+        if self.action_dims == 1:
+            return self.levels[index][..., None]
         return np.stack([self.levels[index // self.grid], self.levels[index % self.grid]], -1)
 
     def learn(self, env: gym.Env, total_steps: int) -> list[float]:
@@ -79,7 +88,8 @@ class QLearner:
 
     def hyperparameters(self) -> dict[str, Any]:
         return {k: getattr(self, k) for k in
-                ("sinr_bins", "grid", "alpha", "gamma", "explore_fraction", "eps_final", "seed")}
+                ("sinr_bins", "grid", "alpha", "gamma", "explore_fraction", "eps_final", "seed",
+                 "action_dims")}
 
     def save(self, path: Path) -> None:
         with open(path, "wb") as f:

@@ -26,7 +26,7 @@ from optuna.trial import TrialState
 
 from envs import TEST_STREAM, TRAIN_STREAM, ScenarioConfig, episode_seeds
 
-from ._algos import get_algo, hyperparameters
+from ._algos import SPACES, get_algo, hyperparameters
 from ._errors import LinkadaptError
 from ._presets import Preset, get_preset
 from ._sampling import SAMPLERS, make_sampler
@@ -43,8 +43,6 @@ from ._trial import PARTIAL_GLOB, TrialSpec, parse_partial, run_trial
 optuna.logging.set_verbosity(optuna.logging.ERROR)
 # Heartbeats and the retry callback are marked experimental; they are the documented mechanism.
 warnings.filterwarnings("ignore", category=optuna.exceptions.ExperimentalWarning)
-
-SPACES = ("paper", "tune")
 
 
 def _opt(default: Any, doc: str, **kw: Any) -> Any:
@@ -64,7 +62,9 @@ class StudyConfig:
     test_episodes: int | None = _opt(None, "override the preset's test episodes")
     jobs: int = _opt(1, "worker processes on this machine (joblib)")
     sampler: str = _opt("random", "outer-loop sampler: " + ", ".join(SAMPLERS))
-    space: str = _opt("paper", "hyperparameters: paper (Table I) or tune (sampled)")
+    space: str = _opt(
+        "paper", "hyperparameters: paper (Table I), tune (sampled) or aligned (docs/model.md)"
+    )
     seed: int = _opt(0, "study seed: ω1 sequence, training and test seeds derive from it")
     w1: float | None = _opt(None, "fix ω1 for every trial (0 < w1 < 1) instead of sampling it")
     results: str = _opt("results", "artifact root; trials go to RESULTS/STUDY/trial-N/")
@@ -98,7 +98,9 @@ class StudyConfig:
                 f"unknown sampler '{self.sampler}' (choose from {', '.join(SAMPLERS)})"
             )
         if self.space not in SPACES:
-            raise LinkadaptError(f"unknown space '{self.space}' (choose from paper, tune)")
+            raise LinkadaptError(
+                f"unknown space '{self.space}' (choose from {', '.join(SPACES)})"
+            )
         if self.w1 is not None:
             if not 0.0 < self.w1 < 1.0:
                 raise LinkadaptError(f"--w1 must lie in (0, 1), got {self.w1:g}")
@@ -127,7 +129,7 @@ class StudyConfig:
             "scenario": self.scenario.to_dict(),
             "fixed_w1": self.w1,
             "seed": self.seed,
-            "sweep_param": spec.sweep[0] if spec.sweep else None,
+            "sweep_param": spec.sweep.name if spec.sweep else None,
         }
 
 
@@ -326,11 +328,12 @@ class _Objective:
         steps = self.preset.train_episodes * scenario.episode_slots
         if spec.kind == "reference":
             w1 = scenario.w1
-            if spec.sweep:
-                pname, lo, hi = spec.sweep
-                params[pname] = trial.suggest_float(pname, lo, hi, log=pname == "step_up_db")
+            sw = spec.sweep
+            if sw:
+                params[sw.name] = trial.suggest_float(sw.name, sw.low, sw.high, log=sw.log)
         else:
-            w1 = cfg.w1 if cfg.w1 is not None else trial.suggest_float("w1", *spec.sweep[1:])
+            sw = spec.sweep
+            w1 = cfg.w1 if cfg.w1 is not None else trial.suggest_float("w1", sw.low, sw.high)
         hp = hyperparameters(spec, cfg.space, trial, steps)
         train_seed = int(np.random.SeedSequence(cfg.seed, spawn_key=(TRAIN_STREAM, trial.number))
                          .generate_state(1)[0])

@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from envs import ScenarioConfig, SimResult, make_reference, simulate
+from envs import ScenarioConfig, SimResult, make_reference, policy_diagnostics, simulate
 
 from ._algos import AlgoSpec
 from ._storage import host_name
@@ -55,10 +55,12 @@ class TrialOutcome:
     train_seconds: float
     test_seconds: float
     write_seconds: float = 0.0
+    diagnostics: dict[str, Any] = field(default_factory=dict)
 
     def user_attrs(self) -> dict[str, Any]:
         s = self.result.summary
         attrs = {k: v for k, v in s.items() if k not in ("seed", "episodes", "steps")}
+        attrs.update(self.diagnostics)
         attrs.update(
             test_episodes=s["episodes"],
             test_slots_per_episode=s["steps"],
@@ -87,7 +89,8 @@ def _train(spec: TrialSpec, tmp: Path) -> tuple[Any, list[float], int, float]:
         from ._ql import QLearner
 
         hp = {k: v for k, v in spec.hyperparameters.items()}
-        agent = QLearner(grid=cfg.ql_bins, seed=spec.train_seed, **hp)
+        agent = QLearner(grid=cfg.ql_bins, seed=spec.train_seed, action_dims=cfg.action_dim,
+                         **hp)
         t0 = time.perf_counter()
         curve = agent.learn(env, steps)
         seconds = time.perf_counter() - t0
@@ -158,11 +161,13 @@ def run_trial(spec: TrialSpec, artifact_dir: Path, meta: dict[str, Any]) -> Tria
     try:
         policy, curve, steps, train_s = _train(spec, tmp)
         t0 = time.perf_counter()
-        res = simulate(policy, spec.scenario, seeds=list(spec.test_seeds))
+        res = simulate(policy, spec.scenario, seeds=list(spec.test_seeds), record=True)
         test_s = time.perf_counter() - t0
         if not np.isfinite(res.summary["energy_fraction"]):
             raise TrialError("test phase produced non-finite energy")
-        out = TrialOutcome(res, curve, steps, train_s, test_s)
+        diag = trial_diagnostics(spec, res)
+        res = SimResult(res.summary, res.episodes, res.bursts)  # drop the slot arrays
+        out = TrialOutcome(res, curve, steps, train_s, test_s, diagnostics=diag)
         t1 = time.perf_counter()
         write_artifacts(tmp, out, meta)
         _fsync_tree(tmp)  # data on disk before the rename makes it visible
@@ -175,6 +180,21 @@ def run_trial(spec: TrialSpec, artifact_dir: Path, meta: dict[str, Any]) -> Tria
     finally:
         if tmp.exists():
             shutil.rmtree(tmp, ignore_errors=True)
+
+
+def trial_diagnostics(spec: TrialSpec, res: SimResult) -> dict[str, Any]:
+    """Action-dependence and fake-learning flags of a recorded test run (envs._diagnostics).
+
+    The genie runs on the same seeds (a quarter of a second for 1000 × 500 slots), so the
+    outage-farming flag compares with the limit of this very channel.
+    """
+    genie = None
+    if spec.algo.name != "genie":
+        g = simulate(make_reference("genie", spec.scenario), spec.scenario,
+                     seeds=list(spec.test_seeds))
+        genie = g.summary["energy_fraction"]
+    sl = res.slots
+    return policy_diagnostics(sl.obs, sl.zeta, sl.blocklength, res.summary, genie)
 
 
 def write_artifacts(folder: Path, out: TrialOutcome, meta: dict[str, Any]) -> None:

@@ -18,6 +18,7 @@ import signal  # noqa: E402
 import sys  # noqa: E402
 from collections.abc import Sequence  # noqa: E402
 
+from ._cli_study import add_scenario_args  # noqa: E402
 from ._errors import LinkadaptError  # noqa: E402
 from ._format import key_value_table  # noqa: E402
 
@@ -28,10 +29,7 @@ class _Parser(argparse.ArgumentParser):
 
 
 def _add_scenario(p: argparse.ArgumentParser) -> None:
-    p.add_argument(
-        "--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",
-        help="override a scenario setting (see `linkadapt scenario`)",
-    )
+    add_scenario_args(p)
 
 
 def _cmd_evaluate(a: argparse.Namespace) -> int:
@@ -39,7 +37,8 @@ def _cmd_evaluate(a: argparse.Namespace) -> int:
 
     req = EvalRequest(
         policy=a.policy, params=parse_params(a.param), model=a.model, episodes=a.episodes,
-        seed=a.seed, scenario=scenario_from_cli(a.sets, a.steps),
+        seed=a.seed, scenario=scenario_from_cli(a.sets, a.steps, a.formulation),
+        overrides=tuple(a.sets) + ((f"episode_slots={a.steps}",) if a.steps is not None else ()),
     )
     _, out = evaluate(req)
     if a.json:
@@ -51,9 +50,9 @@ def _cmd_evaluate(a: argparse.Namespace) -> int:
 
 
 def _cmd_scenario(a: argparse.Namespace) -> int:
-    from envs import ScenarioConfig, field_docs
+    from envs import field_docs, formulation
 
-    cfg = ScenarioConfig().with_overrides(a.sets)
+    cfg = formulation(a.formulation).with_overrides(a.sets)
     if a.json:
         print(cfg.to_json())
         return 0

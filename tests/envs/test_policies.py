@@ -36,9 +36,15 @@ def test_genie_dominates_mr_slot_by_slot():
         assert np.all(genie.slots.energy <= mr.slots.energy)
         assert np.all(genie.slots.outage <= mr.slots.outage)  # no outage MR would not have
         assert genie.summary["energy_fraction"] < 0.2
-        # Where the genie fails, nothing could have met ε_th: it then falls back to MR.
+        # Where the genie fails, nothing could have met ε_th: it spends the least energy there,
+        # or MR's with genie_hopeless='mr' -- and fails in exactly the same slots.
         fail = genie.slots.outage
-        assert np.all(genie.slots.energy[fail] == cfg.e_max)
+        assert fail.any()
+        assert np.all(genie.slots.energy[fail] == cfg.e_min)
+        genie_mr = _run("genie", cfg.replace(genie_hopeless="mr"))
+        assert np.array_equal(genie_mr.slots.outage, fail)
+        assert np.all(genie_mr.slots.energy[fail] == cfg.e_max)
+        assert np.array_equal(genie_mr.slots.energy[~fail], genie.slots.energy[~fail])
 
 
 def test_fbl_la_margin_front():
@@ -58,7 +64,9 @@ def test_olla_margin_reacts():
     out = res.slots.outage
     assert out.any()
     # Recompute the margin path from the outages OLLA observed (its ACK/NACK).
-    up, down = 2.0, 2.0 * cfg.eps_th / (1 - cfg.eps_th)
+    beta = cfg.outage_budget  # the budget A_th allows, not ε_th (which never steps down)
+    up, down = 2.0, 2.0 * beta / (1 - beta)
+    assert down > 0.01
     want = np.where(out[:, :-1], up, -down).sum(axis=1)
     assert np.allclose(pol.margin, want)
     # The margin rises after an outage and creeps down otherwise.
@@ -125,7 +133,7 @@ def test_least_energy_exact_over_all_blocklengths(fbl):
 
 
 def test_make_reference_errors():
-    assert set(REFERENCE_POLICIES) == {"mr", "ra", "genie", "fbl-la", "olla"}
+    assert set(REFERENCE_POLICIES) == {"mr", "ra", "genie", "fbl-la", "olla", "const"}
     with pytest.raises(ValueError, match="unknown policy"):
         make_reference("nope", CFG)
     with pytest.raises(ValueError, match="no parameter"):
