@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -47,14 +46,17 @@ class ReportError(RuntimeError):
 
 
 def _storage(storage: str | optuna.storages.BaseStorage) -> optuna.storages.BaseStorage:
-    """An RDB storage for a URL; a missing SQLite file is an error, not a new empty database."""
+    """The storage at a URL or journal path, opened as ``linkadapt`` opens it, never created:
+    a missing SQLite or journal file is an error, not a new empty database."""
     if not isinstance(storage, str):
         return storage
-    if storage.startswith("sqlite:///"):
-        path = Path(storage.removeprefix("sqlite:///").split("?", 1)[0])
-        if str(path) not in ("", ":memory:") and not path.is_file():
-            raise ReportError(f"storage file not found: {path}")
-    return optuna.storages.RDBStorage(storage)
+    from study._errors import LinkadaptError
+    from study._storage import open_storage
+
+    try:
+        return open_storage(storage, create=False)
+    except LinkadaptError as e:
+        raise ReportError(str(e)) from None
 
 
 def _scalar(value: Any) -> Any:

@@ -14,6 +14,7 @@ import typing
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
+
 def _f(default: Any, doc: str, **kw: Any) -> Any:
     """A dataclass field carrying its documentation in ``metadata['doc']``."""
     if isinstance(default, list | dict):

@@ -33,8 +33,9 @@ def _sac_space(trial: optuna.Trial, total_steps: int) -> dict[str, Any]:
     hp = _off_policy_space(trial, total_steps)
     # "auto" (SB3's target-entropy tuning) or a fixed coefficient: a fixed 0.2 swamps rewards
     # of order 1e-4 (issue: SAC stuck at the centre of the box), so both are searched.
-    auto = trial.suggest_categorical("ent_auto", [True, False])
-    hp["ent_coef"] = "auto" if auto else trial.suggest_float("ent_coef", 1e-4, 0.5, log=True)
+    hp["ent_auto"] = trial.suggest_categorical("ent_auto", [True, False])  # see build_model
+    if not hp["ent_auto"]:
+        hp["ent_coef"] = trial.suggest_float("ent_coef", 1e-4, 0.5, log=True)
     return hp
 
 
@@ -138,6 +139,4 @@ def hyperparameters(spec: AlgoSpec, space: str, trial: optuna.Trial, total_steps
     hp = dict(spec.aligned if space == "aligned" else spec.paper)
     if space == "tune" and spec.space is not None:
         hp.update(spec.space(trial, total_steps))
-        if hp.pop("ent_auto", None) is not None and "ent_coef" not in hp:
-            hp["ent_coef"] = "auto"
     return hp

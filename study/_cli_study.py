@@ -75,8 +75,22 @@ def cmd_run(a: argparse.Namespace) -> int:
 
 
 def cmd_status(a: argparse.Namespace) -> int:
-    from ._status import study_status
+    from ._status import study_status, verify_study
 
+    if a.verify:
+        problems = verify_study(a.storage, a.study)
+        if a.json:
+            print(json.dumps(problems, allow_nan=False))
+        for p in problems if not a.json else []:
+            print(f"{p['study']} trial {p['number']}: {p['problem']}")
+        if problems:
+            raise LinkadaptError(
+                f"{len(problems)} stored result(s) disagree with their trial's metrics.json"
+            )
+        if not a.json:
+            print("verified: every complete trial's stored objectives and constraint equal its "
+                  "metrics.json")
+        return 0
     rows = study_status(a.storage, a.study)
     if a.json:
         print(json.dumps(rows, default=float))
@@ -100,7 +114,7 @@ def cmd_report(a: argparse.Namespace) -> int:
         raise LinkadaptError(f"analysis package unavailable: {e}") from None
     from ._storage import open_storage
 
-    storage = open_storage(a.storage)
+    storage = open_storage(a.storage, create=False)
     formats = tuple(x.strip() for x in a.format.split(",") if x.strip())
     try:
         res = write_report(storage, studies=a.studies or None, out_dir=a.out, formats=formats)
@@ -125,6 +139,13 @@ def cmd_demo(a: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_evidence(a: argparse.Namespace) -> int:
+    from ._evidence import run_evidence
+
+    run_evidence(a.storage, a.results, a.part)
+    return 0
+
+
 def register(sub: argparse._SubParsersAction) -> None:
     from ._storage import DEFAULT_STORAGE
 
@@ -137,7 +158,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     st = sub.add_parser("status", help="trials by state and best trade-offs of each study")
     st.add_argument("--storage", default=DEFAULT_STORAGE)
     st.add_argument("--study", default=None)
-    st.add_argument("--json", action="store_true")
+    st.add_argument("--json", action="store_true", help="machine-readable output")
+    st.add_argument("--verify", action="store_true",
+                    help="check that every complete trial's stored objectives and constraint "
+                         "equal its metrics.json (exit 2 on any mismatch)")
     st.set_defaults(func=cmd_status)
 
     rp = sub.add_parser("report", help="Pareto fronts, CDFs and CSV tables of the studies")
@@ -146,6 +170,15 @@ def register(sub: argparse._SubParsersAction) -> None:
     rp.add_argument("--out", default="results/report")
     rp.add_argument("--format", default="png", help="comma-separated: png,pdf")
     rp.set_defaults(func=cmd_report)
+
+    ev = sub.add_parser("evidence", help="train the studies behind docs/results.md (resumable)")
+    ev.add_argument("--storage", default="sqlite:///results/evidence.db",
+                    help="storage of the evidence studies (default: %(default)s)")
+    ev.add_argument("--results", default="results/evidence",
+                    help="artifact root (default: %(default)s)")
+    ev.add_argument("--part", default="1/1",
+                    help="K/N: run the K-th of N interleaved shares (one process per core)")
+    ev.set_defaults(func=cmd_evidence)
 
     dm = sub.add_parser("demo", help="quick studies of sac, ql and the references, then a report")
     dm.add_argument("--storage", default=DEFAULT_STORAGE)

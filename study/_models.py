@@ -11,7 +11,7 @@ from envs import ConfigError, ScenarioConfig, make_reference
 
 from ._algos import get_algo
 from ._errors import LinkadaptError
-from ._trial import MODEL_FILES
+from ._trial import COMPLETE_MARKER, MODEL_FILES
 
 
 def _trial_meta(folder: Path) -> dict[str, Any]:
@@ -37,6 +37,11 @@ def load_trial_policy(
         raise LinkadaptError(f"model path {path} does not exist")
     folder = path if path.is_dir() else path.parent
     meta = _trial_meta(folder)
+    if not (folder / COMPLETE_MARKER).is_file():
+        raise LinkadaptError(
+            f"{folder} is not the folder of a complete trial (no {COMPLETE_MARKER} marker: its "
+            "trial failed or never finished); run the study again to complete it"
+        )
     try:
         spec = get_algo(str(meta["algo"]))
         scenario = ScenarioConfig.from_dict(meta["scenario"])

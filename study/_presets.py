@@ -33,11 +33,9 @@ class Preset:
 PRESETS: dict[str, Preset] = {
     "paper": Preset("paper", trials=100, train_episodes=50, test_episodes=1000),
     "quick": Preset("quick", trials=4, train_episodes=2, test_episodes=200),
+    # The aligned formulation's budget (docs/results.md): 100 episodes = 50,000 slots a trial.
+    "aligned": Preset("aligned", trials=20, train_episodes=100, test_episodes=1000),
 }
-
-#: Preset fields a user may override from the CLI (``--train-episodes`` …).
-OVERRIDABLE = [f for f in dataclasses.fields(Preset) if f.name not in ("name", "trials")]
-
 
 def get_preset(name: str) -> Preset:
     if name not in PRESETS:

@@ -27,7 +27,7 @@ from optuna.trial import TrialState
 from envs import TEST_STREAM, TRAIN_STREAM, ScenarioConfig, episode_seeds
 
 from ._algos import SPACES, get_algo, hyperparameters
-from ._errors import LinkadaptError
+from ._errors import LinkadaptError, has_control
 from ._presets import Preset, get_preset
 from ._sampling import SAMPLERS, make_sampler
 from ._storage import (
@@ -38,11 +38,22 @@ from ._storage import (
     retry_callback,
     with_retries,
 )
-from ._trial import PARTIAL_GLOB, TrialSpec, parse_partial, run_trial
+from ._trial import (
+    PARTIAL_GLOB,
+    TrialSpec,
+    parse_partial,
+    run_trial,
+    seal_complete,
+    set_aside,
+)
 
 optuna.logging.set_verbosity(optuna.logging.ERROR)
 # Heartbeats and the retry callback are marked experimental; they are the documented mechanism.
 warnings.filterwarnings("ignore", category=optuna.exceptions.ExperimentalWarning)
+
+
+#: Name of the availability constraint (≤ 0: feasible), as stored by ``set_constraint``.
+AVAILABILITY = "availability"
 
 
 def _opt(default: Any, doc: str, **kw: Any) -> Any:
@@ -115,8 +126,7 @@ class StudyConfig:
                 "need --heartbeat-interval >= 1 and --grace-period > --heartbeat-interval, got "
                 f"{self.heartbeat_interval} and {self.grace_period}"
             )
-        if not self.study_name or "/" in self.study_name:
-            raise LinkadaptError(f"invalid study name '{self.study_name}'")
+        check_study_name(self.study_name, self.results)
 
     def metadata(self) -> dict[str, Any]:
         """What is stored with the study; resuming with a different value is refused."""
@@ -130,16 +140,37 @@ class StudyConfig:
             "fixed_w1": self.w1,
             "seed": self.seed,
             "sweep_param": spec.sweep.name if spec.sweep else None,
+            "sampler": self.sampler,
         }
 
 
+def check_study_name(name: str, results: str) -> None:
+    """A study name maps to the folder RESULTS/NAME, which must stay inside RESULTS.
+
+    ``.``, ``..``, separators and control characters are refused (``--study ..`` would
+    otherwise write into, and replace trial folders of, another study).
+    """
+    if not name or name in (".", "..") or "/" in name or "\\" in name or has_control(name):
+        raise LinkadaptError(
+            f"invalid study name {name!r}: use letters, digits and -_.=, not '.', '..', "
+            "separators or control characters"
+        )
+    root = Path(results).resolve()
+    if (root / name).resolve().parent != root:
+        raise LinkadaptError(f"study name {name!r} leaves the results folder {root}")
+
+
 #: Keys whose change would mix incomparable trials in one study.
-_LOCKED = ("algo", "preset", "space", "scenario", "fixed_w1", "seed")
+#: The sampler is locked too: a resume with another sampler would silently change how the
+#: remaining trials are drawn, and ``random`` promises trial n's parameters from (seed, n).
+_LOCKED = ("algo", "preset", "space", "scenario", "fixed_w1", "seed", "sampler")
 
 
 def _check_metadata(stored: dict[str, Any], wanted: dict[str, Any], name: str) -> None:
     diffs = []
     for key in _LOCKED:
+        if key == "sampler" and key not in stored:  # a study made before the sampler was locked
+            continue
         a, b = stored.get(key), wanted.get(key)
         if a == b:
             continue
@@ -360,7 +391,7 @@ class _Objective:
             trial.set_user_attr(k, v)
         s = out.result.summary
         trial.set_constraint(
-            "availability", scenario.feasible_fraction - s["feasible_episode_fraction"]
+            AVAILABILITY, scenario.feasible_fraction - s["feasible_episode_fraction"]
         )
         # Last, so that it includes the storage writes above.
         trial.set_user_attr("wall_seconds", time.perf_counter() - t_start)
@@ -412,6 +443,7 @@ def run_worker(cfg: StudyConfig, on_trial: Any = None) -> WorkerReport:
         if not finished:
             continue
         last = finished[-1]
+        _seal(objective.folder, last)
         if last.state == TrialState.COMPLETE:
             report.completed += 1
             consecutive_failures = 0
@@ -431,6 +463,32 @@ def run_worker(cfg: StudyConfig, on_trial: Any = None) -> WorkerReport:
                 )
         if on_trial is not None:
             on_trial(last)
+
+
+def _seal(folder: Path, trial: optuna.trial.FrozenTrial) -> None:
+    """Mark a COMPLETE trial's folder as such; set a failed trial's folder aside."""
+    path = folder / f"trial-{trial.number}"
+    if trial.state == TrialState.COMPLETE:
+        seal_complete(path)
+    elif trial.state == TrialState.FAIL:
+        set_aside(path)
+
+
+def seal_folders(study: optuna.Study, folder: Path) -> None:
+    """Bring every ``trial-N/`` in line with the storage (a worker may have died in between):
+    COMPLETE trials get their marker, folders of FAIL or unknown trials are set aside."""
+    if not folder.is_dir():
+        return
+    states = {t.number: t.state for t in with_retries(lambda: study.get_trials(deepcopy=False))}
+    for p in folder.glob("trial-*"):
+        number = p.name[len("trial-"):]
+        if not p.is_dir() or not number.isdigit():
+            continue
+        state = states.get(int(number))
+        if state == TrialState.COMPLETE:
+            seal_complete(p)
+        elif state != TrialState.RUNNING and state != TrialState.WAITING:
+            set_aside(p)
 
 
 class _Collect:
@@ -487,6 +545,7 @@ def run_study(cfg: StudyConfig) -> StudyResult:
     _fail_stale(study)
     reap_dead_workers(study, orphan_after=cfg.grace_period)
     _clean_partials(Path(cfg.results) / cfg.study_name, study)
+    seal_folders(study, Path(cfg.results) / cfg.study_name)
     bar = _Progress(cfg, study) if cfg.progress else None
     reports: list[WorkerReport] = []
     interrupted = False

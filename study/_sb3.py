@@ -46,6 +46,8 @@ def build_model(
     """An untrained SB3 model of ``algo`` on ``env`` with hyperparameters ``hp`` (see _algos)."""
     hp = dict(hp)
     net = list(hp.pop("net"))
+    if hp.pop("ent_auto", False):  # SAC's automatic entropy tuning (--space tune samples it)
+        hp["ent_coef"] = "auto"
     kw: dict[str, Any] = {"seed": seed, "device": "cpu", "verbose": 0}
     if algo in ("a2c", "ppo"):
         kw["policy_kwargs"] = {

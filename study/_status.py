@@ -11,13 +11,13 @@ from optuna.trial import TrialState
 from analysis import non_dominated
 
 from ._errors import LinkadaptError
-from ._runner import count_states
+from ._runner import AVAILABILITY, count_states
 from ._storage import open_storage, redact, with_retries
 
 
 def study_status(storage_url: str, study: str | None = None, best: int = 5) -> list[dict[str, Any]]:
     """One dict per study: algorithm, preset, trials by state, feasible count, best trade-offs."""
-    storage = open_storage(storage_url)
+    storage = open_storage(storage_url, create=False)
     names = [s.study_name for s in with_retries(lambda: optuna.get_all_study_summaries(storage))]
     if study is not None:
         if study not in names:
@@ -48,4 +48,52 @@ def study_status(storage_url: str, study: str | None = None, best: int = 5) -> l
             "failed": counts["fail"], "pruned": counts["pruned"], "waiting": counts["waiting"],
             "feasible": counts["feasible"], "best": front,
         })
+    return out
+
+
+def verify_trial(t: optuna.trial.FrozenTrial, feasible_fraction: float) -> list[str]:
+    """What is wrong with a COMPLETE trial: its stored objectives and constraint must equal
+    its own ``metrics.json``, and its folder must be in place (empty list when all is well)."""
+    import json
+    from pathlib import Path
+
+    folder = t.user_attrs.get("artifact_dir")
+    if not folder:
+        return ["no artifact_dir recorded"]
+    path = Path(folder) / "metrics.json"
+    try:
+        m = json.loads(path.read_text())
+    except (OSError, ValueError) as e:
+        return [f"{path} unreadable ({type(e).__name__})"]
+    problems = []
+    if t.values is None or len(t.values) != 2 or \
+            not np.allclose(t.values, [m["f1"], m["energy_fraction"]], rtol=0, atol=1e-12):
+        problems.append(f"objectives {t.values} != metrics.json "
+                        f"({m['f1']}, {m['energy_fraction']})")
+    want = feasible_fraction - m["feasible_episode_fraction"]
+    got = (t.constraints or {}).get(AVAILABILITY)
+    if got is None or abs(got - want) > 1e-12:
+        problems.append(f"constraint {got} != {want} from metrics.json")
+    stored_feasible = got is not None and got <= 0
+    if stored_feasible != bool(m["feasible"]):
+        problems.append(f"stored feasible={stored_feasible}, metrics.json says {m['feasible']}")
+    return problems
+
+
+def verify_study(storage_url: str, study: str | None = None) -> list[dict[str, Any]]:
+    """Every inconsistency between a storage and its trials' artifacts (``status --verify``)."""
+    storage = open_storage(storage_url, create=False)
+    names = [s.study_name for s in with_retries(lambda: optuna.get_all_study_summaries(storage))]
+    if study is not None:
+        if study not in names:
+            raise LinkadaptError(f"no study '{study}' in {redact(storage_url)}")
+        names = [study]
+    out = []
+    for name in names:
+        st = optuna.load_study(study_name=name, storage=storage)
+        scen = st.user_attrs.get("linkadapt", {}).get("scenario", {})
+        ff = float(scen.get("feasible_fraction", 0.9))
+        for t in st.get_trials(deepcopy=False, states=(TrialState.COMPLETE,)):
+            for p in verify_trial(t, ff):
+                out.append({"study": name, "number": t.number, "problem": p})
     return out

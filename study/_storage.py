@@ -11,11 +11,14 @@ from __future__ import annotations
 
 import functools
 import importlib.util
+import json
 import os
 import random
 import re
+import shutil
 import socket
 import sqlite3
+import sys
 import time
 import warnings
 from collections.abc import Callable
@@ -36,14 +39,16 @@ warnings.filterwarnings("ignore", category=optuna.exceptions.ExperimentalWarning
 DEFAULT_STORAGE = "sqlite:///results/studies.db"
 T = TypeVar("T")
 
-# The password runs to the *last* "@" of the URL token, so one holding "@" is hidden whole.
-_PASSWORD = re.compile(r"(?P<head>[a-zA-Z][\w+.-]*://[^:/@\s]*:)(?P<pw>\S*)(?P<tail>@)")
+# Any ``user:password@host`` shape, with or without a well-formed ``scheme://`` before it
+# (``postgresql:/u:pw@h``, ``postgresql//u:pw@h``): the password runs from the colon after the
+# user to the last "@" before the host, so one holding "@" or an unencoded space is hidden
+# whole. Over-redacting an odd message is harmless; printing a password is not.
+_PASSWORD = re.compile(r"(?P<head>[\w.%+~-]+:)(?P<pw>[^/]*?)(?P<tail>@[^@/\s]*(?=[/\s:?]|$))")
 _QUERY_PASSWORD = re.compile(r"(?P<head>[?&]password=)(?P<pw>[^&\s'\"]*)", re.IGNORECASE)
 
 
-
 def redact(text: str) -> str:
-    """Replace every password in ``scheme://user:password@host`` URLs inside ``text``."""
+    """Replace every password of a ``user:password@host`` shape inside ``text`` with ***."""
     text = _PASSWORD.sub(lambda m: f"{m['head']}***{m['tail']}", str(text))
     return _QUERY_PASSWORD.sub(lambda m: f"{m['head']}***", text)
 
@@ -61,6 +66,12 @@ def is_journal(url: str) -> bool:
     return "://" not in url and url.endswith(".log")
 
 
+#: System attributes a re-queued configuration keeps (the rest is the dead attempt's state).
+_RETRY_KEYS = ("retry_history",)
+#: Re-queues per configuration at most.
+MAX_RETRY = 3
+
+
 class RequeueCallback(_Retry):
     """Re-queue a dead worker's trial configuration (same params) as a WAITING trial.
 
@@ -70,13 +81,16 @@ class RequeueCallback(_Retry):
     """
 
     def __call__(self, study: optuna.Study, trial: FrozenTrial) -> None:
+        # Only the bookkeeping of retries carries over. Any ``constraints`` key (Optuna 4's
+        # ``constraints``, Optuna 5's ``constraints:NAME``) belongs to the dead attempt: copied,
+        # it would survive into the retry, whose own ``set_constraint`` Optuna then ignores.
         system_attrs: dict[str, Any] = {
             "failed_trial": trial.number,
-            **{k: v for k, v in trial.system_attrs.items() if k != "constraints"},
+            **{k: v for k, v in trial.system_attrs.items() if k in _RETRY_KEYS},
         }
-        system_attrs["retry_history"] = [*trial.system_attrs.get("retry_history", []),
-                                         trial.number]
-        if self._max_retry is not None and self._max_retry < len(system_attrs["retry_history"]):
+        history = [*trial.system_attrs.get("retry_history", []), trial.number]
+        system_attrs["retry_history"] = history
+        if len(history) > MAX_RETRY:
             return
         # A trial failed by two paths (heartbeat and reaper) is still re-queued once.
         if any(t.user_attrs.get("retry_of") == trial.number
@@ -92,10 +106,73 @@ class RequeueCallback(_Retry):
 
 
 def retry_callback() -> RequeueCallback:
-    """Re-queue a dead worker's trial configuration, at most 3 times per trial."""
+    """Re-queue a dead worker's trial configuration, at most :data:`MAX_RETRY` times."""
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
-        return RequeueCallback(max_retry=3)
+        return RequeueCallback(max_retry=MAX_RETRY)
+
+
+class SafeJournalFileBackend(JournalFileBackend):
+    """Optuna's journal file, which never appends after a torn record.
+
+    A crash or a full disk can leave the last record without its newline. Optuna's reader
+    skips such a tail, but its writer appends right after it, gluing the next record onto the
+    torn bytes: from then on every read fails. Here, under the journal's own lock, a torn tail
+    is cut back to the last complete record before each append; the cut bytes are kept in a
+    ``FILE.torn-N`` copy of the whole file, and a one-line warning names it.
+    """
+
+    def append_logs(self, logs: list[dict[str, Any]]) -> None:
+        from optuna.storages.journal._file import get_lock_file
+
+        with get_lock_file(self._lock):
+            repair_torn_tail(Path(self._file_path))
+            text = "\n".join(json.dumps(log, separators=(",", ":")) for log in logs) + "\n"
+            with open(self._file_path, "ab") as f:
+                f.write(text.encode("utf-8"))
+                f.flush()
+                os.fsync(f.fileno())
+
+
+def repair_torn_tail(path: Path) -> Path | None:
+    """Cut a torn last record off the journal at ``path``; return the backup, or None.
+
+    Call it only under the journal's lock (no writer is mid-append then).
+    """
+    size = path.stat().st_size if path.exists() else 0
+    if size == 0:
+        return None
+    with open(path, "rb+") as f:
+        f.seek(size - 1)
+        if f.read(1) == b"\n":
+            return None
+        keep = 0  # the offset after the last newline
+        block = 1 << 16
+        pos = size
+        while pos > 0:
+            start = max(0, pos - block)
+            f.seek(start)
+            chunk = f.read(pos - start)
+            i = chunk.rfind(b"\n")
+            if i >= 0:
+                keep = start + i + 1
+                break
+            pos = start
+        n = 0
+        while Path(f"{path}.torn-{n}").exists():
+            n += 1
+        backup = Path(f"{path}.torn-{n}")
+        f.seek(0)
+        with open(backup, "wb") as b:
+            shutil.copyfileobj(f, b)
+            b.flush()
+            os.fsync(b.fileno())
+        f.truncate(keep)
+        f.flush()
+        os.fsync(f.fileno())
+    print(f"linkadapt: warning: cut a torn last record ({size - keep} bytes) off journal {path}; "
+          f"the file before the cut is kept as {backup}", file=sys.stderr)
+    return backup
 
 
 def _first_line(e: BaseException) -> str:
@@ -208,18 +285,61 @@ def _driver_url(url: str) -> str:
     return f"{scheme}{sep}{rest}"
 
 
-def open_storage(
-    url: str, heartbeat_interval: int = 10, grace_period: int = 30
-) -> BaseStorage:
-    """Open (creating where needed) the storage at ``url``; one-line LinkadaptError on failure."""
+def resolve_url(url: str) -> str:
+    """``env:VAR`` → the URL in environment variable VAR, so no password need be in argv
+    (where ``ps`` shows it); any other value is the URL itself."""
     if not url or not isinstance(url, str):
         raise LinkadaptError("empty storage URL")
+    if url.startswith("env:"):
+        var = url[len("env:"):]
+        value = os.environ.get(var, "").strip()
+        if not var or not value:
+            raise LinkadaptError(f"--storage {url}: environment variable {var or '?'} is not set")
+        return value
+    return url
+
+
+def sqlite_path(url: str) -> Path | None:
+    """The database file of a ``sqlite:///PATH[?query]`` URL; None for any other URL.
+
+    The query (``?timeout=5``) is not part of the file name. An in-memory database
+    (``sqlite://``, ``sqlite:///:memory:``) is refused: a study must outlive its process.
+    """
+    if not url.startswith("sqlite:"):
+        return None
+    rest = url[len("sqlite:"):]
+    if not rest.startswith("///"):
+        raise LinkadaptError(
+            f"in-memory or malformed SQLite URL '{redact(url)}': a study must outlive its "
+            "process; use sqlite:///PATH (e.g. sqlite:///results/studies.db)"
+        )
+    path = rest[3:].split("?", 1)[0]
+    if path in ("", ":memory:"):
+        raise LinkadaptError(
+            f"in-memory SQLite storage '{redact(url)}' would vanish with its process; "
+            "use sqlite:///PATH"
+        )
+    return Path(path)
+
+
+def open_storage(
+    url: str, heartbeat_interval: int = 10, grace_period: int = 30, create: bool = True
+) -> BaseStorage:
+    """Open the storage at ``url``; one-line LinkadaptError on failure.
+
+    Only ``create=True`` (``linkadapt run``) may create a SQLite or journal file; every other
+    command refuses a storage that does not exist, naming the one it tried, so a mistyped path
+    never leaves an empty database behind.
+    """
+    url = resolve_url(url)
     if is_journal(url):
         path = Path(url)
+        if not create and not path.is_file():
+            raise LinkadaptError(f"no journal storage at {url} (run `linkadapt run` first)")
         try:
             path.parent.mkdir(parents=True, exist_ok=True)
             lock = JournalFileOpenLock(str(path))
-            return JournalStorage(JournalFileBackend(str(path), lock_obj=lock))
+            return JournalStorage(SafeJournalFileBackend(str(path), lock_obj=lock))
         except OSError as e:
             raise LinkadaptError(f"cannot open journal storage {url}: {e.strerror}") from None
     scheme = url.partition("://")[0]
@@ -234,8 +354,10 @@ def open_storage(
             f"{heartbeat_interval} s and {grace_period} s"
         )
     engine_kwargs: dict = {"pool_pre_ping": True}
-    if url.startswith("sqlite:///"):
-        db = Path(url[len("sqlite:///"):])
+    db = sqlite_path(url)
+    if db is not None:
+        if not create and not db.is_file():
+            raise LinkadaptError(f"no SQLite storage at {db} (from {redact(url)})")
         try:
             db.parent.mkdir(parents=True, exist_ok=True)
             with sqlite3.connect(db, timeout=60) as con:  # WAL: readers never block the writer

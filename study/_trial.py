@@ -122,6 +122,29 @@ def _ref_kwargs(spec: TrialSpec) -> dict[str, Any]:
 
 
 PARTIAL_GLOB = ".trial-*.partial-*"
+#: Written into ``trial-N/`` once the storage holds the trial as COMPLETE. The folder is
+#: renamed into place before the ~20 storage writes that finish a trial, so a worker dying in
+#: between leaves a full-looking folder of a trial that never completed: without the marker,
+#: ``evaluate --model`` refuses it, and the next run sets it aside (``.trial-N.failed-…``).
+COMPLETE_MARKER = ".complete"
+FAILED_GLOB = ".trial-*.failed-*"
+
+
+def seal_complete(folder: Path) -> None:
+    """Mark ``folder`` as the artifacts of a COMPLETE trial (idempotent)."""
+    if folder.is_dir() and not (folder / COMPLETE_MARKER).exists():
+        (folder / COMPLETE_MARKER).write_text("complete\n")
+        _fsync_path(folder)
+
+
+def set_aside(folder: Path) -> Path | None:
+    """Rename the folder of a trial that did not complete out of the way (kept for a look)."""
+    if not folder.is_dir():
+        return None
+    dest = folder.parent / f".{folder.name}.failed-{uuid.uuid4().hex[:8]}"
+    os.replace(folder, dest)
+    _fsync_path(folder.parent)
+    return dest
 
 
 def partial_name(final_name: str) -> str:
@@ -172,6 +195,7 @@ def run_trial(spec: TrialSpec, artifact_dir: Path, meta: dict[str, Any]) -> Tria
         write_artifacts(tmp, out, meta)
         _fsync_tree(tmp)  # data on disk before the rename makes it visible
         if artifact_dir.exists():  # left by an attempt killed between rename and tell
+            _check_owner(artifact_dir, meta)
             shutil.rmtree(artifact_dir)
         os.replace(tmp, artifact_dir)
         _fsync_path(artifact_dir.parent)  # the rename itself survives a power cut
@@ -195,6 +219,19 @@ def trial_diagnostics(spec: TrialSpec, res: SimResult) -> dict[str, Any]:
         genie = g.summary["energy_fraction"]
     sl = res.slots
     return policy_diagnostics(sl.obs, sl.zeta, sl.blocklength, res.summary, genie)
+
+
+def _check_owner(folder: Path, meta: dict[str, Any]) -> None:
+    """Refuse to replace a trial folder that another study (or nobody) wrote."""
+    try:
+        old = json.loads((folder / "trial.json").read_text())
+    except (OSError, ValueError):
+        old = {}
+    if old.get("study") != meta.get("study") or old.get("number") != meta.get("number"):
+        raise TrialError(
+            f"refusing to replace {folder}: it holds trial {old.get('number')} of study "
+            f"{old.get('study')!r}, not trial {meta.get('number')} of {meta.get('study')!r}"
+        )
 
 
 def write_artifacts(folder: Path, out: TrialOutcome, meta: dict[str, Any]) -> None:

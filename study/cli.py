@@ -19,7 +19,7 @@ import sys  # noqa: E402
 from collections.abc import Sequence  # noqa: E402
 
 from ._cli_study import add_scenario_args  # noqa: E402
-from ._errors import LinkadaptError  # noqa: E402
+from ._errors import LinkadaptError, one_line  # noqa: E402
 from ._format import key_value_table  # noqa: E402
 
 
@@ -42,7 +42,7 @@ def _cmd_evaluate(a: argparse.Namespace) -> int:
     )
     _, out = evaluate(req)
     if a.json:
-        print(json.dumps(out))
+        print(json.dumps(out, allow_nan=False))
     else:
         shown = {k: v for k, v in out.items() if k not in ("params",)}
         print(key_value_table(shown, title=f"evaluate {out['policy']} {req.params or ''}"))
@@ -120,7 +120,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         args = build_parser().parse_args(argv)
         return int(args.func(args) or 0)
     except (LinkadaptError, ConfigError) as e:
-        print(f"linkadapt: error: {redact(str(e))}", file=sys.stderr)
+        print(f"linkadapt: error: {one_line(redact(str(e)))}", file=sys.stderr)
         return getattr(e, "exit_code", 2)
     except KeyboardInterrupt:
         print("linkadapt: interrupted", file=sys.stderr)
@@ -129,7 +129,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         if os.environ.get("LINKADAPT_DEBUG"):
             raise
         msg = str(e).splitlines()[0] if str(e) else ""
-        print(f"linkadapt: error: {type(e).__name__}: {redact(msg)}", file=sys.stderr)
+        print(f"linkadapt: error: {type(e).__name__}: {one_line(redact(msg))}", file=sys.stderr)
         return 1
 
 
