@@ -139,6 +139,29 @@ def cmd_demo(a: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_delete(a: argparse.Namespace) -> int:
+    import optuna
+
+    from ._storage import open_storage, redact, with_retries
+
+    storage = open_storage(a.storage, create=False)
+    names = {s.study_name for s in with_retries(lambda: optuna.get_all_study_summaries(storage))}
+    if a.study not in names:
+        raise LinkadaptError(f"no study '{a.study}' in {redact(a.storage)}")
+    if not a.yes:
+        if not sys.stdin.isatty():
+            raise LinkadaptError("refusing to delete without confirmation: add --yes")
+        answer = input(f"delete study '{a.study}' and all its trials from "
+                       f"{redact(a.storage)}? [y/N] ")
+        if answer.strip().lower() not in ("y", "yes"):
+            print("not deleted")
+            return 1
+    with_retries(lambda: optuna.delete_study(study_name=a.study, storage=storage))
+    print(f"deleted study '{a.study}' from {redact(a.storage)} (its artifact folder, if any, "
+          "is left in place)")
+    return 0
+
+
 def cmd_evidence(a: argparse.Namespace) -> int:
     from ._evidence import run_evidence
 
@@ -170,6 +193,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     rp.add_argument("--out", default="results/report")
     rp.add_argument("--format", default="png", help="comma-separated: png,pdf")
     rp.set_defaults(func=cmd_report)
+
+    de = sub.add_parser("delete", help="remove a study and its trials from a storage")
+    de.add_argument("--storage", default=DEFAULT_STORAGE, help="storage URL (default: %(default)s)")
+    de.add_argument("--study", required=True, help="name of the study to delete")
+    de.add_argument("--yes", action="store_true", help="do not ask for confirmation")
+    de.set_defaults(func=cmd_delete)
 
     ev = sub.add_parser("evidence", help="train the studies behind docs/results.md (resumable)")
     ev.add_argument("--storage", default="sqlite:///results/evidence.db",

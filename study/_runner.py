@@ -265,6 +265,25 @@ def reap_dead_workers(study: optuna.Study, orphan_after: float | None = None) ->
     return reaped
 
 
+def requeue_lost_retries(study: optuna.Study) -> list[int]:
+    """Re-queue interrupted trials whose re-queue never happened.
+
+    A second Ctrl-C (or a kill) during the bookkeeping of the first can leave a trial FAIL
+    with no ``fail_reason`` (or ``interrupted``) and no retry: its configuration would be
+    lost. Trials that failed for a reason of their own are not retried.
+    """
+    trials = with_retries(lambda: study.get_trials(deepcopy=False))
+    retried = {t.user_attrs.get("retry_of") for t in trials}
+    retry, out = retry_callback(), []
+    for t in trials:
+        reason = t.user_attrs.get("fail_reason")
+        if t.state == TrialState.FAIL and t.params and t.number not in retried \
+                and reason in (None, "interrupted") and not t.user_attrs.get("surplus"):
+            retry(study, t)
+            out.append(t.number)
+    return out
+
+
 def _clean_partials(folder: Path, study: optuna.Study | None = None) -> None:
     """Remove partial artifact folders nobody will finish.
 
@@ -297,15 +316,19 @@ def open_study(cfg: StudyConfig, create: bool = True) -> optuna.Study:
     if name in existing:
         study = optuna.load_study(study_name=name, storage=storage, sampler=sampler)
         stored = study.user_attrs.get("linkadapt")
-        deadline = time.monotonic() + 10
-        while stored is None and time.monotonic() < deadline and not study.get_trials(
-                deepcopy=False):  # created a moment ago by a worker about to set its metadata
+        deadline = time.monotonic() + 2
+        while stored is None and time.monotonic() < deadline:  # its creator may be mid-way
             time.sleep(0.2)
             stored = study.user_attrs.get("linkadapt")
         if stored is None:
-            raise LinkadaptError(
-                f"study '{name}' in {redact(cfg.storage)} is not a linkadapt study"
-            )
+            if with_retries(lambda: study.get_trials(deepcopy=False)):
+                raise LinkadaptError(
+                    f"study '{name}' in {redact(cfg.storage)} is not a linkadapt study; "
+                    f"choose another --study or remove it with `linkadapt delete --study {name}`"
+                )
+            # Half-made: created by a run killed before it wrote the metadata. Complete it.
+            _write_metadata(study, wanted)
+            stored = study.user_attrs.get("linkadapt")
         _check_metadata(stored, wanted, name)
         return study
     if not create:
@@ -315,10 +338,27 @@ def open_study(cfg: StudyConfig, create: bool = True) -> optuna.Study:
         directions=["minimize", "minimize"], load_if_exists=True,
     ))
     if "linkadapt" not in study.user_attrs:
-        study.set_user_attr("linkadapt", wanted)
-    else:
-        _check_metadata(study.user_attrs["linkadapt"], wanted, name)
+        _write_metadata(study, wanted)
+    _check_metadata(study.user_attrs["linkadapt"], wanted, name)
     return study
+
+
+#: The objectives' names, as Optuna's dashboard and ``optuna.visualization`` show them.
+METRIC_NAMES = ["f1", "energy_fraction"]
+#: Metadata keys also stored as plain study attributes, for filtering in other tools.
+_PLAIN_KEYS = ("algo", "seed", "space", "fixed_w1")
+
+
+def _write_metadata(study: optuna.Study, wanted: dict[str, Any]) -> None:
+    """Metric names and plain filter keys first, the ``linkadapt`` metadata last: a study
+    holding that key is complete, one without it and without trials is half-made."""
+    with warnings.catch_warnings():  # marked experimental in Optuna 5.1
+        warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
+        with_retries(lambda: study.set_metric_names(METRIC_NAMES))
+    for key in _PLAIN_KEYS:
+        with_retries(lambda k=key: study.set_user_attr(k, wanted.get(k)))
+    with_retries(lambda: study.set_user_attr("preset", wanted["preset"]["name"]))
+    with_retries(lambda: study.set_user_attr("linkadapt", wanted))
 
 
 def _check_results_writable(root: Path) -> None:
@@ -545,6 +585,7 @@ def run_study(cfg: StudyConfig) -> StudyResult:
     _fail_stale(study)
     reap_dead_workers(study, orphan_after=cfg.grace_period)
     _clean_partials(Path(cfg.results) / cfg.study_name, study)
+    requeue_lost_retries(study)
     seal_folders(study, Path(cfg.results) / cfg.study_name)
     bar = _Progress(cfg, study) if cfg.progress else None
     reports: list[WorkerReport] = []

@@ -161,6 +161,7 @@ def pg_url(uid: str) -> str:
 
 # --- study checks shared by tests/study, as fixtures: ``load_trials``, ``check_exact`` ---
 
+FEASIBLE_FRACTION = 0.9  # the default scenario's; tests here keep it
 REF_FILES = ("episodes.csv", "bursts.csv", "metrics.json", "trial.json", "model.json")
 
 
@@ -187,9 +188,11 @@ def _check_exact(trials: list[Any], n: int, folder: Path, test_episodes: int,
     import pandas as pd
     from optuna.trial import TrialState
 
-    from study._trial import PARTIAL_GLOB
+    from study._status import verify_trial
+    from study._trial import COMPLETE_MARKER, PARTIAL_GLOB
 
     complete = [t for t in trials if t.state == TrialState.COMPLETE]
+    running = {t.number for t in trials if t.state == TrialState.RUNNING}
     assert len(complete) == n, [(t.number, t.state.name) for t in trials]
     assert len({t.number for t in trials}) == len(trials), "duplicated trial number"
     assert len({params_key(t) for t in complete}) == n, "a configuration completed twice"
@@ -209,7 +212,12 @@ def _check_exact(trials: list[Any], n: int, folder: Path, test_episodes: int,
         assert json.loads((adir / "trial.json").read_text())["number"] == t.number
         assert len(pd.read_csv(adir / "episodes.csv")) == test_episodes
         json.loads((adir / "metrics.json").read_text())
+        assert (adir / COMPLETE_MARKER).is_file(), adir
+        # What the storage says is what the trial measured (its own metrics.json).
+        assert verify_trial(t, FEASIBLE_FRACTION) == [], t.number
     assert not list(folder.glob(PARTIAL_GLOB)), "partial folder left"
+    for p in folder.glob("trial-*"):  # no folder of a trial that did not complete
+        assert int(p.name[len("trial-"):]) in {t.number for t in complete} | running, p
 
 
 
@@ -224,3 +232,71 @@ def load_trials() -> Callable[[str, str], list]:
 def check_exact() -> Callable[..., None]:
     """``check_exact(trials, n, artifact_folder, test_episodes, files=REF_FILES)``."""
     return _check_exact
+
+
+# --- a training stall at a known point, for kill and interrupt tests ---------------------
+
+_STALL = r'''
+import os, time
+
+def _stall(kind):
+    d = os.environ["LINKADAPT_STALL_DIR"]
+    with open(os.path.join(d, f"train-{kind}-{os.getpid()}"), "w"):
+        pass
+    while True:  # until a signal ends this process (or interrupts the trial)
+        time.sleep(0.05)
+
+if os.environ.get("LINKADAPT_STALL_DIR"):
+    import study._ql as _Q
+    _real_learn = _Q.QLearner.learn
+    def _learn(self, env, total_steps):
+        _real_learn(self, env, max(1, total_steps // 10))
+        _stall("ql")
+    _Q.QLearner.learn = _learn
+
+    import study._sb3 as _S
+    from stable_baselines3.common.callbacks import BaseCallback as _CB
+    class _StallCallback(_CB):
+        def _on_step(self):
+            if self.num_timesteps >= 100:
+                _stall("sb3")
+            return True
+    _real_build = _S.build_model
+    def _build_model(*a, **k):
+        model = _real_build(*a, **k)
+        real = model.learn
+        model.learn = lambda *a2, **k2: real(*a2, callback=_StallCallback(), **k2)
+        return model
+    _S.build_model = _build_model
+'''
+
+
+@pytest.fixture
+def stall(tmp_path: Path) -> Callable[[], tuple[dict[str, str], Callable[[int], None]]]:
+    """``env, wait = stall()``: run the CLI with ``env`` and every trial's training stalls
+    (in every worker process, via a ``sitecustomize``) after a tenth of its QL steps or 100 SB3
+    steps, and never finishes; ``wait(n, proc)`` returns once n trials are stalled there. A
+    kill or Ctrl-C then lands mid-training whatever the machine's speed."""
+    hooks = tmp_path / "_stall_hooks"
+    hooks.mkdir()
+    (hooks / "sitecustomize.py").write_text(_STALL)
+    marks = tmp_path / "_stalled"
+    marks.mkdir()
+
+    def make() -> tuple[dict[str, str], Callable[..., None]]:
+        env = {"LINKADAPT_STALL_DIR": str(marks),
+               "PYTHONPATH": os.pathsep.join([str(hooks), str(ROOT)])}
+
+        def wait(n: int, proc: subprocess.Popen | None = None, timeout: float = 120) -> None:
+            import time
+
+            deadline = time.monotonic() + timeout
+            while len(list(marks.iterdir())) < n:
+                assert time.monotonic() < deadline, "no trial reached its training"
+                if proc is not None:
+                    assert proc.poll() is None, proc.communicate()
+                time.sleep(0.05)
+
+        return env, wait
+
+    return make

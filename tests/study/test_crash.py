@@ -33,10 +33,11 @@ import study._runner as R
 import study._trial as T
 
 point, calls = os.environ["KILL_AT"], [0]
+nth = int(os.environ.get("KILL_NTH", "2"))
 
 def due():
     calls[0] += 1
-    return calls[0] == 2  # the second trial of this process
+    return calls[0] == nth  # the second trial of this process, by default
 
 def die():
     os.kill(os.getpid(), signal.SIGKILL)
@@ -58,6 +59,23 @@ elif point == "write":  # artifacts half-written: two files truncated mid-way
                 (folder / name).write_bytes(data[: len(data) // 2])
             die()
     T.write_artifacts = write_artifacts
+elif point == "after-constraint":  # the constraint is stored, the trial not yet COMPLETE
+    import optuna
+    real_set = optuna.trial.Trial.set_constraint
+    def set_constraint(self, *a, **k):
+        real_set(self, *a, **k)
+        if due():
+            die()
+    optuna.trial.Trial.set_constraint = set_constraint
+elif point == "mid-train":  # QL killed after some of its training steps, whatever the speed
+    import study._ql as Q
+    real_learn = Q.QLearner.learn
+    def learn(self, env, total_steps):
+        if due():
+            real_learn(self, env, max(1, total_steps // 4))
+            die()
+        return real_learn(self, env, total_steps)
+    Q.QLearner.learn = learn
 elif point == "after-rename":  # artifacts in place, the trial not yet told COMPLETE
     real_run = R.run_trial
     def run_trial(*a, **k):
@@ -81,7 +99,7 @@ def _wait_for(cond, timeout: float = 90, proc=None) -> None:
         time.sleep(0.1)
 
 
-@pytest.mark.parametrize("point", ["test", "write", "after-rename"])
+@pytest.mark.parametrize("point", ["test", "write", "after-rename", "after-constraint"])
 def test_sigkill_at_precise_point_then_resume(
     point, tmp_path, study_name, start_cli, run_cli, load_trials, check_exact
 ):
@@ -90,7 +108,10 @@ def test_sigkill_at_precise_point_then_resume(
     folder = res / study_name
     args = ["run", "--storage", db, "--study", study_name, "--trials", "3", "--results", str(res),
             *REF]
-    p = start_cli(argv=[sys.executable, "-c", KILLER, *args], env={"KILL_AT": point})
+    # A trial calls simulate twice (its test, then the genie for the diagnostics).
+    nth = "3" if point == "test" else "2"
+    p = start_cli(argv=[sys.executable, "-c", KILLER, *args],
+                  env={"KILL_AT": point, "KILL_NTH": nth})
     p.communicate(timeout=120)
     assert p.returncode == -signal.SIGKILL
 
@@ -98,8 +119,11 @@ def test_sigkill_at_precise_point_then_resume(
     assert trials[0].state == TrialState.COMPLETE
     assert trials[1].state == TrialState.RUNNING  # the storage never saw it finish
     partials = list(folder.glob(PARTIAL_GLOB))
-    if point == "after-rename":
+    if point in ("after-rename", "after-constraint"):
         assert not partials and (folder / "trial-1" / "trial.json").is_file()
+        # Full-looking, but the trial never completed: evaluate refuses it.
+        rc, _, err = run_cli("evaluate", "--model", str(folder / "trial-1"), "--episodes", "2")
+        assert rc == 2 and "not the folder of a complete trial" in err
     else:  # the half-done work is only in the hidden partial folder, never in trial-1/
         assert len(partials) == 1 and not (folder / "trial-1").exists()
         if point == "write":
@@ -119,6 +143,9 @@ def test_sigkill_at_precise_point_then_resume(
     (retry,) = [t for t in trials if t.user_attrs.get("retry_of") == 1]
     assert retry.state == TrialState.COMPLETE and retry.params == killed.params
     assert (folder / "trial-0" / "episodes.csv").read_bytes() == before  # untouched
+    if point in ("after-rename", "after-constraint"):  # set aside, not left as trial-1
+        assert not (folder / "trial-1").exists()
+        assert len(list(folder.glob(".trial-1.failed-*"))) == 1
     rc, out, err = run_cli("evaluate", "--model", retry.user_attrs["artifact_dir"],
                            "--episodes", "5", "--json")
     assert rc == 0, err
@@ -126,7 +153,7 @@ def test_sigkill_at_precise_point_then_resume(
 
 
 def test_sigkill_during_sb3_training_then_resume(
-    tmp_path, study_name, start_cli, run_cli, load_trials, check_exact
+    tmp_path, study_name, start_cli, run_cli, load_trials, check_exact, stall
 ):
     """A real SAC trial killed mid-``learn``; the resume trains it again; the model reloads."""
     db = f"sqlite:///{tmp_path / 's.db'}"
@@ -135,9 +162,9 @@ def test_sigkill_during_sb3_training_then_resume(
     args = ["run", "--storage", db, "--study", study_name, "--trials", "1", "--results", str(res),
             "--algo", "sac", "--train-episodes", "3", "--test-episodes", str(TEST_EPISODES),
             "--set", "episode_slots=200", "--no-progress"]
-    p = start_cli(*args)
-    _wait_for(lambda: list(folder.glob(PARTIAL_GLOB)), proc=p)
-    time.sleep(1.0)
+    hook_env, wait = stall()
+    p = start_cli(*args, env=hook_env)
+    wait(1, p)  # SAC is mid-learn (100 of its 600 steps done)
     (partial,) = folder.glob(PARTIAL_GLOB)
     p.kill()
     p.communicate(timeout=30)

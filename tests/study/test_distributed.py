@@ -91,7 +91,7 @@ def test_sqlite_two_processes_two_jobs_never_locked(
 
 @pytest.mark.postgres
 def test_heartbeat_fails_dead_worker_of_other_host_and_requeues(
-    pg_url, study_name, start_cli, run_cli, tmp_path, load_trials, check_exact
+    pg_url, study_name, start_cli, run_cli, tmp_path, load_trials, check_exact, stall
 ):
     """Host A is SIGKILLed mid-training; host B's heartbeat check (not the PID reaper, which
     only trusts tags of its own host) fails the trial after the grace period and re-runs the
@@ -102,13 +102,10 @@ def test_heartbeat_fails_dead_worker_of_other_host_and_requeues(
             "--results", str(res), "--algo", "ql", "--train-episodes", "30",
             "--test-episodes", str(TEST_EPISODES), "--set", "episode_slots=1000",
             "--heartbeat-interval", str(interval), "--grace-period", str(grace), "--no-progress"]
-    a = start_cli(*args, env={"LINKADAPT_HOSTNAME": "host-a"})
     folder = res / study_name
-    deadline = time.monotonic() + 90
-    while not list(folder.glob(PARTIAL_GLOB)):  # training has started
-        assert a.poll() is None and time.monotonic() < deadline, a.communicate()
-        time.sleep(0.1)
-    time.sleep(0.5)
+    hook_env, wait = stall()
+    a = start_cli(*args, env={"LINKADAPT_HOSTNAME": "host-a", **hook_env})
+    wait(1, a)  # mid-training, at a known point
     a.kill()
     a.wait()
     t_kill = time.monotonic()

@@ -7,7 +7,6 @@ import os
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import optuna
@@ -168,25 +167,17 @@ def test_failing_trial_is_stored_as_fail_and_study_goes_on(tmp_path: Path) -> No
     assert res.counts["complete"] == 1
 
 
-def test_sigkill_mid_trial_then_resume(tmp_path: Path) -> None:
+def test_sigkill_mid_trial_then_resume(tmp_path: Path, stall) -> None:
+    """Killed at a known point (a stalled training), not after a guessed sleep."""
     args = ["run", "--algo", "ql", "--trials", "2", "--storage", f"sqlite:///{tmp_path}/s.db",
             "--results", str(tmp_path / "res"), "--train-episodes", "40",
             "--test-episodes", "10", "--set", "episode_slots=500", "--no-progress"]
-    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    hook_env, wait = stall()
+    env = {**os.environ, **hook_env}
     p = subprocess.Popen([sys.executable, "-m", "study.cli", *args], cwd=tmp_path, env=env,
                          stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     storage = f"sqlite:///{tmp_path}/s.db"
-    deadline = time.time() + 60
-    while time.time() < deadline:  # wait until a trial is running
-        time.sleep(0.5)
-        try:
-            st = optuna.load_study(study_name="ql-quick", storage=storage)
-        except Exception:
-            continue
-        if any(t.state == TrialState.RUNNING and "worker" in t.user_attrs
-               for t in st.get_trials()):
-            break
-    time.sleep(1.0)
+    wait(1, p)
     p.send_signal(signal.SIGKILL)
     p.wait()
     st = optuna.load_study(study_name="ql-quick", storage=storage)
@@ -206,12 +197,15 @@ def test_sigkill_mid_trial_then_resume(tmp_path: Path) -> None:
 
 
 @pytest.mark.parametrize("jobs", [1, 2])
-def test_ctrl_c_keeps_finished_trials_and_resume_completes(tmp_path: Path, jobs: int) -> None:
+def test_ctrl_c_keeps_finished_trials_and_resume_completes(
+    tmp_path: Path, jobs: int, stall
+) -> None:
     storage = f"sqlite:///{tmp_path}/s.db"
     args = ["run", "--algo", "ql", "--trials", "3", "--jobs", str(jobs), "--storage", storage,
             "--results", str(tmp_path / "res"), "--train-episodes", "60",
             "--test-episodes", "10", "--no-progress"]
-    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    hook_env, wait = stall()
+    env = {**os.environ, **hook_env}
 
     def _restore_sigint() -> None:  # a shell's background job would start with SIGINT ignored
         signal.signal(signal.SIGINT, signal.SIG_DFL)
@@ -220,17 +214,7 @@ def test_ctrl_c_keeps_finished_trials_and_resume_completes(tmp_path: Path, jobs:
     p = subprocess.Popen([sys.executable, "-m", "study.cli", *args], cwd=tmp_path, env=env,
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                          preexec_fn=_restore_sigint)
-    deadline = time.time() + 90
-    while time.time() < deadline:
-        time.sleep(0.3)
-        try:
-            st = optuna.load_study(study_name="ql-quick", storage=storage)
-            if any(t.state == TrialState.RUNNING and "worker" in t.user_attrs
-                   for t in st.get_trials()):
-                break
-        except Exception:
-            continue
-    time.sleep(1.0)
+    wait(jobs, p)  # every worker is mid-training
     os.killpg(p.pid, signal.SIGINT)  # what Ctrl-C in a terminal does
     _, err = p.communicate(timeout=90)
     assert p.returncode == 130, err
