@@ -67,8 +67,11 @@ def build_model(
         kw["learning_starts"] = min(100, max(total_steps // 10, 1))
         sigma = hp.pop("action_noise", None)
         if sigma is not None:
-            kw["action_noise"] = NormalActionNoise(np.zeros(2), sigma * np.ones(2))
+            dims = int(np.prod(env.action_space.shape))  # 2, or 1 under blocklength='max'
+            kw["action_noise"] = NormalActionNoise(np.zeros(dims), sigma * np.ones(dims))
     kw.update(hp)
+    if "learning_starts" in kw:  # a tiny budget still learns from a tenth of its steps
+        kw["learning_starts"] = min(int(kw["learning_starts"]), max(total_steps // 10, 1))
     return SB3_CLASSES[algo]("MlpPolicy", env, **kw)
 
 

@@ -30,6 +30,72 @@ PG_SERVER = os.environ.get("LINKADAPT_TEST_PG", "postgresql://postgres@127.0.0.1
 
 CliResult = tuple[int, str, str]
 
+#: ``python -c KILLER ARGS`` runs the real CLI in a process that SIGKILLs itself at the point
+#: named by ``KILL_AT``, on the ``KILL_NTH``-th time it gets there (default 2: the second
+#: trial). Precise kill points without any test hook in the product code.
+KILLER = r"""
+import os, signal, sys
+import study._runner as R
+import study._trial as T
+
+point, calls = os.environ["KILL_AT"], [0]
+nth = int(os.environ.get("KILL_NTH", "2"))
+
+def due():
+    calls[0] += 1
+    return calls[0] == nth  # the second trial of this process, by default
+
+def die():
+    os.kill(os.getpid(), signal.SIGKILL)
+
+if point == "test":  # the model is saved, the test phase has begun
+    real_sim = T.simulate
+    def simulate(*a, **k):
+        if due():
+            die()
+        return real_sim(*a, **k)
+    T.simulate = simulate
+elif point == "write":  # artifacts half-written: two files truncated mid-way
+    real_write = T.write_artifacts
+    def write_artifacts(folder, out, meta):
+        real_write(folder, out, meta)
+        if due():
+            for name in ("episodes.csv", "metrics.json"):
+                data = (folder / name).read_bytes()
+                (folder / name).write_bytes(data[: len(data) // 2])
+            die()
+    T.write_artifacts = write_artifacts
+elif point == "after-constraint":  # the constraint is stored, the trial not yet COMPLETE
+    import optuna
+    real_set = optuna.trial.Trial.set_constraint
+    def set_constraint(self, *a, **k):
+        real_set(self, *a, **k)
+        if due():
+            die()
+    optuna.trial.Trial.set_constraint = set_constraint
+elif point == "mid-train":  # QL killed after some of its training steps, whatever the speed
+    import study._ql as Q
+    real_learn = Q.QLearner.learn
+    def learn(self, env, total_steps):
+        if due():
+            real_learn(self, env, max(1, total_steps // 4))
+            die()
+        return real_learn(self, env, total_steps)
+    Q.QLearner.learn = learn
+elif point == "after-rename":  # artifacts in place, the trial not yet told COMPLETE
+    real_run = R.run_trial
+    def run_trial(*a, **k):
+        out = real_run(*a, **k)
+        if due():
+            die()
+        return out
+    R.run_trial = run_trial
+
+from study.cli import main
+sys.exit(main(sys.argv[1:]))
+"""
+
+
 
 def cli_env(extra: dict[str, str] | None = None) -> dict[str, str]:
     """Environment of a CLI subprocess: this checkout first on the path, no debug tracebacks."""
