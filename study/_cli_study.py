@@ -162,6 +162,14 @@ def cmd_delete(a: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_results(a: argparse.Namespace) -> int:
+    from ._results import write_results
+
+    write_results(a.storage, a.out, a.results)
+    print(f"results written to {a.out}")
+    return 0
+
+
 def cmd_evidence(a: argparse.Namespace) -> int:
     from ._evidence import run_evidence
 
@@ -208,6 +216,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     ev.add_argument("--part", default="1/1",
                     help="K/N: run the K-th of N interleaved shares (one process per core)")
     ev.set_defaults(func=cmd_evidence)
+
+    rs = sub.add_parser("results", help="docs/results.md from the evidence studies")
+    rs.add_argument("--storage", default="sqlite:///results/evidence.db",
+                    help="storage of the evidence studies (default: %(default)s)")
+    rs.add_argument("--results", default="results/evidence", help="their artifact root")
+    rs.add_argument("--out", default="docs/results.md", help="output (default: %(default)s)")
+    rs.set_defaults(func=cmd_results)
 
     dm = sub.add_parser("demo", help="quick studies of sac, ql and the references, then a report")
     dm.add_argument("--storage", default=DEFAULT_STORAGE)

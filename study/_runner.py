@@ -561,12 +561,43 @@ def _first_interrupt_only(signum: int, frame: Any) -> None:
     raise KeyboardInterrupt
 
 
-def _worker_entry(cfg: StudyConfig) -> WorkerReport:
+def _watch_parent(parent: int, period: float = 1.0) -> None:
+    """Interrupt this worker when ``parent`` (the ``linkadapt run`` process) is gone.
+
+    A SIGKILLed parent cannot tell its loky workers to stop; reparented to PID 1 they would
+    finish the study on their own and stay alive. Polling the parent PID is portable (no
+    ``prctl``) and costs nothing; the worker's trial then fails and is re-queued as on Ctrl-C.
+    """
+
+    def watch() -> None:
+        while True:
+            time.sleep(period)
+            if os.getppid() != parent and not _pid_alive(parent):
+                break
+        os.kill(os.getpid(), signal.SIGINT)  # fail and re-queue the running trial
+        _WORKER_DONE.wait(60)  # its bookkeeping, then leave: nobody will send more work
+        os._exit(1)
+
+    if not _WATCHING.is_set():  # loky reuses a worker for later calls: one watcher is enough
+        _WATCHING.set()
+        threading.Thread(target=watch, name="linkadapt-parent-watch", daemon=True).start()
+
+
+_WATCHING = threading.Event()
+_WORKER_DONE = threading.Event()
+
+
+def _worker_entry(cfg: StudyConfig, parent: int | None = None) -> WorkerReport:
     signal.signal(signal.SIGINT, _first_interrupt_only)
+    if parent is not None:
+        _WORKER_DONE.clear()
+        _watch_parent(parent)
     try:
         return run_worker(dataclasses.replace(cfg, progress=False))
     except KeyboardInterrupt:  # between trials: nothing in flight to record
         return WorkerReport(interrupted=True)
+    finally:
+        _WORKER_DONE.set()
 
 
 @dataclass
@@ -610,13 +641,13 @@ def run_study(cfg: StudyConfig) -> StudyResult:
 def _run_parallel(cfg: StudyConfig, bar: _Progress | None) -> tuple[list[WorkerReport], bool]:
     from joblib import Parallel, delayed
 
-    seeds = np.random.SeedSequence(cfg.seed).spawn(cfg.jobs)
+    parent = os.getpid()
     box: dict[str, Any] = {}
 
     def target() -> None:
         try:
             box["reports"] = Parallel(n_jobs=cfg.jobs, backend="loky")(
-                delayed(_worker_entry)(cfg) for _ in seeds
+                delayed(_worker_entry)(cfg, parent) for _ in range(cfg.jobs)
             )
         except BaseException as e:  # re-raised in the main thread
             box["error"] = e

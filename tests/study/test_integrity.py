@@ -277,3 +277,37 @@ def test_model_folder_without_complete_marker_is_refused(tmp_path, run_cli):
     assert rc == 2 and "not the folder of a complete trial" in err
     rc, out, err = run_cli("evaluate", "--model", str(folder), "--episodes", "2", "--json")
     assert rc == 0, err
+
+
+def test_workers_stop_when_their_parent_is_killed(tmp_path, start_cli, run_cli, load_trials,
+                                                  stall):
+    import time
+
+    db = f"sqlite:///{tmp_path / 's.db'}"
+    args = ["run", "--storage", db, "--study", "s", "--trials", "3", "--jobs", "2",
+            "--results", str(tmp_path / "r"), "--algo", "ql", "--train-episodes", "20",
+            "--test-episodes", "5", "--set", "episode_slots=100", "--no-progress"]
+    hook_env, wait = stall()
+    p = start_cli(*args, env=hook_env)
+    wait(2, p)  # both workers are mid-training
+    workers = [int(f.name.rsplit("-", 1)[1]) for f in (tmp_path / "_stalled").iterdir()]
+    assert p.pid not in workers
+    p.kill()  # the parent alone: its workers are reparented, not killed
+    p.wait(timeout=30)  # (not communicate: the orphans hold its pipes)
+
+    def alive(pid: int) -> bool:
+        try:
+            with open(f"/proc/{pid}/stat") as f:
+                return f.read().rsplit(")", 1)[1].split()[0] != "Z"
+        except OSError:
+            return False
+
+    deadline = time.monotonic() + 60
+    while any(alive(w) for w in workers):
+        assert time.monotonic() < deadline, "orphaned workers kept running"
+        time.sleep(0.2)
+    trials = load_trials(db, "s")
+    assert not [t for t in trials if t.state == TrialState.RUNNING]
+    assert len([t for t in trials if t.state == TrialState.WAITING]) == 2  # re-queued
+    rc, out, err = run_cli(*args)
+    assert rc == 0 and "3/3 complete" in out, err

@@ -1,0 +1,259 @@
+"""docs/results.md: the evidence of the evidence plan, beside the references on the same seeds.
+
+``results_info`` computes everything (pure of any drawing); ``render_markdown`` formats it.
+A learned result counts only when, on the unseen test seeds, it is feasible, beats the best
+constant action (``const`` at its edge), beats fbl-la at its feasibility edge, and its action
+depends on its observation; the genie (the limit) stands beside it.
+"""
+
+from __future__ import annotations
+
+import datetime
+import os
+import platform
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import optuna
+from optuna.trial import TrialState
+
+from envs import (
+    ScenarioConfig,
+    episode_seeds,
+    feasibility_edge,
+    make_reference,
+    simulate,
+)
+
+from ._evidence import ABLATIONS, LEARNERS, SEED_W1, SEEDED, plan
+from ._runner import AVAILABILITY
+from ._storage import open_storage, with_retries
+
+#: A learner's action "depends on its observation" when its mean power moves by more than
+#: this [dB] across the deciles of what it observes.
+DEPENDENCE_DB = 1.0
+
+
+@dataclass
+class RefRow:
+    name: str
+    param: str
+    summary: dict[str, Any]
+
+
+@dataclass
+class LearnRow:
+    label: str  # algo/formulation, or ablation/NAME
+    best: dict[str, Any] | None  # the best feasible trial's attributes (None: none feasible)
+    closest: dict[str, Any] | None  # the trial nearest feasibility, when none is
+    trials: int
+    feasible: int
+
+
+@dataclass
+class SeedRow:
+    label: str
+    w1: float
+    energies: list[float]
+    feasible: list[bool]
+
+
+@dataclass
+class ResultsInfo:
+    scenario: ScenarioConfig
+    test_episodes: int
+    refs: dict[str, RefRow]
+    learners: list[LearnRow] = field(default_factory=list)
+    seeds: list[SeedRow] = field(default_factory=list)
+    ablations: list[LearnRow] = field(default_factory=list)
+    storage: str = ""
+
+
+def reference_rows(cfg: ScenarioConfig, seeds: list[int]) -> dict[str, RefRow]:
+    """MR, the genie (least energy in hopeless slots, and MR there), and the feasibility edges
+    of fbl-la, olla and const (bisection to 0.25 dB), all on ``seeds``."""
+    rows: dict[str, RefRow] = {}
+    for name, c in (("mr", cfg), ("genie", cfg), ("genie (mr in hopeless slots)",
+                                                  cfg.replace(genie_hopeless="mr"))):
+        pol = make_reference("mr" if name == "mr" else "genie", c)
+        rows[name] = RefRow(name, "", simulate(pol, c, seeds=seeds).summary)
+    for name in ("fbl-la", "olla", "const"):
+        edge = feasibility_edge(name, cfg, seeds, tol=0.25)
+        if edge.value is None:
+            continue
+        rows[name] = RefRow(name, f"{edge.param}={edge.value:.3g}", edge.result.summary)
+    return rows
+
+
+def _attrs(t: optuna.trial.FrozenTrial, study: str) -> dict[str, Any]:
+    a = dict(t.user_attrs)
+    a.update(study=study, number=t.number, feasible_stored=bool(
+        t.constraints and t.constraints.get(AVAILABILITY, 1.0) <= 0))
+    return a
+
+
+def _row(label: str, trials: list[dict[str, Any]]) -> LearnRow:
+    feas = [t for t in trials if t["feasible_stored"]]
+    best = min(feas, key=lambda t: t["energy_fraction"]) if feas else None
+    closest = None
+    if not feas and trials:
+        closest = max(trials, key=lambda t: t["feasible_episode_fraction"])
+    return LearnRow(label, best, closest, len(trials), len(feas))
+
+
+def results_info(storage_url: str, results: str = "results/evidence") -> ResultsInfo:
+    storage = open_storage(storage_url, create=False)
+    names = {s.study_name for s in with_retries(lambda: optuna.get_all_study_summaries(storage))}
+    by_label: dict[str, list[dict[str, Any]]] = {}
+    per_study: dict[str, list[dict[str, Any]]] = {}
+    test_episodes = 1000
+    for p in plan(storage_url, results):
+        name = p.config.study_name
+        if name not in names:
+            continue
+        st = optuna.load_study(study_name=name, storage=storage)
+        rows = [_attrs(t, name) for t in st.get_trials(deepcopy=False,
+                                                       states=(TrialState.COMPLETE,))]
+        by_label.setdefault(p.label, []).extend(rows)
+        per_study[name] = rows
+        test_episodes = p.config.resolved_preset().test_episodes
+    cfg = ScenarioConfig()
+    info = ResultsInfo(cfg, test_episodes,
+                       reference_rows(cfg, episode_seeds(0, test_episodes)), storage=storage_url)
+    for form in ("aligned", "paper"):
+        for algo in LEARNERS:
+            info.learners.append(_row(f"{algo}/{form}", by_label.get(f"{algo}/{form}", [])))
+    for algo in SEEDED:
+        rows = per_study.get(f"{algo}-aligned-w1={SEED_W1:g}", [])
+        if rows:
+            info.seeds.append(SeedRow(f"{algo}/aligned", SEED_W1,
+                                      [r["energy_fraction"] for r in rows],
+                                      [r["feasible_stored"] for r in rows]))
+    for name in ABLATIONS:
+        info.ablations.append(_row(f"ablation/{name}", by_label.get(f"ablation/{name}", [])))
+    return info
+
+
+# ---- rendering ----------------------------------------------------------------------------
+
+def _f(x: float | None, nd: int = 4) -> str:
+    return "–" if x is None else f"{x:.{nd}f}"
+
+
+def verdict(row: dict[str, Any], refs: dict[str, RefRow]) -> list[str]:
+    """What a learned result fails of the four rules (empty: it counts)."""
+    out = []
+    if not row["feasible_stored"]:
+        out.append("infeasible")
+    e = row["energy_fraction"]
+    if "const" in refs and not e < refs["const"].summary["energy_fraction"]:
+        out.append("does not beat const")
+    if "fbl-la" in refs and not e < refs["fbl-la"].summary["energy_fraction"]:
+        out.append("does not beat fbl-la")
+    if row.get("constant_policy") or row.get("obs_dependence_db", 0.0) < DEPENDENCE_DB:
+        out.append("action ignores the observation")
+    if row.get("outage_farming"):
+        out.append("farms outages")
+    return out
+
+
+def render_markdown(info: ResultsInfo) -> str:
+    refs = info.refs
+    fbl, genie = refs.get("fbl-la"), refs["genie"]
+    e_fbl = fbl.summary["energy_fraction"] if fbl else None
+    f1_fbl = fbl.summary["f1"] if fbl else None
+    e_genie = genie.summary["energy_fraction"]
+    lines = [
+        "# Results: do the learners adapt the link?",
+        "",
+        "Generated by `linkadapt results` from the studies of `linkadapt evidence` "
+        f"(storage `{info.storage}`), {datetime.date.today().isoformat()}, on "
+        f"{platform.machine()} with {os.cpu_count()} cores. Every figure below is measured on "
+        f"the same {info.test_episodes} × {info.scenario.episode_slots} unseen test slots "
+        "(study seed 0, test stream): learners and references face the same channel.",
+        "",
+        "A learned policy counts only if it is feasible, beats `const` and fbl-la at their "
+        "feasibility edges, and its power depends on its observation "
+        f"(mean power moves by > {DEPENDENCE_DB:g} dB across the deciles of what it observes).",
+        "",
+        "## References (the bars and the limit)",
+        "",
+        "| reference | parameter | energy_fraction | f1 | feasible episodes |",
+        "|---|---|---|---|---|",
+    ]
+    for r in refs.values():
+        s = r.summary
+        lines.append(f"| {r.name} | {r.param or '–'} | {_f(s['energy_fraction'])} | "
+                     f"{_f(s['f1'], 5)} | {s['feasible_episode_fraction']:.3f} |")
+    lines += [
+        "",
+        "Edges are found by bisection of the parameter to 0.25 dB (`envs.feasibility_edge`). "
+        "The genie spends the least energy in slots that no action can rescue; the row below "
+        "it spends MR's there, as the first release did.",
+        "",
+        "## Best feasible trial of every learner",
+        "",
+        "| learner / formulation | trials | feasible | energy_fraction | × fbl-la | × genie | "
+        "f1 | × fbl-la f1 | feasible episodes | training slots | power moves [dB] | verdict |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for row in info.learners:
+        lines.append(_learner_line(row, refs, e_fbl, f1_fbl, e_genie))
+    if info.seeds:
+        lines += ["", "## Seed spread (same ω1, same test seeds, different training seeds)", "",
+                  "| learner | ω1 | seeds | feasible | energy mean | min | max | × fbl-la (mean) |",
+                  "|---|---|---|---|---|---|---|---|"]
+        for s in info.seeds:
+            e = np.array(s.energies)
+            ratio = f"{e.mean() / e_fbl:.2f}" if e_fbl else "–"
+            lines.append(f"| {s.label} | {s.w1:g} | {len(e)} | {sum(s.feasible)}/{len(e)} | "
+                         f"{e.mean():.4f} | {e.min():.4f} | {e.max():.4f} | {ratio} |")
+    if any(r.trials for r in info.ablations):
+        lines += ["", f"## Ablation (SAC, ω1 = {SEED_W1:g}, one ingredient of the aligned "
+                  "formulation undone each; one training seed)", "",
+                  "| variant | feasible | energy_fraction | × fbl-la | feasible episodes | "
+                  "power moves [dB] | verdict |", "|---|---|---|---|---|---|---|"]
+        for row in info.ablations:
+            t = row.best or row.closest
+            if t is None:
+                lines.append(f"| {row.label} | not run | | | | | |")
+                continue
+            ratio = f"{t['energy_fraction'] / e_fbl:.2f}" if e_fbl else "–"
+            v = verdict(t, refs)
+            lines.append(f"| {row.label} | {row.feasible}/{row.trials} | "
+                         f"{_f(t['energy_fraction'])} | {ratio} | "
+                         f"{t['feasible_episode_fraction']:.3f} | "
+                         f"{t.get('obs_dependence_db', 0.0):.1f} | "
+                         f"{'counts' if not v else '; '.join(v)} |")
+    return "\n".join(lines) + "\n"
+
+
+def _learner_line(row: LearnRow, refs: dict[str, RefRow], e_fbl: float | None,
+                  f1_fbl: float | None, e_genie: float) -> str:
+    t = row.best or row.closest
+    if t is None:
+        return f"| {row.label} | 0 | – | not run | | | | | | | | |"
+    e, f1 = t["energy_fraction"], t["f1"]
+    v = verdict(t, refs)
+    shown = "counts" if not v else "; ".join(v)
+    if row.best is None:
+        shown = f"no feasible trial (closest shown): {shown}"
+    return (f"| {row.label} | {row.trials} | {row.feasible} | {_f(e)} | "
+            f"{e / e_fbl:.2f} | {e / e_genie:.1f} | {_f(f1, 5)} | "
+            f"{(f1 / f1_fbl if f1_fbl else float('nan')):.2f} | "
+            f"{t['feasible_episode_fraction']:.3f} | {t.get('train_steps', 0):,} | "
+            f"{t.get('obs_dependence_db', 0.0):.1f} | {shown} |")
+
+
+def write_results(storage_url: str, out: str = "docs/results.md",
+                  results: str = "results/evidence") -> ResultsInfo:
+    info = results_info(storage_url, results)
+    from pathlib import Path
+
+    path = Path(out)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(path.suffix + ".tmp")
+    tmp.write_text(render_markdown(info))
+    os.replace(tmp, path)
+    return info
