@@ -1,4 +1,4 @@
-"""linkadapt.envs — the in-X subnetwork link scenario (SPEC §1–§3).
+"""linkadapt.envs — the in-X subnetwork link scenario (docs/model.md §1–§3).
 
 Physics kernels are pure, vectorised numpy functions, one model per module; the Gymnasium
 environment and the batched simulator call the same kernels.

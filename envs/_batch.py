@@ -74,7 +74,7 @@ class SlotArrays:
 
 @dataclass(frozen=True)
 class SimResult:
-    """Outcome of one test run: summary (SPEC §2), per-episode metrics and burst histogram."""
+    """One test run: summary (docs/model.md §2), per-episode metrics and burst histogram."""
 
     summary: dict[str, Any]
     episodes: dict[str, np.ndarray]
@@ -83,7 +83,7 @@ class SimResult:
 
 
 def summarize(cfg: ScenarioConfig, outage, run, energy, reward, seeds) -> SimResult:
-    """All SPEC §2 metrics from per-slot arrays of shape (E, S)."""
+    """All docs/model.md §2 metrics from per-slot arrays of shape (E, S)."""
     avail = mx.availability(outage)
     ffrac = mx.feasible_episode_fraction(avail, cfg.availability_th)
     ep_reward = mx.mean_reward(reward)

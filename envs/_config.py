@@ -1,4 +1,4 @@
-"""Scenario configuration (SPEC §1): one frozen dataclass, the single source of every setting.
+"""Scenario configuration (docs/model.md §1): one frozen dataclass, the source of every setting.
 
 The CLI's ``--set key=value``, the presets and the metadata stored with a study are all generated
 from :class:`ScenarioConfig` — its fields, types, defaults and docstrings — never restated.
@@ -28,7 +28,7 @@ class ConfigError(ValueError):
 
 @dataclass(frozen=True)
 class ScenarioConfig:
-    """Every setting of the in-X subnetwork link scenario (SPEC §1, paper Table II).
+    """Every setting of the in-X subnetwork link scenario (docs/model.md §1, paper Table II).
 
     Powers are normalised to the noise (σ² = 1), so the transmit SNR ζ = p/σ² is dimensionless;
     energies E = ζ·m are in units of noise energy per channel use × channel uses.

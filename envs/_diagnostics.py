@@ -47,8 +47,8 @@ def policy_diagnostics(
     """Diagnostics of one recorded test run.
 
     ``obs`` (E, S, obs_dim), ``zeta`` and ``blocklength`` (E, S) are the recorded arrays;
-    ``summary`` its SPEC §2 metrics; ``genie_energy_fraction`` the genie's energy on the same
-    seeds (None to skip the outage-farming test).
+    ``summary`` its metrics (docs/model.md §2); ``genie_energy_fraction`` the genie's energy on the
+    same seeds (None to skip the outage-farming test).
     """
     zdb = 10.0 * np.log10(np.maximum(zeta, 1e-300))
     spread = float(np.std(zdb)) if zdb.size else 0.0

@@ -1,4 +1,4 @@
-"""Desired-link small-scale fading: Rayleigh block fading or Gauss–Markov AR(1) (SPEC §1).
+"""Desired-link small-scale fading: Rayleigh block fading or Gauss–Markov AR(1) (docs/model.md §1).
 
 Returns the power gain |h_t|² for slots t = 0..n−1 (slot 0 is the pilot slot before an episode),
 unit mean. Each episode draws from the explicit generator it is given; the ``*_raw`` functions

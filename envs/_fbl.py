@@ -1,4 +1,4 @@
-"""Finite-blocklength (FBL) outage model — paper eq. (3), SPEC §1 "Outage probability".
+"""Finite-blocklength (FBL) outage model — paper eq. (3), docs/model.md §1 "Outage probability".
 
 All functions are pure and vectorised: arguments broadcast as numpy arrays. The kernel
 :func:`outage_kernel` also runs on plain Python floats (with ``ops=SCALAR``, see ``_ops``), so
@@ -31,7 +31,7 @@ def fbl_scale(formula: Formula) -> float:
     if formula == "normal":
         return 1.0
     if formula == "paper":
-        return _LN2  # eq. (3) as printed: an extra ln 2 (SPEC: "units converted twice")
+        return _LN2  # eq. (3) as printed: an extra ln 2 (docs/model.md §1: units converted twice)
     raise ValueError(f"unknown FBL formula '{formula}' (normal or paper)")
 
 

@@ -1,4 +1,4 @@
-"""Bursty interference from N neighbouring subnetworks — paper eqs. (1)–(2), SPEC §1.
+"""Bursty interference from N neighbouring subnetworks — paper eqs. (1)–(2), docs/model.md §1.
 
 Each interferer alternates idle gaps and messages of ``ell`` slots. An idle interferer starts a
 message with probability μ per slot, so an idle gap is Geometric(μ) − 1 slots long (0 when μ = 1:

@@ -254,7 +254,7 @@ def observe(
 ) -> np.ndarray:
     """Observation (B, obs_dim) float32: last slot's SINR (or g) in dB, clipped, scaled to [−1, 1].
 
-    Optional extras (SPEC §1): the previous action (2 columns) and the run length scaled by
+    Optional extras (docs/model.md §1): the previous action (2 columns) and the run length scaled by
     ``run_length_cap``.
     """
     p0, p1 = _columns(prev_action)

@@ -1,4 +1,4 @@
-"""Metrics of one test run, E episodes × S slots (SPEC §2), as pure functions of per-slot arrays.
+"""Metrics of one test run, E episodes × S slots (docs/model.md §2): pure functions of slot arrays.
 
 Inputs are arrays of shape (E, S): ``outage`` (bool), ``run`` (C_t, int), ``energy`` (ζ·m),
 ``reward``. Runs never continue across episodes.

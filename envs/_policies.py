@@ -1,4 +1,4 @@
-"""Reference policies (SPEC §3): mr, ra, genie, fbl-la, olla.
+"""Reference policies (docs/model.md §3): mr, ra, genie, fbl-la, olla.
 
 A policy maps a batch of observations (B, obs_dim) to a batch of actions (B, 2) in [−1, 1]².
 It is reset with the batch size before each batch of episodes. Only ``genie`` (``oracle = True``)

@@ -1,4 +1,4 @@
-"""linkadapt.study — Algorithm 1 as resumable Optuna studies (SPEC §4).
+"""linkadapt.study — Algorithm 1 as resumable Optuna studies (docs/model.md §4).
 
 Library API::
 

@@ -1,4 +1,4 @@
-"""Study budgets (SPEC §4 "Presets") as frozen dataclasses; CLI flags are generated from them."""
+"""Study budgets (docs/model.md §4) as frozen dataclasses; CLI flags are generated from them."""
 
 from __future__ import annotations
 

@@ -1,5 +1,5 @@
-"""Statistics of the channel model over many seeded draws (SPEC §1), with tolerances that a wrong
-model (another mean, coherence, duty cycle, message length or INR law) would fail."""
+"""Statistics of the channel model over many seeded draws (docs/model.md §1), with tolerances that a
+wrong model (another mean, coherence, duty cycle, message length or INR law) would fail."""
 
 import math
 

@@ -1,4 +1,4 @@
-"""FBL kernel (SPEC §1 "Outage probability") against hand-computed values and its numerics."""
+"""FBL kernel (docs/model.md §1, outage) against hand-computed values and its numerics."""
 
 import math
 

@@ -1,4 +1,4 @@
-"""SPEC §2 metrics on hand-made outage sequences."""
+"""docs/model.md §2 metrics on hand-made outage sequences."""
 
 import numpy as np
 import pytest

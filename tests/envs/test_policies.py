@@ -1,4 +1,4 @@
-"""Reference policies (SPEC §3): MR, genie, fbl-la, olla and the least-energy solver."""
+"""Reference policies (docs/model.md §3): MR, genie, fbl-la, olla and the least-energy solver."""
 
 import numpy as np
 import pytest
