@@ -187,6 +187,10 @@ def _is_transient(e: BaseException) -> bool:
     for err in (e, e.__cause__, e.__context__):
         if isinstance(err, (sa.OperationalError, sa.TimeoutError, sqlite3.OperationalError)):
             return True
+        # A connection dropped mid-transaction (pg_terminate_backend, a restarted server)
+        # leaves the session needing a rollback; Optuna's next call opens a fresh session.
+        if isinstance(err, sa.PendingRollbackError):
+            return True
         if isinstance(err, sa.DBAPIError) and err.connection_invalidated:
             return True
     return False
@@ -235,6 +239,9 @@ for _name in (
     "get_trial_id_from_study_id_trial_number", "set_trial_param", "set_trial_user_attr",
     "set_trial_system_attr", "set_trial_intermediate_value", "set_trial_state_values",
     "record_heartbeat", "_get_stale_trial_ids",
+    # Private methods that Optuna's _CachedStorage calls on its backend (checked against
+    # Optuna 5.1): reads, and a parameter write that is idempotent.
+    "_get_trials", "_get_best_trial_id", "_set_trial_param",
 ):
     setattr(RetryingRDBStorage, _name, _retrying(_name))
 del _name
@@ -368,7 +375,8 @@ def open_storage(
     elif url.startswith(("postgres", "mysql")):
         engine_kwargs["connect_args"] = {"connect_timeout": 10}
     driver_url = _driver_url(url)
-    for attempt in range(5):
+    attempts = 8
+    for attempt in range(attempts):
         try:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
@@ -390,7 +398,7 @@ def open_storage(
         except Exception as e:  # sqlalchemy raises a zoo of types for bad/unreachable URLs
             # Workers started together race to create the schema: the losers see "table
             # exists" / "duplicate key"; the tables are there now, so opening again succeeds.
-            if attempt < 4 and _SCHEMA_RACE.search(str(e)):
+            if attempt < attempts - 1 and (_SCHEMA_RACE.search(str(e)) or _is_transient(e)):
                 time.sleep(0.2 + random.random())
                 continue
             raise LinkadaptError(f"cannot open storage {redact(url)}: {_first_line(e)}") from None

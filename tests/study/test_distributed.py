@@ -175,3 +175,44 @@ def test_requeued_trial_does_not_inherit_attempt_attrs(tmp_path):
         assert len(study.trials) <= 4  # at most 3 retries per original trial
     assert len(study.trials) == 4
     assert study.trials[-1].system_attrs["retry_history"] == [0, 1, 2]
+
+
+@pytest.mark.postgres
+def test_dropped_connections_are_retried(
+    pg_url, study_name, start_cli, tmp_path, load_trials, check_exact
+):
+    """``pg_terminate_backend`` on every connection of the workers, in a loop while two of
+    them run: both finish, with exactly N trials (a dropped connection is transient)."""
+    import psycopg2
+
+    res = tmp_path / "shared-results"
+    n = 12
+    args = ["run", "--storage", pg_url, "--study", study_name, "--trials", str(n),
+            "--results", str(res), *REF]
+    procs = [start_cli(*args, env={"LINKADAPT_HOSTNAME": f"host-{i}"}) for i in range(2)]
+    db = pg_url.rsplit("/", 1)[1]
+    con = psycopg2.connect(pg_url.rsplit("/", 1)[0] + "/postgres")
+    con.autocommit = True
+    killed = 0
+    def started() -> bool:  # both workers are in: the schema and the study exist
+        try:
+            return any(t.state == TrialState.COMPLETE for t in load_trials(pg_url, study_name))
+        except Exception:
+            return False
+
+    while not started() and any(p.poll() is None for p in procs):
+        time.sleep(0.1)
+    with con.cursor() as cur:
+        while any(p.poll() is None for p in procs):
+            cur.execute("SELECT pg_terminate_backend(pid) FROM pg_stat_activity "
+                        "WHERE datname = %s AND pid <> pg_backend_pid()", (db,))
+            killed += sum(1 for (ok,) in cur.fetchall() if ok)
+            time.sleep(0.3)
+    con.close()
+    outs = wait_all(procs)
+    for rc, o, e in outs:
+        assert rc == 0, e
+        assert f"{n}/{n} complete" in o
+    assert killed > 0, "no connection was dropped: the test proved nothing"
+    check_exact(load_trials(pg_url, study_name), n, res / study_name, TEST_EPISODES)
+    print(f"\n{killed} connections terminated while 2 workers ran {n} trials")
