@@ -17,8 +17,11 @@ from ._errors import LinkadaptError
 from ._runner import StudyConfig, run_study
 
 ALIGNED_W1 = (0.35, 0.45, 0.6)
-SEED_W1 = 0.45  # the ω1 at which SAC and TD3 are trained with 3 seeds
+#: The ω1 at which SAC and TD3 are trained with 3 seeds (their best single-seed point in a
+#: first pass over ALIGNED_W1), and further points below it for the two of them.
+SEED_W1 = 0.35
 SEEDED = ("sac", "td3")
+EXTRA_W1 = (0.25, 0.3)
 LEARNERS = ("sac", "td3", "ddpg", "ppo", "a2c", "ql")
 #: Ablation of the aligned formulation on SAC at ω1 = SEED_W1: one ingredient undone each.
 ABLATIONS: dict[str, dict[str, object]] = {
@@ -48,6 +51,11 @@ def plan(storage: str, results: str) -> list[PlannedStudy]:
             out.append(PlannedStudy(f"{algo}/aligned", dataclasses.replace(
                 base, algo=algo, preset="aligned", space="aligned", w1=w1, trials=trials,
                 scenario=scen, study=f"{algo}-aligned-w1={w1:g}")))
+    for algo in SEEDED:
+        for w1 in EXTRA_W1:
+            out.append(PlannedStudy(f"{algo}/aligned", dataclasses.replace(
+                base, algo=algo, preset="aligned", space="aligned", w1=w1, trials=1,
+                scenario=aligned, study=f"{algo}-aligned-w1={w1:g}")))
     for algo in LEARNERS:
         out.append(PlannedStudy(f"{algo}/paper", dataclasses.replace(
             base, algo=algo, preset="paper", space="paper", w1=0.3, trials=1,
@@ -55,7 +63,7 @@ def plan(storage: str, results: str) -> list[PlannedStudy]:
     for name, change in ABLATIONS.items():
         out.append(PlannedStudy(f"ablation/{name}", dataclasses.replace(
             base, algo="sac", preset="aligned", space="aligned", w1=SEED_W1, trials=1,
-            scenario=aligned.replace(**change), study=f"sac-ablation-{name}")))
+            scenario=aligned.replace(**change), study=f"sac-ablation-{name}-w1={SEED_W1:g}")))
     return out
 
 

@@ -26,7 +26,7 @@ from envs import (
     simulate,
 )
 
-from ._evidence import ABLATIONS, LEARNERS, SEED_W1, SEEDED, plan
+from ._evidence import ABLATIONS, LEARNERS, SEED_W1, plan
 from ._runner import AVAILABILITY
 from ._storage import open_storage, with_retries
 
@@ -124,10 +124,10 @@ def results_info(storage_url: str, results: str = "results/evidence") -> Results
     for form in ("aligned", "paper"):
         for algo in LEARNERS:
             info.learners.append(_row(f"{algo}/{form}", by_label.get(f"{algo}/{form}", [])))
-    for algo in SEEDED:
-        rows = per_study.get(f"{algo}-aligned-w1={SEED_W1:g}", [])
-        if rows:
-            info.seeds.append(SeedRow(f"{algo}/aligned", SEED_W1,
+    for p in plan(storage_url, results):  # every study trained with 3 or more seeds
+        rows = per_study.get(p.config.study_name, [])
+        if len(rows) >= 3 and p.config.w1 is not None:
+            info.seeds.append(SeedRow(p.label, p.config.w1,
                                       [r["energy_fraction"] for r in rows],
                                       [r["feasible_stored"] for r in rows]))
     for name in ABLATIONS:
