@@ -32,6 +32,8 @@ class EvalRequest:
     seed: int = 0
     scenario: ScenarioConfig = field(default_factory=ScenarioConfig)
     overrides: tuple[str, ...] = ()  # the ``--set`` items given, applied to a model's scenario
+    storage: str | None = None  # where a model's trial is looked up (default: its trial.json's)
+    trust_model: bool = False  # load a model whose hash cannot be checked (trusted source)
 
 
 def parse_params(items: list[str]) -> dict[str, float]:
@@ -63,7 +65,8 @@ def evaluate(req: EvalRequest) -> tuple[SimResult, dict[str, Any]]:
             changes = parse_overrides(list(req.overrides))
         except ConfigError as e:
             raise LinkadaptError(str(e)) from None
-        policy, scenario, label = load_trial_policy(Path(req.model), changes)
+        policy, scenario, label = load_trial_policy(Path(req.model), changes, req.storage,
+                                                    req.trust_model)
     elif req.policy is not None:
         try:
             policy = make_reference(req.policy, req.scenario, **req.params)

@@ -24,8 +24,45 @@ def _trial_meta(folder: Path) -> dict[str, Any]:
         raise LinkadaptError(f"{meta_path} is unreadable or corrupt ({e})") from None
 
 
+def verify_model(folder: Path, meta: dict[str, Any], model_file: Path,
+                 storage: str | None = None) -> None:
+    """Refuse a model file whose SHA-256 is not the one its trial stored when it completed.
+
+    SB3's ``.zip`` unpickles its contents, so loading a model runs code: a model must come
+    from the storage that trained it. The trial is looked up in ``storage`` (default: the one
+    its ``trial.json`` names).
+    """
+    import optuna
+
+    from ._storage import open_storage, with_retries
+    from ._trial import sha256_file
+
+    url = storage or meta.get("storage")
+    hint = "give --storage URL of its study, or --trust-model if the file is from a trusted source"
+    if not url:
+        raise LinkadaptError(f"cannot verify {model_file}: its trial.json names no storage; {hint}")
+    try:
+        st = optuna.load_study(study_name=str(meta["study"]),
+                               storage=open_storage(url, create=False))
+        trials = with_retries(lambda: st.get_trials(deepcopy=False))
+    except (LinkadaptError, KeyError) as e:
+        raise LinkadaptError(f"cannot verify {model_file} ({e}); {hint}") from None
+    mine = [t for t in trials if t.number == meta.get("number")]
+    stored = mine[0].user_attrs.get("artifact_sha256", {}) if mine else {}
+    want = stored.get(model_file.name) if isinstance(stored, dict) else None
+    if want is None:
+        raise LinkadaptError(
+            f"cannot verify {model_file}: trial {meta.get('number')} of study "
+            f"'{meta.get('study')}' has no stored hash for it; {hint}")
+    if sha256_file(model_file) != want:
+        raise LinkadaptError(
+            f"refusing {model_file}: its SHA-256 differs from the one trial "
+            f"{meta.get('number')} stored (the file was changed; a model file is code); {hint}")
+
+
 def load_trial_policy(
-    path: Path, overrides: dict[str, Any] | None = None
+    path: Path, overrides: dict[str, Any] | None = None, storage: str | None = None,
+    trust: bool = False,
 ) -> tuple[Any, ScenarioConfig, str]:
     """Policy, scenario and label of the trial whose model is ``path`` (file or folder).
 
@@ -55,6 +92,8 @@ def load_trial_policy(
     model_file = folder / MODEL_FILES[spec.kind]
     if not model_file.is_file():
         raise LinkadaptError(f"model file {model_file} is missing")
+    if not trust:
+        verify_model(folder, meta, model_file, storage)
     label = f"{spec.name}:{folder.name}"
     try:
         if spec.kind == "reference":

@@ -8,6 +8,7 @@ its worker waits while the trials in flight finish, then asks again if one of th
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import datetime
 import errno
@@ -33,7 +34,9 @@ from ._sampling import SAMPLERS, make_sampler
 from ._storage import (
     DEFAULT_STORAGE,
     host_name,
+    is_journal,
     open_storage,
+    recorded_url,
     redact,
     retry_callback,
     with_retries,
@@ -247,9 +250,13 @@ def reap_dead_workers(study: optuna.Study, orphan_after: float | None = None) ->
     for t in with_retries(lambda: study.get_trials(deepcopy=False, states=(TrialState.RUNNING,))):
         tag = str(t.user_attrs.get("worker", ""))
         h, _, pid = tag.rpartition(":")
+        beat = t.user_attrs.get(HEARTBEAT_ATTR)
         if not tag and orphan_after is not None and t.datetime_start is not None \
                 and (now - t.datetime_start).total_seconds() > orphan_after:
             reason = "its worker vanished before tagging it"
+        elif isinstance(beat, int | float) and orphan_after is not None \
+                and time.time() - beat > orphan_after:
+            reason = f"worker {tag} stopped its heartbeat"
         elif h != host or not pid.isdigit() or _pid_alive(int(pid)):
             continue
         else:
@@ -413,7 +420,10 @@ class _Objective:
         artifact_dir = self.folder / f"trial-{trial.number}"
         meta = {"study": cfg.study_name, "number": trial.number, "algo": spec.name,
                 "kind": spec.kind, "scenario": tspec.scenario.to_dict(), "params": params,
-                "hyperparameters": hp, "train_seed": train_seed, "w1": w1}
+                "hyperparameters": hp, "train_seed": train_seed, "w1": w1,
+                "storage": recorded_url(cfg.storage)}
+        beat = _JournalHeartbeat(self.study, trial._trial_id, cfg.heartbeat_interval) \
+            if is_journal(cfg.storage) else None
         try:
             out = run_trial(tspec, artifact_dir, meta)
         except KeyboardInterrupt:
@@ -425,8 +435,12 @@ class _Objective:
             if isinstance(e, OSError) and e.errno in _FATAL_ERRNOS:
                 trial.set_user_attr("fatal", True)  # disk full etc.: stop, re-queue, resume
             raise
+        finally:
+            if beat is not None:
+                beat.stop()
         attrs = out.user_attrs()
-        attrs.update(w1=w1, seed=train_seed, artifact_dir=str(artifact_dir.absolute()))
+        attrs.update(w1=w1, seed=train_seed, artifact_dir=str(artifact_dir.absolute()),
+                     artifact_sha256=out.sha256)
         for k, v in attrs.items():
             trial.set_user_attr(k, v)
         s = out.result.summary
@@ -436,6 +450,40 @@ class _Objective:
         # Last, so that it includes the storage writes above.
         trial.set_user_attr("wall_seconds", time.perf_counter() - t_start)
         return s["f1"], s["energy_fraction"]
+
+
+#: User attribute of a journal trial's heartbeat (seconds since the epoch, by its host's clock).
+HEARTBEAT_ATTR = "heartbeat"
+
+
+class _JournalHeartbeat:
+    """Heartbeats for journal storages, which have none of their own (RDB storages do).
+
+    While a trial runs, a thread stores the time every ``interval`` seconds as a user
+    attribute; any worker on any host fails a RUNNING trial whose last beat is older than the
+    grace period (``reap_dead_workers``), so a trial killed on another host is re-queued instead
+    of holding the study's last slot for ever. It relies on the hosts' clocks agreeing (NTP).
+    """
+
+    def __init__(self, study: optuna.Study, trial_id: int, interval: float) -> None:
+        self.study, self.trial_id, self.interval = study, trial_id, interval
+        self._stop = threading.Event()
+        self._beat()
+        self._thread = threading.Thread(target=self._run, name="linkadapt-heartbeat",
+                                        daemon=True)
+        self._thread.start()
+
+    def _beat(self) -> None:
+        with contextlib.suppress(optuna.exceptions.UpdateFinishedTrialError):
+            self.study._storage.set_trial_user_attr(self.trial_id, HEARTBEAT_ATTR, time.time())
+
+    def _run(self) -> None:
+        while not self._stop.wait(self.interval):
+            self._beat()
+
+    def stop(self) -> None:
+        self._stop.set()
+        self._thread.join(timeout=5)
 
 
 @dataclass
@@ -635,6 +683,8 @@ def run_study(cfg: StudyConfig) -> StudyResult:
         if bar:
             bar.update()
             bar.close()
+    # Trials reaped while this run went on (another host's) may have left partial folders.
+    _clean_partials(Path(cfg.results) / cfg.study_name, study)
     return StudyResult(cfg.study_name, count_states(study), interrupted, reports)
 
 

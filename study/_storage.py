@@ -306,6 +306,19 @@ def resolve_url(url: str) -> str:
     return url
 
 
+def recorded_url(url: str) -> str:
+    """The storage URL as written into a trial's ``trial.json``: file paths made absolute (so
+    ``evaluate --model`` finds the storage from any folder), passwords redacted."""
+    if url.startswith("env:"):
+        return url
+    if is_journal(url):
+        return str(Path(url).absolute())
+    if url.startswith("sqlite:///") and not url.startswith("sqlite:////"):
+        path, sep, query = url[len("sqlite:///"):].partition("?")
+        return f"sqlite:///{Path(path).absolute()}{sep}{query}"
+    return redact(url)
+
+
 def sqlite_path(url: str) -> Path | None:
     """The database file of a ``sqlite:///PATH[?query]`` URL; None for any other URL.
 

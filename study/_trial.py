@@ -10,6 +10,7 @@ next run on the same host, see :func:`parse_partial`).
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import shutil
@@ -56,6 +57,7 @@ class TrialOutcome:
     test_seconds: float
     write_seconds: float = 0.0
     diagnostics: dict[str, Any] = field(default_factory=dict)
+    sha256: dict[str, str] = field(default_factory=dict)  # artifact file → its SHA-256
 
     def user_attrs(self) -> dict[str, Any]:
         s = self.result.summary
@@ -193,6 +195,7 @@ def run_trial(spec: TrialSpec, artifact_dir: Path, meta: dict[str, Any]) -> Tria
         out = TrialOutcome(res, curve, steps, train_s, test_s, diagnostics=diag)
         t1 = time.perf_counter()
         write_artifacts(tmp, out, meta)
+        out.sha256 = artifact_hashes(tmp)
         _fsync_tree(tmp)  # data on disk before the rename makes it visible
         if artifact_dir.exists():  # left by an attempt killed between rename and tell
             _check_owner(artifact_dir, meta)
@@ -219,6 +222,21 @@ def trial_diagnostics(spec: TrialSpec, res: SimResult) -> dict[str, Any]:
         genie = g.summary["energy_fraction"]
     sl = res.slots
     return policy_diagnostics(sl.obs, sl.zeta, sl.blocklength, res.summary, genie)
+
+
+def sha256_file(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def artifact_hashes(folder: Path) -> dict[str, str]:
+    """SHA-256 of every artifact file of a trial folder (stored with the trial: a model file
+    is code to SB3's loader, so one that differs from its trial's is refused)."""
+    return {p.name: sha256_file(p) for p in sorted(folder.iterdir())
+            if p.is_file() and p.name != COMPLETE_MARKER}
 
 
 def _check_owner(folder: Path, meta: dict[str, Any]) -> None:

@@ -39,6 +39,7 @@ def _cmd_evaluate(a: argparse.Namespace) -> int:
         policy=a.policy, params=parse_params(a.param), model=a.model, episodes=a.episodes,
         seed=a.seed, scenario=scenario_from_cli(a.sets, a.steps, a.formulation),
         overrides=tuple(a.sets) + ((f"episode_slots={a.steps}",) if a.steps is not None else ()),
+        storage=a.storage, trust_model=a.trust_model,
     )
     _, out = evaluate(req)
     if a.json:
@@ -91,7 +92,13 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--episodes", type=int, default=1000)
     ev.add_argument("--steps", type=int, default=None, help="slots per episode (S)")
     ev.add_argument("--seed", type=int, default=0)
-    ev.add_argument("--json", action="store_true")
+    ev.add_argument("--json", action="store_true", help="one line of strict JSON")
+    ev.add_argument("--storage", default=None,
+                    help="storage of the model's study, to check the model's SHA-256 "
+                         "(default: the one its trial.json names)")
+    ev.add_argument("--trust-model", action="store_true",
+                    help="load a model whose hash cannot be checked: model files are code "
+                         "(SB3 unpickles them), so only from a trusted source")
     _add_scenario(ev)
     ev.set_defaults(func=_cmd_evaluate)
 

@@ -216,3 +216,30 @@ def test_dropped_connections_are_retried(
     assert killed > 0, "no connection was dropped: the test proved nothing"
     check_exact(load_trials(pg_url, study_name), n, res / study_name, TEST_EPISODES)
     print(f"\n{killed} connections terminated while 2 workers ran {n} trials")
+
+
+def test_journal_trial_killed_on_another_host_is_reaped(
+    start_cli, run_cli, tmp_path, study_name, load_trials, check_exact, stall
+):
+    """Journals have no heartbeats of Optuna's: ours fail the dead trial of host A after the
+    grace period, and host B completes the study instead of waiting for ever."""
+    journal = tmp_path / "studies.log"
+    res = tmp_path / "res"
+    args = ["run", "--storage", str(journal), "--study", study_name, "--trials", "2",
+            "--results", str(res), "--algo", "ql", "--train-episodes", "20",
+            "--test-episodes", str(TEST_EPISODES), "--set", "episode_slots=50",
+            "--heartbeat-interval", "1", "--grace-period", "3", "--no-progress"]
+    hook_env, wait = stall()
+    a = start_cli(*args, env={"LINKADAPT_HOSTNAME": "host-a", **hook_env})
+    wait(1, a)
+    a.kill()
+    a.communicate(timeout=30)
+    (dead,) = load_trials(str(journal), study_name)
+    assert dead.state == TrialState.RUNNING and "heartbeat" in dead.user_attrs
+    rc, out, err = run_cli(*args, env={"LINKADAPT_HOSTNAME": "host-b"}, timeout=120)
+    assert rc == 0, err
+    trials = load_trials(str(journal), study_name)
+    check_exact(trials, 2, res / study_name, TEST_EPISODES,
+                files=(*REF_FILES[:4], "model.npz", "train_curve.csv"))
+    (failed,) = [t for t in trials if t.number == dead.number]
+    assert failed.state == TrialState.FAIL and "heartbeat" in failed.user_attrs["fail_reason"]

@@ -311,3 +311,32 @@ def test_workers_stop_when_their_parent_is_killed(tmp_path, start_cli, run_cli, 
     assert len([t for t in trials if t.state == TrialState.WAITING]) == 2  # re-queued
     rc, out, err = run_cli(*args)
     assert rc == 0 and "3/3 complete" in out, err
+
+
+def test_a_changed_model_file_is_refused_unless_trusted(tmp_path, run_cli):
+    db = f"sqlite:///{tmp_path / 's.db'}"
+    res = tmp_path / "res"
+    assert run_cli("run", "--storage", db, "--study", "s", "--trials", "1", "--results",
+                   str(res), "--algo", "ql", "--train-episodes", "1", "--test-episodes", "5",
+                   "--set", "episode_slots=20", "--no-progress")[0] == 0
+    folder = res / "s" / "trial-0"
+    ok = ["evaluate", "--model", str(folder), "--episodes", "2", "--steps", "20", "--json"]
+    rc, out, err = run_cli(*ok)
+    assert rc == 0, err
+    # Moved elsewhere (a shared folder): still verified against the storage its trial names.
+    moved = tmp_path / "elsewhere" / "trial-0"
+    shutil.copytree(folder, moved)
+    assert run_cli(*ok[:2], str(moved), *ok[3:])[0] == 0
+    model = moved / "model.npz"
+    model.write_bytes(model.read_bytes() + b"\0")  # a crafted or damaged model
+    rc, out, err = run_cli(*ok[:2], str(moved), *ok[3:])
+    assert rc == 2 and "SHA-256 differs" in err and len(err.strip().splitlines()) == 1
+    rc, out, err = run_cli(*ok[:2], str(moved), *ok[3:], "--storage",
+                           f"sqlite:///{tmp_path / 'none.db'}")
+    assert rc == 2 and "cannot verify" in err
+    shutil.copy(folder / "model.npz", model)
+    (moved / "model.npz").write_bytes((folder / "model.npz").read_bytes())
+    assert run_cli(*ok[:2], str(moved), *ok[3:])[0] == 0
+    model.write_bytes(model.read_bytes() + b"\0")
+    rc, out, err = run_cli(*ok[:2], str(moved), *ok[3:], "--trust-model")
+    assert rc in (0, 2) and "SHA-256" not in err  # trusted: loaded (or refused as corrupt)
