@@ -30,7 +30,10 @@ _RC = {
     "ytick.labelsize": 7,
     "legend.fontsize": 7,
     "lines.linewidth": 1.1,
-    "savefig.dpi": 200,
+    "savefig.dpi": 300,
+    # TrueType (Type 42) fonts in PDFs: IEEE PDF eXpress rejects Type 3 fonts.
+    "pdf.fonttype": 42,
+    "ps.fonttype": 42,
 }
 _PALETTE = (
     "#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b",
@@ -79,10 +82,11 @@ def _no_data(ax: Axes, what: str) -> None:
 def save_figure(fig: Figure, out_dir: Path, stem: str, formats: Sequence[str]) -> list[Path]:
     """Write ``fig`` as ``out_dir/stem.<fmt>`` for every format; return the paths."""
     paths = []
-    for fmt in formats:
-        path = out_dir / f"{stem}.{fmt}"
-        fig.savefig(path, format=fmt)
-        paths.append(path)
+    with _rc():  # savefig reads dpi and font types from rcParams at save time
+        for fmt in formats:
+            path = out_dir / f"{stem}.{fmt}"
+            fig.savefig(path, format=fmt, dpi=_RC["savefig.dpi"])
+            paths.append(path)
     return paths
 
 

@@ -12,6 +12,7 @@ from ._evaluate import EvalRequest, evaluate
 from ._presets import PRESETS, Preset, get_preset
 from ._runner import StudyConfig, StudyResult, count_states, open_study, run_study
 from ._storage import DEFAULT_STORAGE, open_storage, redact
+from ._version import __version__
 
 __all__ = [
     "ALGORITHMS",
@@ -24,6 +25,7 @@ __all__ = [
     "Preset",
     "StudyConfig",
     "StudyResult",
+    "__version__",
     "count_states",
     "evaluate",
     "get_algo",

@@ -21,6 +21,35 @@ def _arg_type(tp: Any) -> type:
     return args[0] if args else tp
 
 
+def _algo_choices() -> list[str]:
+    from ._algos import ALGORITHMS
+
+    return list(ALGORITHMS)
+
+
+def _preset_choices() -> list[str]:
+    from ._presets import PRESETS
+
+    return list(PRESETS)
+
+
+def _sampler_choices() -> list[str]:
+    from ._sampling import SAMPLERS
+
+    return list(SAMPLERS)
+
+
+def _space_choices() -> list[str]:
+    from ._algos import SPACES
+
+    return list(SPACES)
+
+
+#: Options whose values are a closed list, shown by ``--help`` and checked by argparse.
+_CHOICES = {"algo": _algo_choices, "preset": _preset_choices, "sampler": _sampler_choices,
+            "space": _space_choices}
+
+
 def add_study_config_args(p: argparse.ArgumentParser) -> None:
     """One flag per ``StudyConfig`` field, with its type, default and documentation."""
     from ._runner import StudyConfig
@@ -31,8 +60,14 @@ def add_study_config_args(p: argparse.ArgumentParser) -> None:
             continue
         flags = [f"--{f.name.replace('_', '-')}", *_ALIASES.get(f.name, [])]
         default = f.default
+        doc = f.metadata["doc"]
+        if "default" not in doc:  # a doc that explains its default is not told it twice
+            doc += f" (default: {default})"
+        kw: dict[str, Any] = {}
+        if f.name in _CHOICES:  # listed, and checked by StudyConfig.validate (its own message)
+            kw["metavar"] = "{" + ",".join(_CHOICES[f.name]()) + "}"
         p.add_argument(*flags, dest=f.name, type=_arg_type(hints[f.name]), default=default,
-                       help=f"{f.metadata['doc']} (default: {default})")
+                       help=doc, **kw)
 
 
 def add_scenario_args(p: argparse.ArgumentParser) -> None:

@@ -71,16 +71,19 @@ class StudyConfig:
     study: str | None = _opt(None, "study name (default: ALGO-PRESET[-w1=X])")
     storage: str = _opt(DEFAULT_STORAGE, "Optuna storage URL, or a path ending in .log")
     trials: int | None = _opt(None, "total number of complete trials (default: the preset's)")
-    preset: str = _opt("quick", "budget preset: quick or paper")
-    train_episodes: int | None = _opt(None, "override the preset's training episodes")
-    test_episodes: int | None = _opt(None, "override the preset's test episodes")
+    preset: str = _opt("quick", "budget preset: quick, paper or aligned")
+    train_episodes: int | None = _opt(None, "override the preset's training episodes "
+                                      "(default: the preset's)")
+    test_episodes: int | None = _opt(None, "override the preset's test episodes "
+                                     "(default: the preset's)")
     jobs: int = _opt(1, "worker processes on this machine (joblib)")
     sampler: str = _opt("random", "outer-loop sampler: " + ", ".join(SAMPLERS))
     space: str = _opt(
         "paper", "hyperparameters: paper (Table I), tune (sampled) or aligned (docs/model.md)"
     )
     seed: int = _opt(0, "study seed: ω1 sequence, training and test seeds derive from it")
-    w1: float | None = _opt(None, "fix ω1 for every trial (0 < w1 < 1) instead of sampling it")
+    w1: float | None = _opt(None, "fix ω1 for every trial (0 < w1 < 1) instead of sampling it "
+                                  "(default: sampled)")
     results: str = _opt("results", "artifact root; trials go to RESULTS/STUDY/trial-N/")
     heartbeat_interval: int = _opt(10, "seconds between a worker's heartbeats (RDB storages)")
     grace_period: int = _opt(30, "seconds without heartbeat before a trial is failed")

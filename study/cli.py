@@ -81,7 +81,10 @@ def scenario_markdown(cfg: object | None = None) -> str:
 def build_parser() -> argparse.ArgumentParser:
     from envs import REFERENCE_POLICIES
 
+    from ._version import __version__
+
     p = _Parser(prog="linkadapt", description=__doc__.splitlines()[0])
+    p.add_argument("--version", action="version", version=f"linkadapt {__version__}")
     sub = p.add_subparsers(dest="cmd", required=True, parser_class=_Parser)
 
     ev = sub.add_parser("evaluate", help="test a reference policy or a saved model")

@@ -161,6 +161,18 @@ def _pixel_std(path: Path) -> float:
     return float(np.asarray(img, dtype=float)[..., :3].std())
 
 
+def _check_print_ready(png: Path, pdf: Path) -> None:
+    """PNGs at >= 300 dpi (read back from the file), PDFs with no Type 3 font."""
+    from PIL import Image
+
+    with Image.open(png) as im:
+        dpi = im.info.get("dpi", (0, 0))
+    assert min(dpi) >= 299.5, dpi
+    data = pdf.read_bytes()
+    assert b"/Subtype /Type3" not in data and b"/Type3" not in data
+    assert b"/FontFile2" in data  # the TrueType font is embedded
+
+
 def test_write_report_end_to_end(
     storage: tuple[str, Path], tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
@@ -175,6 +187,7 @@ def test_write_report_end_to_end(
         assert _pixel_std(out / f"{stem}.png") > 0.02, stem
     for name in ("trials.csv", "fronts.csv", "summary.csv", "train_time.csv", "REPORT.md"):
         assert (out / name).is_file(), name
+    _check_print_ready(out / "pareto.png", out / "pareto.pdf")
 
     trials = pd.read_csv(out / "trials.csv")
     assert len(trials) == 16
