@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import math
 from typing import Any
 
@@ -93,6 +94,8 @@ def _study_meta(study: optuna.Study) -> dict[str, Any]:
 
 def _trial_row(study_name: str, meta: dict[str, Any], t: optuna.trial.FrozenTrial) -> dict:
     attrs = {k: _scalar(v) for k, v in t.user_attrs.items()}
+    if isinstance(t.user_attrs.get("artifact_sha256"), dict):  # kept whole, for the check
+        attrs["artifact_sha256"] = json.dumps(t.user_attrs["artifact_sha256"], sort_keys=True)
     sweep = meta["sweep_param"]
     row: dict[str, Any] = {
         "study": study_name,

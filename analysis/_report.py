@@ -14,6 +14,8 @@ unless the caller passes another; it is written in summary.csv and REPORT.md.
 
 from __future__ import annotations
 
+import hashlib
+import json
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -229,6 +231,24 @@ def _expected_files(algo: str) -> tuple[str, ...]:
     return ARTIFACT_FILES + (LEARNER_ARTIFACT_FILES if algo in LEARNERS else ())
 
 
+def _changed_files(adir: Path, stored: object) -> tuple[str, ...]:
+    """Artifacts whose SHA-256 is not the one their trial stored when it completed."""
+    if not isinstance(stored, str) or not stored:
+        return ()
+    try:
+        hashes = json.loads(stored)
+    except ValueError:
+        return ("stored hashes unreadable",)
+    out = []
+    for name, want in hashes.items():
+        path = adir / name
+        if path.is_file():
+            h = hashlib.sha256(path.read_bytes()).hexdigest()
+            if h != want:
+                out.append(f"{name} changed since its trial completed")
+    return tuple(out)
+
+
 def find_missing_artifacts(df: pd.DataFrame) -> list[MissingArtifact]:
     """COMPLETE trials whose ``artifact_dir`` (or some expected file in it) is not present.
 
@@ -244,6 +264,7 @@ def find_missing_artifacts(df: pd.DataFrame) -> list[MissingArtifact]:
             lost = ("directory not found",)
         else:
             lost = tuple(f for f in expected if not (Path(adir) / f).is_file())
+            lost += _changed_files(Path(adir), getattr(row, "artifact_sha256", None))
         if lost:
             missing.append(MissingArtifact(row.study, row.algo, int(row.number), adir, lost))
     return missing
@@ -272,12 +293,14 @@ class _RepData:
     curves: dict[str, pd.DataFrame]
 
 
-def _representative_data(fronts: Fronts) -> _RepData:
+def _representative_data(fronts: Fronts, untrusted: set[tuple[str, int]]) -> _RepData:
+    """The representatives' per-episode data; none is read from a trial whose artifacts are
+    missing or changed since it completed (listed in REPORT.md instead)."""
     reps = fronts.fronts[fronts.fronts["representative"]]
     ep, bu, cu = {}, {}, {}
     for algo in fronts.algos:
         r = reps[reps["algo"] == algo]
-        if r.empty:
+        if r.empty or (r["study"].iloc[0], int(r["number"].iloc[0])) in untrusted:
             continue
         adir = r["artifact_dir"].iloc[0]
         episodes = _read_csv(adir, "episodes.csv", ("unavailability", "energy_fraction"))
@@ -374,10 +397,11 @@ def _storage_label(storage: str | optuna.storages.BaseStorage) -> str:
 
 
 def _draw_figures(
-    trials: pd.DataFrame, fronts: Fronts, out_dir: Path, formats: Sequence[str]
+    trials: pd.DataFrame, fronts: Fronts, out_dir: Path, formats: Sequence[str],
+    untrusted: set[tuple[str, int]] = frozenset(),
 ) -> dict[str, list[Path]]:
     colors = _plots.algo_colors(fronts.algos)
-    data = _representative_data(fronts)
+    data = _representative_data(fronts, untrusted)
     a_th = pd.to_numeric(trials["availability_th"], errors="coerce").dropna()
     a_th = float(a_th.iloc[0]) if len(a_th) else 0.98
     frac = pd.to_numeric(trials["feasible_fraction_th"], errors="coerce").dropna()
@@ -540,7 +564,8 @@ def write_report(
     for name, table in tables.items():
         table.to_csv(out / name, index=False)
         files.append(out / name)
-    figure_files = _draw_figures(trials, fronts, out, formats)
+    figure_files = _draw_figures(trials, fronts, out, formats,
+                                 {(m.study, m.number) for m in missing})
     for paths in figure_files.values():
         files.extend(paths)
     md = out / "REPORT.md"

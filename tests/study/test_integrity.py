@@ -340,3 +340,17 @@ def test_a_changed_model_file_is_refused_unless_trusted(tmp_path, run_cli):
     model.write_bytes(model.read_bytes() + b"\0")
     rc, out, err = run_cli(*ok[:2], str(moved), *ok[3:], "--trust-model")
     assert rc in (0, 2) and "SHA-256" not in err  # trusted: loaded (or refused as corrupt)
+
+
+def test_report_lists_artifacts_changed_since_their_trial_completed(tmp_path, run_cli):
+    db = f"sqlite:///{tmp_path / 's.db'}"
+    res = tmp_path / "res"
+    assert run_cli("run", "--storage", db, "--study", "s", "--trials", "2", "--results",
+                   str(res), *FBL)[0] == 0
+    episodes = res / "s" / "trial-0" / "episodes.csv"
+    episodes.write_text(episodes.read_text().replace("0", "1"))
+    rc, out, err = run_cli("report", "--storage", db, "--out", str(tmp_path / "rep"))
+    assert rc == 0, err
+    md = (tmp_path / "rep" / "REPORT.md").read_text()
+    assert "episodes.csv changed since its trial completed" in md
+    assert "1 trial(s) have missing artifacts" in out
