@@ -33,9 +33,6 @@ from optuna.trial import FrozenTrial, TrialState
 
 from ._errors import LinkadaptError
 
-# Heartbeats and the retry callback are marked experimental; they are the documented mechanism.
-warnings.filterwarnings("ignore", category=optuna.exceptions.ExperimentalWarning)
-
 DEFAULT_STORAGE = "sqlite:///results/studies.db"
 T = TypeVar("T")
 

@@ -127,6 +127,9 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     signal.signal(signal.SIGTERM, _terminate)
     try:
+        from ._worker import quiet_worker_process
+
+        quiet_worker_process()  # the CLI's own process: no Optuna INFO lines or warnings
         args = build_parser().parse_args(argv)
         return int(args.func(args) or 0)
     except (LinkadaptError, ConfigError) as e:

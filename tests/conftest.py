@@ -35,7 +35,7 @@ CliResult = tuple[int, str, str]
 #: trial). Precise kill points without any test hook in the product code.
 KILLER = r"""
 import os, signal, sys
-import study._runner as R
+import study._worker as R
 import study._trial as T
 
 point, calls = os.environ["KILL_AT"], [0]

@@ -56,14 +56,19 @@ CASES: dict[str, tuple[list[str], str]] = {
                              "is not writable (Not a directory)"),
     "results-in-proc": ([*RUN, "--algo", "fbl-la", "--results", "/proc/linkadapt-test"],
                         "is not writable"),
-    "model-reference-truncated": (["evaluate", "--model", "{case}/ref-trunc/model.json"],
-                                  "corrupt or truncated"),
-    "model-ql-truncated": (["evaluate", "--model", "{case}/ql-trunc/model.npz"],
+    "model-reference-truncated": (["evaluate", "--model", "{case}/ref-trunc/model.json",
+                                   "--trust-model"], "corrupt or truncated"),
+    "model-ql-truncated": (["evaluate", "--model", "{case}/ql-trunc/model.npz", "--trust-model"],
                            "corrupt or truncated"),
-    "model-sb3-truncated-zip": (["evaluate", "--model", "{case}/sac-trunc/model.zip"],
-                                "corrupt or truncated"),
-    "model-sb3-zip-of-junk": (["evaluate", "--model", "{case}/sac-junk/model.zip"],
-                              "corrupt or truncated"),
+    "model-sb3-truncated-zip": (["evaluate", "--model", "{case}/sac-trunc/model.zip",
+                                 "--trust-model"], "corrupt or truncated"),
+    "model-sb3-zip-of-junk": (["evaluate", "--model", "{case}/sac-junk/model.zip",
+                               "--trust-model"], "corrupt or truncated"),
+    # Untrusted, a model is refused before it is loaded unless its trial stored its hash.
+    "model-sb3-junk-untrusted": (["evaluate", "--model", "{case}/sac-junk/model.zip"],
+                                 "cannot verify"),
+    "model-reference-truncated-untrusted": (["evaluate", "--model",
+                                             "{case}/ref-trunc/model.json"], "SHA-256 differs"),
 }
 
 
@@ -91,6 +96,7 @@ def _model_folders(case: Path, trial0: Path) -> None:
         d = case / name
         d.mkdir()
         (d / "trial.json").write_text(json.dumps({**trial_meta, "algo": algo, "kind": algo}))
+        (d / ".complete").write_text("complete\n")
         if name == "ql-trunc":  # a real npz archive, cut in half
             import numpy as np
 

@@ -58,3 +58,19 @@ def test_readme_scenario_table_is_generated_from_config() -> None:
 def test_ci_runs_the_readme_test_command() -> None:
     assert "make test" in (ROOT / ".ci" / "run").read_text()
     assert "make test" in (ROOT / "README.md").read_text()
+
+
+def test_importing_the_packages_changes_no_global_state() -> None:
+    """Warning filters and Optuna's verbosity are the CLI's business (cli.main), not import's."""
+    code = """
+import warnings, optuna, scipy.special, scipy.stats, gymnasium, matplotlib, torch, tqdm
+import pandas, stable_baselines3, matplotlib.figure, matplotlib.backends.backend_agg
+import stable_baselines3.common.base_class
+before, level = list(warnings.filters), optuna.logging.get_verbosity()
+import envs, study, analysis, study._runner, study._storage, study._sb3, study.cli
+assert warnings.filters == before, [f for f in warnings.filters if f not in before]
+assert optuna.logging.get_verbosity() == level
+"""
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                       env={**os.environ, "PYTHONPATH": str(ROOT)}, timeout=120)
+    assert r.returncode == 0, r.stderr

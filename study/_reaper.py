@@ -1,0 +1,171 @@
+"""Bringing a study back in line after crashes: dead workers, lost retries, stray folders.
+
+Run at the start of every ``linkadapt run`` (and while a worker waits for the study's last
+trials), so a resume never depends on how the previous run ended.
+"""
+
+from __future__ import annotations
+
+import datetime
+import os
+import shutil
+import time
+import warnings
+from pathlib import Path
+
+import optuna
+from optuna.trial import TrialState
+
+from ._schema import (
+    FAIL_REASON_ATTR,
+    HEARTBEAT_ATTR,
+    RETRY_OF_ATTR,
+    SURPLUS_ATTR,
+    WORKER_ATTR,
+    is_feasible,
+)
+from ._storage import host_name, retry_callback, with_retries
+from ._trial import PARTIAL_GLOB, parse_partial, seal_complete, set_aside
+
+
+def _fail_stale(study: optuna.Study) -> None:
+    """Fail trials whose heartbeat stopped (Optuna's mechanism; marked experimental there)."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
+        optuna.storages.fail_stale_trials(study)
+
+
+def _host_tag() -> str:
+    return f"{host_name()}:{os.getpid()}"
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def _live_states(study: optuna.Study) -> list[optuna.trial.FrozenTrial]:
+    return with_retries(
+        lambda: study.get_trials(deepcopy=False, states=(TrialState.COMPLETE, TrialState.RUNNING))
+    )
+
+
+def count_states(study: optuna.Study) -> dict[str, int]:
+    trials = with_retries(lambda: study.get_trials(deepcopy=False))
+    out = {s.name.lower(): 0 for s in TrialState}
+    feasible = 0
+    for t in trials:
+        out[t.state.name.lower()] += 1
+        if t.state == TrialState.COMPLETE and is_feasible(t.constraints):
+            feasible += 1
+    out["feasible"] = feasible
+    return out
+
+
+def reap_dead_workers(study: optuna.Study, orphan_after: float | None = None) -> list[int]:
+    """Fail RUNNING trials of dead worker processes on this host and re-queue their configs.
+
+    Heartbeats catch dead workers on any host after the grace period; this catches those on
+    this host at once (a killed ``linkadapt run`` followed by a resume). With ``orphan_after``
+    it also fails trials that carry no worker tag that many seconds after they started: a worker
+    killed between ``ask`` and tagging its trial (and before its first heartbeat) leaves such a
+    trial, which would otherwise stay RUNNING, and hold a slot of the study, forever.
+    """
+    host = host_name()
+    reaped = []
+    retry = retry_callback()
+    now = datetime.datetime.now()
+    for t in with_retries(lambda: study.get_trials(deepcopy=False, states=(TrialState.RUNNING,))):
+        tag = str(t.user_attrs.get(WORKER_ATTR, ""))
+        h, _, pid = tag.rpartition(":")
+        beat = t.user_attrs.get(HEARTBEAT_ATTR)
+        if not tag and orphan_after is not None and t.datetime_start is not None \
+                and (now - t.datetime_start).total_seconds() > orphan_after:
+            reason = "its worker vanished before tagging it"
+        elif isinstance(beat, int | float) and orphan_after is not None \
+                and time.time() - beat > orphan_after:
+            reason = f"worker {tag} stopped its heartbeat"
+        elif h != host or not pid.isdigit() or _pid_alive(int(pid)):
+            continue
+        else:
+            reason = f"worker {tag} died"
+        storage = study._storage
+        try:
+            storage.set_trial_user_attr(t._trial_id, FAIL_REASON_ATTR, reason)
+            if storage.set_trial_state_values(t._trial_id, state=TrialState.FAIL):
+                retry(study, storage.get_trial(t._trial_id))
+                reaped.append(t.number)
+        except optuna.exceptions.UpdateFinishedTrialError:
+            pass
+    return reaped
+
+
+def requeue_lost_retries(study: optuna.Study) -> list[int]:
+    """Re-queue interrupted trials whose re-queue never happened.
+
+    A second Ctrl-C (or a kill) during the bookkeeping of the first can leave a trial FAIL
+    with no ``fail_reason`` (or ``interrupted``) and no retry: its configuration would be
+    lost. Trials that failed for a reason of their own are not retried.
+    """
+    trials = with_retries(lambda: study.get_trials(deepcopy=False))
+    retried = {t.user_attrs.get(RETRY_OF_ATTR) for t in trials}
+    retry, out = retry_callback(), []
+    for t in trials:
+        reason = t.user_attrs.get(FAIL_REASON_ATTR)
+        if t.state == TrialState.FAIL and t.params and t.number not in retried \
+                and reason in (None, "interrupted") and not t.user_attrs.get(SURPLUS_ATTR):
+            retry(study, t)
+            out.append(t.number)
+    return out
+
+
+def _clean_partials(folder: Path, study: optuna.Study | None = None) -> None:
+    """Remove partial artifact folders nobody will finish.
+
+    Those of dead processes on this host, and (on any host) those of trials that are no longer
+    RUNNING in ``study``: a live process on another host keeps its partial folder.
+    """
+    if not folder.is_dir():
+        return
+    running = None
+    if study is not None:
+        running = {t.number for t in with_retries(
+            lambda: study.get_trials(deepcopy=False, states=(TrialState.RUNNING,)))}
+    for p in folder.glob(PARTIAL_GLOB):
+        host, pid = parse_partial(p.name)
+        number = p.name[len(".trial-"):].partition(".partial-")[0]
+        dead_here = host in (None, host_name()) and pid is not None and not _pid_alive(pid)
+        finished = running is not None and number.isdigit() and int(number) not in running
+        if dead_here or finished:
+            shutil.rmtree(p, ignore_errors=True)
+
+
+def _seal(folder: Path, trial: optuna.trial.FrozenTrial) -> None:
+    """Mark a COMPLETE trial's folder as such; set a failed trial's folder aside."""
+    path = folder / f"trial-{trial.number}"
+    if trial.state == TrialState.COMPLETE:
+        seal_complete(path)
+    elif trial.state == TrialState.FAIL:
+        set_aside(path)
+
+
+def seal_folders(study: optuna.Study, folder: Path) -> None:
+    """Bring every ``trial-N/`` in line with the storage (a worker may have died in between):
+    COMPLETE trials get their marker, folders of FAIL or unknown trials are set aside."""
+    if not folder.is_dir():
+        return
+    states = {t.number: t.state for t in with_retries(lambda: study.get_trials(deepcopy=False))}
+    for p in folder.glob("trial-*"):
+        number = p.name[len("trial-"):]
+        if not p.is_dir() or not number.isdigit():
+            continue
+        state = states.get(int(number))
+        if state == TrialState.COMPLETE:
+            seal_complete(p)
+        elif state != TrialState.RUNNING and state != TrialState.WAITING:
+            set_aside(p)

@@ -1,0 +1,239 @@
+"""One worker: the objective (one trial of Algorithm 1) and the loop that runs trials until
+the study has its target of complete ones."""
+
+from __future__ import annotations
+
+import contextlib
+import errno
+import threading
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import optuna
+from optuna.trial import TrialState
+
+from envs import TEST_STREAM, TRAIN_STREAM, episode_seeds
+
+from ._algos import get_algo, hyperparameters
+from ._config import StudyConfig
+from ._errors import LinkadaptError
+from ._open import open_study
+from ._reaper import _fail_stale, _host_tag, _live_states, _seal, reap_dead_workers
+from ._schema import (
+    AVAILABILITY,
+    FAIL_REASON_ATTR,
+    HEARTBEAT_ATTR,
+    SURPLUS_ATTR,
+    WORKER_ATTR,
+    availability_constraint,
+)
+from ._storage import is_journal, recorded_url, retry_callback, with_retries
+from ._trial import TrialSpec, run_trial
+
+#: Errors of the machine, not of the trial: the next trial would fail the same way.
+_FATAL_ERRNOS = (errno.ENOSPC, errno.EDQUOT, errno.EROFS)
+
+
+class _Objective:
+    """The per-trial body of Algorithm 1, bound to one study and worker."""
+
+    def __init__(self, cfg: StudyConfig, study: optuna.Study) -> None:
+        self.cfg, self.study = cfg, study
+        self.spec = get_algo(cfg.algo)
+        self.preset = cfg.resolved_preset()
+        self.test_seeds = tuple(episode_seeds(cfg.seed, self.preset.test_episodes, TEST_STREAM))
+        self.folder = Path(cfg.results) / cfg.study_name
+        self.current: int | None = None  # storage id of the trial being run
+
+    def _reserved(self, trial: optuna.Trial) -> bool:
+        ahead = [t for t in _live_states(self.study) if t._trial_id < trial._trial_id]
+        return len(ahead) < self.cfg.target
+
+    def __call__(self, trial: optuna.Trial) -> tuple[float, float]:
+        t_start = time.perf_counter()
+        if not self._reserved(trial):
+            trial.set_user_attr(SURPLUS_ATTR, True)
+            raise optuna.TrialPruned("surplus: the study already has its trials in flight")
+        self.current = trial._trial_id
+        trial.set_user_attr(WORKER_ATTR, _host_tag())
+        cfg, spec = self.cfg, self.spec
+        scenario = cfg.scenario
+        params: dict[str, float] = {}
+        steps = self.preset.train_episodes * scenario.episode_slots
+        if spec.kind == "reference":
+            w1 = scenario.w1
+            sw = spec.sweep
+            if sw:
+                params[sw.name] = trial.suggest_float(sw.name, sw.low, sw.high, log=sw.log)
+        else:
+            sw = spec.sweep
+            w1 = cfg.w1 if cfg.w1 is not None else trial.suggest_float("w1", sw.low, sw.high)
+        hp = hyperparameters(spec, cfg.space, trial, steps)
+        train_seed = int(np.random.SeedSequence(cfg.seed, spawn_key=(TRAIN_STREAM, trial.number))
+                         .generate_state(1)[0])
+        tspec = TrialSpec(spec, scenario.replace(w1=w1), self.preset.train_episodes,
+                          self.test_seeds, train_seed, hp, params)
+        artifact_dir = self.folder / f"trial-{trial.number}"
+        meta = {"study": cfg.study_name, "number": trial.number, "algo": spec.name,
+                "kind": spec.kind, "scenario": tspec.scenario.to_dict(), "params": params,
+                "hyperparameters": hp, "train_seed": train_seed, "w1": w1,
+                "storage": recorded_url(cfg.storage)}
+        beat = _JournalHeartbeat(self.study, trial._trial_id, cfg.heartbeat_interval) \
+            if is_journal(cfg.storage) else None
+        try:
+            out = run_trial(tspec, artifact_dir, meta)
+        except KeyboardInterrupt:
+            trial.set_user_attr(FAIL_REASON_ATTR, "interrupted")
+            raise
+        except Exception as e:
+            msg = str(e).strip().splitlines()
+            trial.set_user_attr(FAIL_REASON_ATTR, f"{type(e).__name__}: {msg[0] if msg else ''}")
+            if isinstance(e, OSError) and e.errno in _FATAL_ERRNOS:
+                trial.set_user_attr("fatal", True)  # disk full etc.: stop, re-queue, resume
+            raise
+        finally:
+            if beat is not None:
+                beat.stop()
+        attrs = out.user_attrs()
+        attrs.update(w1=w1, seed=train_seed, artifact_dir=str(artifact_dir.absolute()),
+                     artifact_sha256=out.sha256)
+        for k, v in attrs.items():
+            trial.set_user_attr(k, v)
+        s = out.result.summary
+        trial.set_constraint(AVAILABILITY, availability_constraint(
+            scenario.feasible_fraction, s["feasible_episode_fraction"]))
+        # Last, so that it includes the storage writes above.
+        trial.set_user_attr("wall_seconds", time.perf_counter() - t_start)
+        return s["f1"], s["energy_fraction"]
+
+
+class _JournalHeartbeat:
+    """Heartbeats for journal storages, which have none of their own (RDB storages do).
+
+    While a trial runs, a thread stores the time every ``interval`` seconds as a user
+    attribute; any worker on any host fails a RUNNING trial whose last beat is older than the
+    grace period (``reap_dead_workers``), so a trial killed on another host is re-queued instead
+    of holding the study's last slot for ever. It relies on the hosts' clocks agreeing (NTP).
+    """
+
+    def __init__(self, study: optuna.Study, trial_id: int, interval: float) -> None:
+        self.study, self.trial_id, self.interval = study, trial_id, interval
+        self._stop = threading.Event()
+        self._beat()
+        self._thread = threading.Thread(target=self._run, name="linkadapt-heartbeat",
+                                        daemon=True)
+        self._thread.start()
+
+    def _beat(self) -> None:
+        with contextlib.suppress(optuna.exceptions.UpdateFinishedTrialError):
+            self.study._storage.set_trial_user_attr(self.trial_id, HEARTBEAT_ATTR, time.time())
+
+    def _run(self) -> None:
+        while not self._stop.wait(self.interval):
+            self._beat()
+
+    def stop(self) -> None:
+        self._stop.set()
+        self._thread.join(timeout=5)
+
+
+@dataclass
+class WorkerReport:
+    completed: int = 0
+    failed: int = 0
+    interrupted: bool = False
+
+
+def _prepare_sb3() -> None:
+    """One torch thread per worker; import SB3 here so no trial pays for it."""
+    import torch
+
+    torch.set_num_threads(1)
+    from . import _sb3  # noqa: F401
+
+
+def quiet_worker_process() -> None:
+    """In a worker process of ours (never at import): Optuna's per-trial INFO lines and its
+    experimental-feature warnings (heartbeats, the retry callback) would flood the terminal."""
+    import warnings
+
+    optuna.logging.set_verbosity(optuna.logging.ERROR)
+    warnings.filterwarnings("ignore", category=optuna.exceptions.ExperimentalWarning)
+
+
+def run_worker(cfg: StudyConfig, on_trial: Any = None) -> WorkerReport:
+    """One worker: run trials until the study has ``cfg.target`` complete ones."""
+    if get_algo(cfg.algo).kind == "sb3":
+        _prepare_sb3()
+    study = open_study(cfg)
+    objective = _Objective(cfg, study)
+    report = WorkerReport()
+    consecutive_failures = 0
+    while True:
+        counts = [t.state for t in _live_states(study)]
+        complete = counts.count(TrialState.COMPLETE)
+        if complete >= cfg.target:
+            return report
+        if len(counts) >= cfg.target:  # all remaining slots are in flight elsewhere
+            _fail_stale(study)
+            reap_dead_workers(study, orphan_after=cfg.grace_period)
+            time.sleep(0.2)
+            continue
+        finished: list[optuna.trial.FrozenTrial] = []
+        try:
+            study.optimize(objective, n_trials=1, catch=(Exception,), gc_after_trial=False,
+                           callbacks=[_Collect(finished)])
+        except KeyboardInterrupt:
+            _requeue_interrupted(study, objective.current)
+            report.interrupted = True
+            return report
+        if not finished:
+            continue
+        last = finished[-1]
+        _seal(objective.folder, last)
+        if last.state == TrialState.COMPLETE:
+            report.completed += 1
+            consecutive_failures = 0
+        elif last.state == TrialState.FAIL:
+            report.failed += 1
+            consecutive_failures += 1
+            if last.user_attrs.get("fatal"):
+                retry_callback()(study, last)
+                raise LinkadaptError(
+                    f"trial {last.number} failed: {last.user_attrs.get(FAIL_REASON_ATTR)}; "
+                    "its configuration is re-queued: fix the cause and run the same command"
+                )
+            if consecutive_failures >= cfg.max_failures:
+                reason = last.user_attrs.get(FAIL_REASON_ATTR, "unknown")
+                raise LinkadaptError(
+                    f"{consecutive_failures} trials failed in a row, giving up (last: {reason})"
+                )
+        if on_trial is not None:
+            on_trial(last)
+
+
+class _Collect:
+    """Optuna callback keeping the trials a worker finished."""
+
+    def __init__(self, into: list[optuna.trial.FrozenTrial]) -> None:
+        self.into = into
+
+    def __call__(self, study: optuna.Study, trial: optuna.trial.FrozenTrial) -> None:
+        self.into.append(trial)
+
+
+def _requeue_interrupted(study: optuna.Study, trial_id: int | None) -> None:
+    """Re-queue the configuration of the trial an interrupt cut short (once it is FAIL)."""
+    if trial_id is None:
+        return
+    storage = study._storage
+    t = with_retries(lambda: storage.get_trial(trial_id))
+    if t.state == TrialState.RUNNING:  # interrupted outside Optuna's bookkeeping
+        storage.set_trial_user_attr(trial_id, FAIL_REASON_ATTR, "interrupted")
+        storage.set_trial_state_values(trial_id, state=TrialState.FAIL)
+        t = storage.get_trial(trial_id)
+    if t.state == TrialState.FAIL:
+        retry_callback()(study, t)
