@@ -10,13 +10,19 @@ import numpy as np
 import optuna
 import pandas as pd
 
-LEARNERS: tuple[str, ...] = ("sac", "ddpg", "td3", "a2c", "ppo", "ql")
-REFERENCES: tuple[str, ...] = ("mr", "ra", "genie", "fbl-la", "olla")
+from envs import ScenarioConfig
+from study._algos import ALGORITHMS
+from study._schema import AVAILABILITY as CONSTRAINT_NAME
+from study._schema import META_KEY, is_feasible
+
+#: The algorithm lists and the defaults come from their single definitions (study, envs).
+LEARNERS: tuple[str, ...] = tuple(n for n, a in ALGORITHMS.items() if a.kind != "reference")
+REFERENCES: tuple[str, ...] = tuple(n for n, a in ALGORITHMS.items() if a.kind == "reference")
 ALGO_ORDER: tuple[str, ...] = LEARNERS + REFERENCES
-DEFAULT_W1 = 0.3
-DEFAULT_AVAILABILITY_TH = 0.98
-DEFAULT_FEASIBLE_FRACTION = 0.9
-CONSTRAINT_NAME = "availability"
+_DEFAULTS = ScenarioConfig()
+DEFAULT_W1 = _DEFAULTS.w1
+DEFAULT_AVAILABILITY_TH = _DEFAULTS.availability_th
+DEFAULT_FEASIBLE_FRACTION = _DEFAULTS.feasible_fraction
 
 #: Columns every trials table has, in this order (user attributes and ``hp_*`` follow).
 BASE_COLUMNS: tuple[str, ...] = (
@@ -76,7 +82,7 @@ def _float(value: Any) -> float:
 
 
 def _study_meta(study: optuna.Study) -> dict[str, Any]:
-    meta = study.user_attrs.get("linkadapt") or {}
+    meta = study.user_attrs.get(META_KEY) or {}
     scenario = meta.get("scenario") or {}
     return {
         "algo": str(meta.get("algo") or study.study_name),
@@ -123,7 +129,7 @@ def _trial_row(study_name: str, meta: dict[str, Any], t: optuna.trial.FrozenTria
     row["feasible_episode_fraction"] = _float(attrs.get("feasible_episode_fraction"))
     constraint = (t.constraints or {}).get(CONSTRAINT_NAME)
     row["constraint"] = _float(constraint)
-    row["feasible"] = bool(constraint is not None and _float(constraint) <= 0.0)
+    row["feasible"] = constraint is not None and is_feasible(t.constraints)
     row["artifact_dir"] = attrs.get("artifact_dir")
     row["train_ms_per_step"] = _float(attrs.get("train_ms_per_step"))
     for key in ("scenario_w1", "availability_th", "feasible_fraction_th"):

@@ -396,16 +396,24 @@ def _storage_label(storage: str | optuna.storages.BaseStorage) -> str:
 # ---------------------------------------------------------------------------------- writing
 
 
+def _thresholds(trials: pd.DataFrame) -> tuple[float, float]:
+    """(A_th, feasible fraction) of the stored scenarios (the defaults where none is stored)."""
+    from envs import ScenarioConfig
+
+    default = ScenarioConfig()
+    a_th = pd.to_numeric(trials["availability_th"], errors="coerce").dropna()
+    frac = pd.to_numeric(trials["feasible_fraction_th"], errors="coerce").dropna()
+    return (float(a_th.iloc[0]) if len(a_th) else default.availability_th,
+            float(frac.iloc[0]) if len(frac) else default.feasible_fraction)
+
+
 def _draw_figures(
     trials: pd.DataFrame, fronts: Fronts, out_dir: Path, formats: Sequence[str],
     untrusted: set[tuple[str, int]] = frozenset(),
 ) -> dict[str, list[Path]]:
     colors = _plots.algo_colors(fronts.algos)
     data = _representative_data(fronts, untrusted)
-    a_th = pd.to_numeric(trials["availability_th"], errors="coerce").dropna()
-    a_th = float(a_th.iloc[0]) if len(a_th) else 0.98
-    frac = pd.to_numeric(trials["feasible_fraction_th"], errors="coerce").dropna()
-    frac = float(frac.iloc[0]) if len(frac) else 0.9
+    a_th, frac = _thresholds(trials)
     figs = {
         "pareto": _plots.plot_pareto(fronts.fronts, fronts.algos, colors),
         "cdf_unavailability": _plots.plot_cdf(
@@ -437,6 +445,7 @@ def _report_md(
     figure_files: dict[str, list[Path]],
 ) -> str:
     s = fronts.summary
+    a_th, frac = _thresholds(trials)
     lines = [
         "# linkadapt report",
         "",
@@ -446,7 +455,8 @@ def _report_md(
         "",
         "## Definitions",
         "",
-        "- Feasible: stored constraint `availability` = 0.9 − feasible-episode fraction ≤ 0.",
+        f"- Feasible: at least {frac:g} of the test episodes reach availability ≥ {a_th:g}: "
+        f"the stored constraint `availability` = {frac:g} − feasible-episode fraction ≤ 0.",
         "- Non-dominated: no other feasible trial of the algorithm is at least as good in both "
         "(f1, energy_fraction) and better in one; duplicates of a non-dominated point all are.",
         "- Hull: lower-left convex hull of the non-dominated points (supported solutions). "
@@ -483,7 +493,7 @@ def _report_md(
         "as a line (learners solid, references dashed). f1 = 0 is drawn on a symlog axis "
         "when the values span decades.",
         "cdf_unavailability": "CDF of per-episode unavailability of the representative "
-        "models; dotted line at 1 − A_th, dash-dotted line at CDF = 0.9.",
+        f"models; dotted line at 1 − A_th, dash-dotted line at CDF = {frac:g}.",
         "cdf_energy": "CDF of per-episode energy fraction of the representative models.",
         "cdf_bursts": "CCDF of outage-burst lengths of the representative models (log scale).",
         "train_reward": "Mean training reward per episode of the representative learners.",

@@ -11,7 +11,8 @@ from optuna.trial import TrialState
 from analysis import non_dominated
 
 from ._errors import LinkadaptError
-from ._runner import AVAILABILITY, count_states
+from ._reaper import count_states
+from ._schema import AVAILABILITY, META_KEY, availability_constraint, is_feasible
 from ._storage import open_storage, redact, with_retries
 
 
@@ -26,10 +27,10 @@ def study_status(storage_url: str, study: str | None = None, best: int = 5) -> l
     out = []
     for name in names:
         st = optuna.load_study(study_name=name, storage=storage)
-        meta = st.user_attrs.get("linkadapt", {})
+        meta = st.user_attrs.get(META_KEY, {})
         counts = count_states(st)
         feas = [t for t in st.get_trials(deepcopy=False, states=(TrialState.COMPLETE,))
-                if t.constraints and all(v <= 0 for v in t.constraints.values())]
+                if is_feasible(t.constraints)]
         front: list[dict[str, Any]] = []
         if feas:
             pts = np.array([t.values for t in feas], dtype=float)
@@ -70,7 +71,7 @@ def verify_trial(t: optuna.trial.FrozenTrial, feasible_fraction: float) -> list[
             not np.allclose(t.values, [m["f1"], m["energy_fraction"]], rtol=0, atol=1e-12):
         problems.append(f"objectives {t.values} != metrics.json "
                         f"({m['f1']}, {m['energy_fraction']})")
-    want = feasible_fraction - m["feasible_episode_fraction"]
+    want = availability_constraint(feasible_fraction, m["feasible_episode_fraction"])
     got = (t.constraints or {}).get(AVAILABILITY)
     if got is None or abs(got - want) > 1e-12:
         problems.append(f"constraint {got} != {want} from metrics.json")
@@ -91,7 +92,7 @@ def verify_study(storage_url: str, study: str | None = None) -> list[dict[str, A
     out = []
     for name in names:
         st = optuna.load_study(study_name=name, storage=storage)
-        scen = st.user_attrs.get("linkadapt", {}).get("scenario", {})
+        scen = st.user_attrs.get(META_KEY, {}).get("scenario", {})
         ff = float(scen.get("feasible_fraction", 0.9))
         for t in st.get_trials(deepcopy=False, states=(TrialState.COMPLETE,)):
             for p in verify_trial(t, ff):
