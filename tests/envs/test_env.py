@@ -123,3 +123,17 @@ def test_step_before_reset_and_bad_action():
     env.reset(seed=0)
     with pytest.raises(ValueError):
         env.step(np.zeros(3))
+
+
+def test_gymnasium_make_in_a_fresh_interpreter() -> None:
+    """Gymnasium 1.x has no plugin entry points any more (removed in 1.0); its ``module:id``
+    form imports the registering module, so no ``import envs`` is needed first."""
+    import subprocess
+    import sys
+
+    code = ("import gymnasium as gym; env = gym.make('envs:linkadapt/InXLink-v0'); "
+            "env.reset(seed=0); print(env.spec.id)")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120,
+                       cwd="/")
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.strip() == "linkadapt/InXLink-v0"
