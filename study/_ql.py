@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -51,8 +52,13 @@ class QLearner:
             return self.levels[index][..., None]
         return np.stack([self.levels[index // self.grid], self.levels[index % self.grid]], -1)
 
-    def learn(self, env: gym.Env, total_steps: int) -> list[float]:
-        """Train on ``env`` for ``total_steps``; return the mean reward of each episode."""
+    def learn(
+        self, env: gym.Env, total_steps: int, progress: Callable[[int], None] | None = None
+    ) -> list[float]:
+        """Train on ``env`` for ``total_steps``; return the mean reward of each episode.
+
+        ``progress(steps_done)`` is called every 1000 steps when given.
+        """
         rng = np.random.default_rng(self.seed)
         obs, _ = env.reset(seed=self.seed)
         s = int(self._state(obs)[0])
@@ -70,6 +76,8 @@ class QLearner:
             target = r + (0.0 if terminated else self.gamma * self.q[s2].max())
             self.q[s, a] += self.alpha * (target - self.q[s, a])
             ep_sum, ep_len, s = ep_sum + r, ep_len + 1, s2
+            if progress is not None and t % 1000 == 999:
+                progress(t + 1)
             if terminated or truncated:
                 curve.append(ep_sum / ep_len)
                 ep_sum, ep_len = 0.0, 0

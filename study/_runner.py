@@ -70,7 +70,12 @@ def run_study(cfg: StudyConfig) -> StudyResult:
         cfg = dataclasses.replace(cfg, jobs=left)
     try:
         if cfg.jobs == 1:
-            reports.append(run_worker(cfg, on_trial=bar.update if bar else None))
+            ticker = bar.start_ticker() if bar else None
+            try:
+                reports.append(run_worker(cfg, on_trial=bar.update if bar else None))
+            finally:
+                if ticker is not None:
+                    ticker.set()
             interrupted = reports[-1].interrupted
         else:
             reports, interrupted = _run_parallel(cfg, bar)

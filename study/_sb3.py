@@ -11,6 +11,7 @@ import numpy as np
 import torch
 from stable_baselines3 import A2C, DDPG, PPO, SAC, TD3
 from stable_baselines3.common.base_class import BaseAlgorithm
+from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.noise import NormalActionNoise
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
@@ -161,6 +162,19 @@ class SB3Policy:
         if self._squash:  # BasePolicy.unscale_action
             return self._low + (0.5 * (a + 1.0) * self._span)
         return np.clip(a, self._low, self._high)
+
+
+class StepsCallback(BaseCallback):
+    """Report ``num_timesteps`` to ``progress`` every ``every`` steps (the study's bar)."""
+
+    def __init__(self, progress: Callable[[int], None], every: int = 256) -> None:
+        super().__init__()
+        self.progress, self.every = progress, every
+
+    def _on_step(self) -> bool:
+        if self.n_calls % self.every == 0:
+            self.progress(self.num_timesteps)
+        return True
 
 
 def parameters_finite(model: BaseAlgorithm) -> bool:

@@ -16,6 +16,7 @@ import os
 import shutil
 import time
 import uuid
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -76,8 +77,13 @@ class TrialOutcome:
         return attrs
 
 
-def _train(spec: TrialSpec, tmp: Path) -> tuple[Any, list[float], int, float]:
-    """Train the agent; save its model into ``tmp``; return (policy, curve, steps, seconds)."""
+def _train(
+    spec: TrialSpec, tmp: Path, progress: Callable[[int], None] | None = None
+) -> tuple[Any, list[float], int, float]:
+    """Train the agent; save its model into ``tmp``; return (policy, curve, steps, seconds).
+
+    ``progress(steps_done)`` is called as training goes (throttled by its receiver).
+    """
     cfg, kind = spec.scenario, spec.algo.kind
     steps = spec.train_episodes * cfg.episode_slots
     if kind == "reference":
@@ -94,19 +100,20 @@ def _train(spec: TrialSpec, tmp: Path) -> tuple[Any, list[float], int, float]:
         agent = QLearner(grid=cfg.ql_bins, seed=spec.train_seed, action_dims=cfg.action_dim,
                          **hp)
         t0 = time.perf_counter()
-        curve = agent.learn(env, steps)
+        curve = agent.learn(env, steps, progress=progress)
         seconds = time.perf_counter() - t0
         agent.save(tmp / MODEL_FILES[kind])
         return agent, curve, steps, seconds
     from stable_baselines3.common.monitor import Monitor
 
-    from ._sb3 import SB3Policy, build_model, parameters_finite
+    from ._sb3 import SB3Policy, StepsCallback, build_model, parameters_finite
 
     menv = Monitor(env)
     menv.reset(seed=spec.train_seed)
     model = build_model(spec.algo.name, menv, spec.hyperparameters, spec.train_seed, steps)
     t0 = time.perf_counter()
-    model.learn(total_timesteps=steps, progress_bar=False)
+    model.learn(total_timesteps=steps, progress_bar=False,
+                callback=StepsCallback(progress) if progress is not None else None)
     seconds = time.perf_counter() - t0
     if not parameters_finite(model):
         raise TrialError(f"{spec.algo.name} diverged: non-finite policy parameters")
@@ -183,8 +190,15 @@ def run_trial(spec: TrialSpec, artifact_dir: Path, meta: dict[str, Any]) -> Tria
     artifact_dir.parent.mkdir(parents=True, exist_ok=True)
     tmp = artifact_dir.parent / partial_name(artifact_dir.name)
     tmp.mkdir()
+    reporter = None
+    if spec.algo.kind != "reference":
+        from ._progress import StepReporter
+
+        reporter = StepReporter(artifact_dir.parent, int(meta.get("number", -1)),
+                                spec.train_episodes * spec.scenario.episode_slots)
     try:
-        policy, curve, steps, train_s = _train(spec, tmp)
+        policy, curve, steps, train_s = _train(spec, tmp,
+                                               reporter.update if reporter else None)
         t0 = time.perf_counter()
         res = simulate(policy, spec.scenario, seeds=list(spec.test_seeds), record=True)
         test_s = time.perf_counter() - t0
@@ -205,6 +219,8 @@ def run_trial(spec: TrialSpec, artifact_dir: Path, meta: dict[str, Any]) -> Tria
         out.write_seconds = time.perf_counter() - t1
         return out
     finally:
+        if reporter is not None:
+            reporter.close()
         if tmp.exists():
             shutil.rmtree(tmp, ignore_errors=True)
 

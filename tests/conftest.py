@@ -76,11 +76,11 @@ elif point == "after-constraint":  # the constraint is stored, the trial not yet
 elif point == "mid-train":  # QL killed after some of its training steps, whatever the speed
     import study._ql as Q
     real_learn = Q.QLearner.learn
-    def learn(self, env, total_steps):
+    def learn(self, env, total_steps, **kw):
         if due():
             real_learn(self, env, max(1, total_steps // 4))
             die()
-        return real_learn(self, env, total_steps)
+        return real_learn(self, env, total_steps, **kw)
     Q.QLearner.learn = learn
 elif point == "after-rename":  # artifacts in place, the trial not yet told COMPLETE
     real_run = R.run_trial
@@ -315,7 +315,7 @@ def _stall(kind):
 if os.environ.get("LINKADAPT_STALL_DIR"):
     import study._ql as _Q
     _real_learn = _Q.QLearner.learn
-    def _learn(self, env, total_steps):
+    def _learn(self, env, total_steps, **kw):
         _real_learn(self, env, max(1, total_steps // 10))
         _stall("ql")
     _Q.QLearner.learn = _learn
@@ -331,7 +331,7 @@ if os.environ.get("LINKADAPT_STALL_DIR"):
     def _build_model(*a, **k):
         model = _real_build(*a, **k)
         real = model.learn
-        model.learn = lambda *a2, **k2: real(*a2, callback=_StallCallback(), **k2)
+        model.learn = lambda *a2, **k2: real(*a2, **{**k2, "callback": _StallCallback()})
         return model
     _S.build_model = _build_model
 '''

@@ -74,3 +74,11 @@ assert optuna.logging.get_verbosity() == level
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                        env={**os.environ, "PYTHONPATH": str(ROOT)}, timeout=120)
     assert r.returncode == 0, r.stderr
+
+
+def test_progress_bar_counts_training_steps(tmp_path: Path) -> None:
+    r = _cli(["run", "--algo", "ql", "--trials", "1", "--train-episodes", "40",
+              "--test-episodes", "5"], tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert "20.0k/20.0k" in r.stderr and "step/s" in r.stderr and "trials=1/1" in r.stderr
+    assert not list((tmp_path / "results" / "ql-quick" / ".progress").glob("*.json"))
