@@ -100,7 +100,7 @@ def cmd_run(a: argparse.Namespace) -> int:
     res = run_study(cfg)
     c = res.counts
     line = (f"study {res.name} ({redact(cfg.storage)}): {c['complete']}/{cfg.target} complete, "
-            f"{c['feasible']} feasible, {c['fail']} failed, {c['pruned']} pruned")
+            f"{c['feasible']} feasible, {c['fail']} failed, {c['surplus']} surplus")
     print(line)
     if res.interrupted:
         print("interrupted: finished trials are kept; run the same command to resume",
@@ -133,7 +133,7 @@ def cmd_status(a: argparse.Namespace) -> int:
     if not rows:
         print("no studies")
         return 0
-    print(table(rows, ["study", "algo", "preset", "complete", "running", "failed", "pruned",
+    print(table(rows, ["study", "algo", "preset", "complete", "running", "failed", "surplus",
                        "feasible"]))
     for r in rows:
         if r["best"]:

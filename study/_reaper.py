@@ -59,11 +59,16 @@ def count_states(study: optuna.Study) -> dict[str, int]:
     trials = with_retries(lambda: study.get_trials(deepcopy=False))
     out = {s.name.lower(): 0 for s in TrialState}
     feasible = 0
+    surplus = 0
     for t in trials:
+        if t.state == TrialState.FAIL and t.user_attrs.get(SURPLUS_ATTR):
+            surplus += 1  # never ran: not a failure of anything
+            continue
         out[t.state.name.lower()] += 1
         if t.state == TrialState.COMPLETE and is_feasible(t.constraints):
             feasible += 1
     out["feasible"] = feasible
+    out["surplus"] = surplus
     return out
 
 

@@ -2,8 +2,9 @@
 
 Exactly ``trials`` trials complete, whatever the number of workers and hosts: after ``ask`` a
 trial proceeds only if fewer than ``trials`` COMPLETE or RUNNING trials were created before it
-(trial ids grow monotonically in every Optuna storage); a surplus trial is PRUNED at once, and
-its worker waits while the trials in flight finish, then asks again if one of them failed.
+(trial ids grow monotonically in every Optuna storage); a surplus trial is FAIL at once
+(marked ``surplus``, never run), and its worker waits while the trials in flight finish, then
+asks again if one of them failed.
 """
 
 from __future__ import annotations
@@ -64,7 +65,7 @@ def run_study(cfg: StudyConfig) -> StudyResult:
     bar = _Progress(cfg, study) if cfg.progress else None
     reports: list[WorkerReport] = []
     interrupted = False
-    # No more workers than trials left: an idle extra worker would only prune surplus trials.
+    # No more workers than trials left: an idle extra worker would only make surplus trials.
     left = cfg.target - count_states(study)["complete"]
     if left > 0 and cfg.jobs > left:
         cfg = dataclasses.replace(cfg, jobs=left)

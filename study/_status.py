@@ -46,7 +46,8 @@ def study_status(storage_url: str, study: str | None = None, best: int = 5) -> l
             "study": name, "algo": meta.get("algo"),
             "preset": preset.get("name") if isinstance(preset, dict) else preset,
             "complete": counts["complete"], "running": counts["running"],
-            "failed": counts["fail"], "pruned": counts["pruned"], "waiting": counts["waiting"],
+            "failed": counts["fail"], "surplus": counts["surplus"], "pruned": counts["pruned"],
+            "waiting": counts["waiting"],
             "feasible": counts["feasible"], "best": front,
         })
     return out

@@ -37,6 +37,16 @@ from ._trial import TrialSpec, run_trial
 _FATAL_ERRNOS = (errno.ENOSPC, errno.EDQUOT, errno.EROFS)
 
 
+#: Why a surplus trial is FAIL: never PRUNED, which Optuna users (and TPE) read as a trial a
+#: pruner stopped early. FAIL is what no sampler, ``best_trials`` or dashboard takes for a
+#: result; ``status`` counts these apart as "surplus".
+SURPLUS_REASON = "surplus: never ran, the study already had its trials in flight"
+
+
+class SurplusTrial(Exception):
+    """Raised by the objective for a trial beyond the study's target (it runs nothing)."""
+
+
 class _Objective:
     """The per-trial body of Algorithm 1, bound to one study and worker."""
 
@@ -56,7 +66,8 @@ class _Objective:
         t_start = time.perf_counter()
         if not self._reserved(trial):
             trial.set_user_attr(SURPLUS_ATTR, True)
-            raise optuna.TrialPruned("surplus: the study already has its trials in flight")
+            trial.set_user_attr(FAIL_REASON_ATTR, SURPLUS_REASON)
+            raise SurplusTrial(SURPLUS_REASON)
         self.current = trial._trial_id
         trial.set_user_attr(WORKER_ATTR, _host_tag())
         cfg, spec = self.cfg, self.spec
@@ -197,6 +208,8 @@ def run_worker(cfg: StudyConfig, on_trial: Any = None) -> WorkerReport:
         if last.state == TrialState.COMPLETE:
             report.completed += 1
             consecutive_failures = 0
+        elif last.state == TrialState.FAIL and last.user_attrs.get(SURPLUS_ATTR):
+            pass  # never ran: the loop waits for the trials in flight
         elif last.state == TrialState.FAIL:
             report.failed += 1
             consecutive_failures += 1

@@ -54,7 +54,7 @@ def test_concurrent_hosts_on_postgres_complete_exactly_n(
         assert len(hosts) >= 2, hosts  # the work was really shared
     surplus = sum(1 for t in trials if t.user_attrs.get("surplus"))
     print(f"\n{workers} hosts, {n} trials on PostgreSQL: {elapsed:.1f} s, "
-          f"{surplus} surplus trial(s) pruned, trials by host: "
+          f"{surplus} surplus trial(s) (FAIL, never ran), trials by host: "
           f"{ {h: sum(1 for t in trials if t.user_attrs.get('worker', '').startswith(h + ':')) for h in sorted(hosts)} }")  # noqa: E501
 
 
