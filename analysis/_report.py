@@ -436,6 +436,42 @@ def _trials_csv(trials: pd.DataFrame) -> pd.DataFrame:
     return trials[first + [c for c in trials.columns if c not in first]]
 
 
+def diagnostics_lines(trials: pd.DataFrame) -> list[str]:
+    """In words: which learners' best points are constant policies or farm outages.
+
+    A learner's "best point" is its least-energy feasible trial (or, with none feasible, its
+    least-energy trial); the flags are the trial diagnostics (envs._diagnostics).
+    """
+    if "constant_policy" not in trials.columns:
+        return []
+    out = []
+    done = trials[(trials["state"] == "COMPLETE") & trials["algo"].isin(LEARNERS)]
+    for algo, g in done.groupby("algo", sort=False):
+        feas = g[g["feasible"]]
+        pick = (feas if len(feas) else g).sort_values("energy_fraction").iloc[0]
+        which = "best feasible point" if len(feas) else "least-energy trial (none is feasible)"
+        dep = pick.get("obs_dependence_db")
+        dep_txt = f"{float(dep):.1f} dB" if dep is not None and pd.notna(dep) else "?"
+        if bool(pick.get("constant_policy")) is True:
+            out.append(f"- **{algo}**: its {which}, trial {int(pick['number'])}, is a constant "
+                       f"policy: its power moves by {dep_txt} across its observations.")
+        elif bool(pick.get("outage_farming")) is True:
+            out.append(f"- **{algo}**: its {which}, trial {int(pick['number'])}, farms outages: "
+                       "infeasible while spending less than the genie.")
+        elif dep is not None and pd.notna(dep) and float(dep) >= 1.0:
+            out.append(f"- **{algo}**: its {which}, trial {int(pick['number'])}, depends on its "
+                       f"observation: its mean power moves by {dep_txt} across the deciles of "
+                       "what it observes.")
+        else:
+            out.append(f"- **{algo}**: its {which}, trial {int(pick['number'])}, barely depends "
+                       f"on its observation (its mean power moves by {dep_txt}).")
+        farming = int(g["outage_farming"].fillna(False).astype(bool).sum()) \
+            if "outage_farming" in g else 0
+        if farming:
+            out.append(f"  {farming} of its {len(g)} complete trials farm outages.")
+    return ["## Does the learned policy adapt?", "", *out, ""] if out else []
+
+
 def _report_md(
     storage_label: str,
     trials: pd.DataFrame,
@@ -481,6 +517,7 @@ def _report_md(
         lines += ["Algorithms without a usable front:", ""]
         lines += [f"- **{r.algo}**: {r.status} ({r.trials} trials)" for r in bad.itertuples()]
         lines.append("")
+    lines += diagnostics_lines(trials)
     pooled = s[s["studies"].astype(str).str.contains(";")]
     if len(pooled):
         lines += [

@@ -33,6 +33,9 @@ from ._storage import open_storage, with_retries
 #: A learner's action "depends on its observation" when its mean power moves by more than
 #: this [dB] across the deciles of what it observes.
 DEPENDENCE_DB = 1.0
+#: The study seed of the second test set: best trials and reference edges are both selected on
+#: seed 0's test slots, so they are run again here on slots that played no part in any choice.
+HOLDOUT_SEED = 777
 
 
 @dataclass
@@ -68,6 +71,10 @@ class ResultsInfo:
     seeds: list[SeedRow] = field(default_factory=list)
     ablations: list[LearnRow] = field(default_factory=list)
     storage: str = ""
+    #: Out-of-sample check: the selected models and the references' edge parameters, run again
+    #: on a second unseen seed set (label → summary).
+    holdout: dict[str, dict[str, Any]] = field(default_factory=dict)
+    holdout_seed: int = HOLDOUT_SEED
 
 
 def reference_rows(cfg: ScenarioConfig, seeds: list[int]) -> dict[str, RefRow]:
@@ -132,7 +139,34 @@ def results_info(storage_url: str, results: str = "results/evidence") -> Results
                                       [r["feasible_stored"] for r in rows]))
     for name in ABLATIONS:
         info.ablations.append(_row(f"ablation/{name}", by_label.get(f"ablation/{name}", [])))
+    info.holdout = holdout(info, episode_seeds(HOLDOUT_SEED, test_episodes))
     return info
+
+
+def holdout(info: ResultsInfo, seeds: list[int]) -> dict[str, dict[str, Any]]:
+    """Every selected learner model and every reference at its seed-0 edge, on ``seeds``."""
+    from pathlib import Path
+
+    from ._models import load_trial_policy
+
+    cfg = info.scenario
+    out: dict[str, dict[str, Any]] = {}
+    for name, r in info.refs.items():
+        if name == "mr" or name.startswith("genie ("):
+            continue
+        params = {}
+        if r.param:
+            k, v = r.param.split("=")
+            params[k] = float(v)
+        pol = make_reference("genie" if name == "genie" else name, cfg, **params)
+        out[name] = simulate(pol, cfg, seeds=seeds).summary
+    for row in info.learners:
+        if row.best is None:
+            continue
+        # Our own evidence files: the hash check is for models from elsewhere.
+        policy, scen, _ = load_trial_policy(Path(row.best["artifact_dir"]), trust=True)
+        out[row.label] = simulate(policy, scen, seeds=seeds).summary
+    return out
 
 
 # ---- rendering ----------------------------------------------------------------------------
@@ -200,6 +234,21 @@ def render_markdown(info: ResultsInfo) -> str:
     ]
     for row in info.learners:
         lines.append(_learner_line(row, refs, e_fbl, f1_fbl, e_genie))
+    if info.holdout:
+        ho = info.holdout
+        e_fbl_h = ho["fbl-la"]["energy_fraction"] if "fbl-la" in ho else None
+        lines += ["", f"## Out of sample: the same choices on a second unseen test set "
+                  f"(study seed {info.holdout_seed})", "",
+                  "Best trials and reference edges above are both selected on the same test "
+                  "slots. Here the selected models, and the references at the parameter found "
+                  "there, run on 1000 × 500 slots that played no part in any choice.", "",
+                  "| policy | energy_fraction | × fbl-la | f1 | feasible episodes | feasible |",
+                  "|---|---|---|---|---|---|"]
+        for label, sm in ho.items():
+            ratio = f"{sm['energy_fraction'] / e_fbl_h:.2f}" if e_fbl_h else "–"
+            lines.append(f"| {label} | {_f(sm['energy_fraction'])} | {ratio} | "
+                         f"{_f(sm['f1'], 5)} | {sm['feasible_episode_fraction']:.3f} | "
+                         f"{'yes' if sm['feasible'] else 'no'} |")
     if info.seeds:
         lines += ["", "## Seed spread (same ω1, same test seeds, different training seeds)", "",
                   "| learner | ω1 | seeds | feasible | energy mean | min | max | × fbl-la (mean) |",
