@@ -1,0 +1,200 @@
+"""REPORT.md and the console summary, rendered from a :class:`ReportInfo` (no computing)."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from ._load import LEARNERS
+from ._report_info import FIGURES, ReportInfo
+
+_SUMMARY_VIEW: tuple[tuple[str, str], ...] = (
+    ("algo", "algo"),
+    ("status", "status"),
+    ("trials", "trials"),
+    ("complete", "complete"),
+    ("feasible", "feasible"),
+    ("non_dominated", "non-dom"),
+    ("hull_points", "hull"),
+    ("hypervolume", "HV"),
+    ("min_energy", "min energy"),
+    ("min_energy_f1", "f1 @ min energy"),
+    ("representative", "repr. trial"),
+    ("representative_f1", "repr. f1"),
+    ("representative_energy", "repr. energy"),
+    ("train_ms_per_step_mean", "ms/step"),
+)
+
+
+
+def _fmt(value: object, digits: int = 4) -> str:
+    if value is None or (isinstance(value, float) and not np.isfinite(value)):
+        return "-"
+    if isinstance(value, bool | np.bool_):
+        return "yes" if value else "no"
+    if isinstance(value, int | np.integer):
+        return str(int(value))
+    if isinstance(value, float | np.floating):
+        if float(value).is_integer() and abs(value) < 1e9:
+            return str(int(value))
+        return f"{float(value):.{digits}g}"
+    return str(value)
+
+
+def _cells(summary: pd.DataFrame) -> tuple[list[str], list[list[str]]]:
+    cols = [(c, h) for c, h in _SUMMARY_VIEW if c in summary.columns]
+    header = [h for _, h in cols]
+    body = [[_fmt(rec[c]) for c, _ in cols] for rec in summary.to_dict("records")]
+    return header, body
+
+
+def format_summary(summary_df: pd.DataFrame) -> str:
+    """The summary as a plain-text, column-aligned table (for the CLI)."""
+    header, body = _cells(summary_df)
+    widths = [max(len(r[i]) for r in [header, *body]) for i in range(len(header))]
+
+    def line(cells: list[str]) -> str:
+        return "  ".join(
+            c.ljust(w) if i < 2 else c.rjust(w)
+            for i, (c, w) in enumerate(zip(cells, widths, strict=True))
+        ).rstrip()
+
+    rule = "  ".join("-" * w for w in widths)
+    return "\n".join([line(header), rule, *(line(r) for r in body)])
+
+
+def markdown_table(header: Sequence[str], body: Sequence[Sequence[str]]) -> str:
+    """A GitHub-flavoured markdown table (``|`` in cells escaped)."""
+
+    def row(cells: Sequence[str]) -> str:
+        return "| " + " | ".join(str(c).replace("|", "\\|") for c in cells) + " |"
+
+    return "\n".join([row(header), row(["---"] * len(header)), *(row(r) for r in body)])
+
+
+def diagnostics_lines(trials: pd.DataFrame) -> list[str]:
+    """In words: which learners' best points are constant policies or farm outages.
+
+    A learner's "best point" is its least-energy feasible trial (or, with none feasible, its
+    least-energy trial); the flags are the trial diagnostics (envs._diagnostics).
+    """
+    if "constant_policy" not in trials.columns:
+        return []
+    out = []
+    done = trials[(trials["state"] == "COMPLETE") & trials["algo"].isin(LEARNERS)]
+    for algo, g in done.groupby("algo", sort=False):
+        feas = g[g["feasible"]]
+        pick = (feas if len(feas) else g).sort_values("energy_fraction").iloc[0]
+        which = "best feasible point" if len(feas) else "least-energy trial (none is feasible)"
+        dep = pick.get("obs_dependence_db")
+        dep_txt = f"{float(dep):.1f} dB" if dep is not None and pd.notna(dep) else "?"
+        if bool(pick.get("constant_policy")) is True:
+            out.append(f"- **{algo}**: its {which}, trial {int(pick['number'])}, is a constant "
+                       f"policy: its power moves by {dep_txt} across its observations.")
+        elif bool(pick.get("outage_farming")) is True:
+            out.append(f"- **{algo}**: its {which}, trial {int(pick['number'])}, farms outages: "
+                       "infeasible while spending less than the genie.")
+        elif dep is not None and pd.notna(dep) and float(dep) >= 1.0:
+            out.append(f"- **{algo}**: its {which}, trial {int(pick['number'])}, depends on its "
+                       f"observation: its mean power moves by {dep_txt} across the deciles of "
+                       "what it observes.")
+        else:
+            out.append(f"- **{algo}**: its {which}, trial {int(pick['number'])}, barely depends "
+                       f"on its observation (its mean power moves by {dep_txt}).")
+        farming = int(g["outage_farming"].fillna(False).astype(bool).sum()) \
+            if "outage_farming" in g else 0
+        if farming:
+            out.append(f"  {farming} of its {len(g)} complete trials farm outages.")
+    return ["## Does the learned policy adapt?", "", *out, ""] if out else []
+
+
+def render_markdown(info: ReportInfo, figure_files: dict[str, list[Path]]) -> str:
+    """REPORT.md: definitions, summary, adaptivity in words, figures, timings, checks."""
+    storage_label, trials, fronts = info.storage_label, info.trials, info.fronts
+    train_time, missing = info.train_time, info.missing
+    s = fronts.summary
+    a_th, frac = info.availability_th, info.feasible_fraction
+    lines = [
+        "# linkadapt report",
+        "",
+        f"Storage: `{storage_label}`; studies: {', '.join(sorted(trials['study'].unique()))}.",
+        f"Trials: {len(trials)} ({int((trials['state'] == 'COMPLETE').sum())} complete, "
+        f"{int(trials['feasible'].sum())} feasible).",
+        "",
+        "## Definitions",
+        "",
+        f"- Feasible: at least {frac:g} of the test episodes reach availability ≥ {a_th:g}: "
+        f"the stored constraint `availability` = {frac:g} − feasible-episode fraction ≤ 0.",
+        "- Non-dominated: no other feasible trial of the algorithm is at least as good in both "
+        "(f1, energy_fraction) and better in one; duplicates of a non-dominated point all are.",
+        "- Hull: lower-left convex hull of the non-dominated points (supported solutions). "
+        "Points on a hull edge but not vertices count as supported, not as hull points.",
+        f"- Normalisation shared by all algorithms: f1 / {fronts.scale[0]:.4g}, "
+        f"energy_fraction / {fronts.scale[1]:.4g} (the maxima over all feasible trials). "
+        "ω1 intervals [w1_low, w1_high] are those of ω1·f1_n + (1 − ω1)·energy_n; the "
+        "representative trial minimises that sum at the study's ω1.",
+        f"- Hypervolume reference point (all algorithms): f1 = {fronts.ref[0]:g}, "
+        f"energy_fraction = {fronts.ref[1]:g}.",
+        "- Confidence intervals (trials.csv): Wilson 95 % on the feasible-episode fraction; "
+        "f1_ucb = one-sided 95 % Clopper–Pearson bound over the test slots "
+        "(1 − 0.05^(1/n) when no slot counted). Slots are correlated, so this is optimistic.",
+        "",
+        "## Summary",
+        "",
+        markdown_table(*_cells(s)),
+        "",
+    ]
+    bad = s[s["status"] != "ok"]
+    if len(bad):
+        lines += ["Algorithms without a usable front:", ""]
+        lines += [f"- **{r.algo}**: {r.status} ({r.trials} trials)" for r in bad.itertuples()]
+        lines.append("")
+    lines += diagnostics_lines(trials)
+    pooled = s[s["studies"].astype(str).str.contains(";")]
+    if len(pooled):
+        lines += [
+            "Note: trials of several studies were pooled per algorithm: "
+            + "; ".join(f"{r.algo} ({r.studies})" for r in pooled.itertuples()),
+            "",
+        ]
+    captions = {
+        "pareto": "Feasible trials per algorithm: dominated ○, non-dominated ★, lower hull "
+        "as a line (learners solid, references dashed). f1 = 0 is drawn on a symlog axis "
+        "when the values span decades.",
+        "cdf_unavailability": "CDF of per-episode unavailability of the representative "
+        f"models; dotted line at 1 − A_th, dash-dotted line at CDF = {frac:g}.",
+        "cdf_energy": "CDF of per-episode energy fraction of the representative models.",
+        "cdf_bursts": "CCDF of outage-burst lengths of the representative models (log scale).",
+        "train_reward": "Mean training reward per episode of the representative learners.",
+    }
+    lines += ["## Figures", ""]
+    for name in FIGURES:
+        files = figure_files[name]
+        shown = next((p for p in files if p.suffix == ".png"), files[0])
+        others = ", ".join(f"[{p.suffix[1:]}]({p.name})" for p in files if p != shown)
+        if shown.suffix == ".png":
+            lines.append(f"![{name}]({shown.name})")
+        else:
+            lines.append(f"[{name}]({shown.name})")
+        lines += ["", captions[name] + (f" Also as {others}." if others else ""), ""]
+    lines += ["## Training time per step (ms)", ""]
+    lines.append(markdown_table(
+        ["algo", "trials", "mean", "std", "train steps"],
+        [[_fmt(v) for v in r] for r in train_time.itertuples(index=False)],
+    ))  # fmt: skip
+    lines += ["", "## Missing artifacts", ""]
+    if not missing:
+        lines.append("None: every complete trial's artifacts were found.")
+    else:
+        lines.append(f"{len(missing)} complete trial(s) lack artifacts on this machine; the "
+                     "figures use what exists.")  # fmt: skip
+        lines.append("")
+        lines.append(markdown_table(
+            ["study", "algo", "trial", "artifact_dir", "missing"],
+            [[m.study, m.algo, str(m.number), m.artifact_dir or "-", ", ".join(m.missing)]
+             for m in missing],
+        ))  # fmt: skip
+    return "\n".join(lines) + "\n"
