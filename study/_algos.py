@@ -9,13 +9,16 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import optuna
 
 from envs import REFERENCE_POLICIES, SWEEP_PARAMS, SweepParam
 
 from ._errors import LinkadaptError
+
+if TYPE_CHECKING:
+    from ._adapters import Adapter
 
 SpaceFn = Callable[[optuna.Trial, int], dict[str, Any]]
 
@@ -82,6 +85,13 @@ class AlgoSpec:
     paper: dict[str, Any] = field(default_factory=dict)  # Table I (``--space paper``)
     space: SpaceFn | None = None  # ``--space tune``
     aligned: dict[str, Any] = field(default_factory=dict)  # ``--space aligned``
+
+    @property
+    def adapter(self) -> Adapter:
+        """How this kind of algorithm is trained, saved and loaded."""
+        from ._adapters import ADAPTERS
+
+        return ADAPTERS[self.kind]
 
     @property
     def sweep(self) -> SweepParam | None:

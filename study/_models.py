@@ -3,11 +3,10 @@
 from __future__ import annotations
 
 import json
-import zipfile
 from pathlib import Path
 from typing import Any
 
-from envs import ConfigError, ScenarioConfig, make_reference
+from envs import ConfigError, ScenarioConfig
 
 from ._algos import get_algo
 from ._errors import LinkadaptError
@@ -40,7 +39,8 @@ def verify_model(folder: Path, meta: dict[str, Any], model_file: Path,
     url = storage or meta.get("storage")
     hint = "give --storage URL of its study, or --trust-model if the file is from a trusted source"
     if not url:
-        raise LinkadaptError(f"cannot verify {model_file}: its trial.json names no storage; {hint}")
+        raise LinkadaptError(f"cannot verify {model_file}: its trial.json names no storage; "
+                             f"{hint}")
     try:
         st = optuna.load_study(study_name=str(meta["study"]),
                                storage=open_storage(url, create=False))
@@ -96,21 +96,9 @@ def load_trial_policy(
         verify_model(folder, meta, model_file, storage)
     label = f"{spec.name}:{folder.name}"
     try:
-        if spec.kind == "reference":
-            params = json.loads(model_file.read_text())["params"]
-            kw = dict(params)
-            if spec.name == "ra":
-                kw["seed"] = int(meta.get("train_seed", 0))
-            return make_reference(spec.name, scenario, **kw), scenario, label
-        if spec.kind == "ql":
-            from ._ql import QLearner
-
-            return QLearner.load(model_file), scenario, label
-        from ._sb3 import SB3Policy, load_model
-
-        if not zipfile.is_zipfile(model_file):
-            raise ValueError("not a zip archive")
-        return SB3Policy(load_model(spec.name, model_file)), scenario, label
+        policy = spec.adapter.load(spec.name, model_file, scenario,
+                                   int(meta.get("train_seed", 0)))
+        return policy, scenario, label
     except LinkadaptError:
         raise
     except Exception as e:  # any decoding failure of a damaged file

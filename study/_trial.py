@@ -26,14 +26,9 @@ import pandas as pd
 
 from envs import ScenarioConfig, SimResult, make_reference, policy_diagnostics, simulate
 
+from ._adapters import MODEL_FILES, TrialError  # noqa: F401  (MODEL_FILES re-exported)
 from ._algos import AlgoSpec
 from ._storage import host_name
-
-MODEL_FILES = {"sb3": "model.zip", "ql": "model.npz", "reference": "model.json"}
-
-
-class TrialError(RuntimeError):
-    """A trial failed for a reason worth storing (diverged agent, NaN parameters, …)."""
 
 
 @dataclass(frozen=True)
@@ -80,54 +75,13 @@ class TrialOutcome:
 def _train(
     spec: TrialSpec, tmp: Path, progress: Callable[[int], None] | None = None
 ) -> tuple[Any, list[float], int, float]:
-    """Train the agent; save its model into ``tmp``; return (policy, curve, steps, seconds).
-
-    ``progress(steps_done)`` is called as training goes (throttled by its receiver).
-    """
-    cfg, kind = spec.scenario, spec.algo.kind
-    steps = spec.train_episodes * cfg.episode_slots
-    if kind == "reference":
-        policy = make_reference(spec.algo.name, cfg, **_ref_kwargs(spec))
-        (tmp / MODEL_FILES[kind]).write_text(json.dumps({"params": spec.params}))
-        return policy, [], 0, 0.0
-    from envs import InXLinkEnv
-
-    env = InXLinkEnv(cfg)
-    if kind == "ql":
-        from ._ql import QLearner
-
-        hp = {k: v for k, v in spec.hyperparameters.items()}
-        agent = QLearner(grid=cfg.ql_bins, seed=spec.train_seed, action_dims=cfg.action_dim,
-                         **hp)
-        t0 = time.perf_counter()
-        curve = agent.learn(env, steps, progress=progress)
-        seconds = time.perf_counter() - t0
-        agent.save(tmp / MODEL_FILES[kind])
-        return agent, curve, steps, seconds
-    from stable_baselines3.common.monitor import Monitor
-
-    from ._sb3 import SB3Policy, StepsCallback, build_model, parameters_finite
-
-    menv = Monitor(env)
-    menv.reset(seed=spec.train_seed)
-    model = build_model(spec.algo.name, menv, spec.hyperparameters, spec.train_seed, steps)
-    t0 = time.perf_counter()
-    model.learn(total_timesteps=steps, progress_bar=False,
-                callback=StepsCallback(progress) if progress is not None else None)
-    seconds = time.perf_counter() - t0
-    if not parameters_finite(model):
-        raise TrialError(f"{spec.algo.name} diverged: non-finite policy parameters")
-    rewards, lengths = menv.get_episode_rewards(), menv.get_episode_lengths()
-    curve = [r / n for r, n in zip(rewards, lengths, strict=True)]
-    model.save(str(tmp / MODEL_FILES[kind]))
-    return SB3Policy(model), curve, model.num_timesteps, seconds
-
-
-def _ref_kwargs(spec: TrialSpec) -> dict[str, Any]:
-    kw: dict[str, Any] = dict(spec.params)
-    if spec.algo.name == "ra":
-        kw["seed"] = spec.train_seed
-    return kw
+    """Train the agent through its kind's adapter; save its model into ``tmp``; return
+    (policy, curve, steps, seconds). ``progress(steps_done)`` is called as training goes."""
+    cfg = spec.scenario
+    t = spec.algo.adapter.train(spec.algo.name, cfg, spec.train_episodes * cfg.episode_slots,
+                                spec.train_seed, dict(spec.hyperparameters), spec.params, tmp,
+                                progress)
+    return t.policy, t.curve, t.steps, t.seconds
 
 
 PARTIAL_GLOB = ".trial-*.partial-*"
