@@ -16,17 +16,22 @@ from ._schema import AVAILABILITY, META_KEY, availability_constraint, is_feasibl
 from ._storage import open_storage, redact, with_retries
 
 
-def study_status(storage_url: str, study: str | None = None, best: int = 5) -> list[dict[str, Any]]:
-    """One dict per study: algorithm, preset, trials by state, feasible count, best trade-offs."""
+def _studies(storage_url: str, study: str | None) -> list[optuna.Study]:
+    """The studies of an existing storage (all, or the one named), never creating anything."""
     storage = open_storage(storage_url, create=False)
     names = [s.study_name for s in with_retries(lambda: optuna.get_all_study_summaries(storage))]
     if study is not None:
         if study not in names:
             raise LinkadaptError(f"no study '{study}' in {redact(storage_url)}")
         names = [study]
+    return [optuna.load_study(study_name=n, storage=storage) for n in names]
+
+
+def study_status(storage_url: str, study: str | None = None, best: int = 5) -> list[dict[str, Any]]:
+    """One dict per study: algorithm, preset, trials by state, feasible count, best trade-offs."""
     out = []
-    for name in names:
-        st = optuna.load_study(study_name=name, storage=storage)
+    for st in _studies(storage_url, study):
+        name = st.study_name
         meta = st.user_attrs.get(META_KEY, {})
         counts = count_states(st)
         feas = [t for t in st.get_trials(deepcopy=False, states=(TrialState.COMPLETE,))
@@ -84,15 +89,9 @@ def verify_trial(t: optuna.trial.FrozenTrial, feasible_fraction: float) -> list[
 
 def verify_study(storage_url: str, study: str | None = None) -> list[dict[str, Any]]:
     """Every inconsistency between a storage and its trials' artifacts (``status --verify``)."""
-    storage = open_storage(storage_url, create=False)
-    names = [s.study_name for s in with_retries(lambda: optuna.get_all_study_summaries(storage))]
-    if study is not None:
-        if study not in names:
-            raise LinkadaptError(f"no study '{study}' in {redact(storage_url)}")
-        names = [study]
     out = []
-    for name in names:
-        st = optuna.load_study(study_name=name, storage=storage)
+    for st in _studies(storage_url, study):
+        name = st.study_name
         scen = st.user_attrs.get(META_KEY, {}).get("scenario", {})
         ff = float(scen.get("feasible_fraction", 0.9))
         for t in st.get_trials(deepcopy=False, states=(TrialState.COMPLETE,)):
