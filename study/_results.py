@@ -211,6 +211,7 @@ def render_markdown(info: ResultsInfo) -> str:
         "feasibility edges, and its power depends on its observation "
         f"(mean power moves by > {DEPENDENCE_DB:g} dB across the deciles of what it observes).",
         "",
+        *_targets(info, e_fbl, f1_fbl, e_genie),
         "## References (the bars and the limit)",
         "",
         "| reference | parameter | energy_fraction | f1 | feasible episodes |",
@@ -276,6 +277,37 @@ def render_markdown(info: ResultsInfo) -> str:
                          f"{t.get('obs_dependence_db', 0.0):.1f} | "
                          f"{'counts' if not v else '; '.join(v)} |")
     return "\n".join(lines) + "\n"
+
+
+def _targets(info: ResultsInfo, e_fbl: float | None, f1_fbl: float | None,
+             e_genie: float) -> list[str]:
+    """Each aligned learner against the targets: feasible, ≤ 0.5× fbl-la's energy with f1 at
+    most 1.5× fbl-la's, ≤ 100,000 training slots (stretch: within 2× the genie)."""
+    if not e_fbl or not f1_fbl:
+        return []
+    out = ["## Verdict", "",
+           "Target: a feasible policy at ≤ 0.5× the energy of fbl-la at its edge, with f1 at "
+           "most 1.5× fbl-la's, from scratch in ≤ 100,000 training slots; stretch: within 2× "
+           "the genie. Best feasible trial of each learner under the aligned formulation:", ""]
+    for row in info.learners:
+        if not row.label.endswith("/aligned"):
+            continue
+        algo = row.label.split("/")[0]
+        if row.best is None:
+            out.append(f"- **{algo}**: no feasible trial in {row.trials}: target missed.")
+            continue
+        b = row.best
+        r, rf = b["energy_fraction"] / e_fbl, b["f1"] / f1_fbl
+        ok = r <= 0.5 and rf <= 1.5 and b.get("train_steps", 0) <= 100_000
+        v = verdict(b, info.refs)
+        how = "met" if ok else (f"missed by {(r / 0.5 - 1) * 100:.0f} % of energy" if r > 0.5
+                                else "missed (f1 or budget)")
+        out.append(f"- **{algo}**: {r:.2f}× fbl-la's energy, f1 {rf:.2f}× fbl-la's, "
+                   f"{b.get('train_steps', 0):,} slots: target {how}; "
+                   f"{b['energy_fraction'] / e_genie:.1f}× the genie (stretch "
+                   f"{'met' if b['energy_fraction'] <= 2 * e_genie else 'missed'}); "
+                   f"{'counts' if not v else 'does not count: ' + '; '.join(v)}.")
+    return [*out, ""]
 
 
 def _learner_line(row: LearnRow, refs: dict[str, RefRow], e_fbl: float | None,
