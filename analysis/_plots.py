@@ -105,30 +105,46 @@ def f1_axis_scale(f1: np.ndarray) -> tuple[str, float | None]:
     return ("log", None) if pos.max() / pos.min() > 100.0 else ("linear", None)
 
 
+#: One marker shape per algorithm (with its colour and line style), so every algorithm stays
+#: distinguishable in grey scale too.
+_MARKERS = ("o", "s", "^", "v", "D", "P", "X", "<", ">", "h", "p", "d")
+
+
+def algo_markers(algos: Sequence[str]) -> dict[str, str]:
+    return {a: _MARKERS[i % len(_MARKERS)] for i, a in enumerate(algos)}
+
+
 def plot_pareto(fronts: pd.DataFrame, algos: Sequence[str], colors: Mapping[str, str]) -> Figure:
-    """All algorithms' feasible trials: dominated ○, non-dominated ★, lower hull as a line.
+    """All algorithms' feasible trials: dominated hollow, non-dominated filled (one marker shape
+    per algorithm), lower hull as a line; the energy axis is logarithmic when it spans more
+    than a decade. An algorithm without a feasible trial is named in the legend.
 
     ``fronts`` needs columns algo, f1, energy_fraction, non_dominated, on_hull.
     """
+    markers = algo_markers(algos)
     with _rc():
-        fig, ax = _figure(3.6)
+        fig, ax = _figure(3.8)
         scale, linthresh = f1_axis_scale(fronts["f1"].to_numpy(dtype=float))
         handles = []
         for algo in algos:
             g = fronts[fronts["algo"] == algo]
+            c, mk = colors[algo], markers[algo]
             if g.empty:
+                handles.append(Line2D([], [], ls="none", marker=mk, mfc="none", color="0.6",
+                                      label=f"{algo} (no feasible trial)"))
                 continue
-            c = colors[algo]
             dom = g[~g["non_dominated"].astype(bool)]
             nd = g[g["non_dominated"].astype(bool)]
-            ax.scatter(dom["f1"], dom["energy_fraction"], s=9, marker="o", facecolors="none",
-                       edgecolors=c, linewidths=0.6, alpha=0.6)  # fmt: skip
-            ax.scatter(nd["f1"], nd["energy_fraction"], s=30, marker="*", color=c, zorder=3)
+            ax.scatter(dom["f1"], dom["energy_fraction"], s=12, marker=mk, facecolors="none",
+                       edgecolors=c, linewidths=0.6, alpha=0.7)  # fmt: skip
+            ax.scatter(nd["f1"], nd["energy_fraction"], s=30, marker=mk, color=c, zorder=3,
+                       edgecolors="black", linewidths=0.4)  # fmt: skip
             hull = g[g["on_hull"].astype(bool)].drop_duplicates(["f1", "energy_fraction"])
             hull = hull.sort_values("f1")
             ax.plot(hull["f1"], hull["energy_fraction"], _style(algo), color=c, zorder=2)
-            handles.append(Line2D([], [], color=c, ls=_style(algo), marker="*", label=algo))
-        if not handles:
+            handles.append(Line2D([], [], color=c, ls=_style(algo), marker=mk, mec="black",
+                                  mew=0.4, label=algo))
+        if fronts.empty:
             _no_data(ax, "feasible trial")
         label = r"$f_1 = \Pr\{C > L_{th}\}$ (fraction of slots)"
         if scale == "symlog":
@@ -136,17 +152,22 @@ def plot_pareto(fronts: pd.DataFrame, algos: Sequence[str], colors: Mapping[str,
             label += f"\nsymlog axis, linear below {linthresh:g}"
         elif scale == "log":
             ax.set_xscale("log")
+        energy = fronts["energy_fraction"].to_numpy(dtype=float)
+        energy = energy[np.isfinite(energy) & (energy > 0)]
+        if energy.size and energy.max() > 10 * energy.min():
+            ax.set_yscale("log")
         ax.set_xlabel(label)
         ax.set_ylabel(r"energy fraction $\overline{\zeta m}/(\zeta_{max} M_{max})$")
         ax.grid(True, which="major", alpha=0.3)
         key = [
-            Line2D([], [], ls="none", marker="o", mfc="none", color="0.3", label="dominated"),
-            Line2D([], [], ls="none", marker="*", color="0.3", label="non-dominated"),
-            Line2D([], [], color="0.3", label="lower hull"),
+            Line2D([], [], ls="none", marker="o", mfc="none", color="0.4", label="dominated"),
+            Line2D([], [], ls="none", marker="o", color="0.4", mec="black", mew=0.4,
+                   label="non-dominated"),
+            Line2D([], [], color="0.4", label="lower hull (learners solid, refs dashed)"),
         ]
-        ax.legend(handles=key, loc="upper right", frameon=False)
+        ax.legend(handles=key, loc="best", frameon=False)
         if handles:
-            fig.legend(handles=handles, loc="outside lower center", ncols=min(6, len(handles)),
+            fig.legend(handles=handles, loc="outside lower center", ncols=min(4, len(handles)),
                        frameon=False, handlelength=1.8, columnspacing=0.8)  # fmt: skip
     return fig
 
