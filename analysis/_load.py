@@ -196,3 +196,45 @@ def algo_order(algos: list[str] | pd.Series | np.ndarray) -> list[str]:
     present = list(dict.fromkeys(str(a) for a in algos))
     known = [a for a in ALGO_ORDER if a in present]
     return known + sorted(a for a in present if a not in ALGO_ORDER)
+
+
+def param_importances(
+    storage: str | optuna.storages.BaseStorage, studies: list[str] | None = None
+) -> pd.DataFrame:
+    """Hyperparameter importances (Optuna's default evaluator) of the ``--space tune`` studies.
+
+    Over each study's feasible complete trials, for the energy fraction (the objective that
+    varies along the front; f1 is nearly constant on the feasible side). Columns: study,
+    param, importance. Studies with fewer than 3 such trials are left out.
+    """
+    import warnings
+
+    from study._schema import is_feasible as _feasible
+
+    st = _storage(storage)
+    names = optuna.get_all_study_names(st) if studies is None else list(studies)
+    rows = []
+    for name in names:
+        study = optuna.load_study(study_name=name, storage=st)
+        if (study.user_attrs.get(META_KEY) or {}).get("space") != "tune":
+            continue
+        feas = [t for t in study.get_trials(deepcopy=False,
+                                            states=(optuna.trial.TrialState.COMPLETE,))
+                if _feasible(t.constraints)]
+        params = sorted({p for t in feas for p in t.params if p != "w1"})
+        if len(feas) < 3 or not params:
+            continue
+        sub = optuna.create_study(directions=["minimize"])  # in memory: just the feasible ones
+        for t in feas:
+            sub.add_trial(optuna.trial.create_trial(
+                params={p: t.params[p] for p in params if p in t.params},
+                distributions={p: t.distributions[p] for p in params if p in t.params},
+                value=t.values[1]))
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            try:
+                imp = optuna.importance.get_param_importances(sub)
+            except (ValueError, RuntimeError):  # e.g. a parameter that never varied
+                continue
+        rows += [{"study": name, "param": p, "importance": float(v)} for p, v in imp.items()]
+    return pd.DataFrame(rows, columns=["study", "param", "importance"])

@@ -114,6 +114,7 @@ def write_report(
         "fronts.csv": fronts.fronts,
         "summary.csv": fronts.summary,
         "train_time.csv": train_time,
+        "importance.csv": info.importances,
         "missing_artifacts.csv": pd.DataFrame(
             [(m.study, m.algo, m.number, m.artifact_dir, ";".join(m.missing)) for m in missing],
             columns=["study", "algo", "number", "artifact_dir", "missing"],

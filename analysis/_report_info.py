@@ -25,7 +25,14 @@ import optuna
 import pandas as pd
 
 from ._hull import lower_hull
-from ._load import LEARNERS, ReportError, algo_order, feasible_trials, load_trials
+from ._load import (
+    LEARNERS,
+    ReportError,
+    algo_order,
+    feasible_trials,
+    load_trials,
+    param_importances,
+)
 from ._pareto import DEFAULT_REF, hypervolume_2d
 from ._stats import DEFAULT_ALPHA, add_intervals
 
@@ -343,6 +350,7 @@ class ReportInfo:
     rep: _RepData  # the representatives' per-episode data (none from untrusted folders)
     availability_th: float
     feasible_fraction: float
+    importances: pd.DataFrame  # study, param, importance (``--space tune`` studies)
 
 
 def build_report_info(
@@ -367,4 +375,4 @@ def build_report_info(
     a_th, frac = _thresholds(trials)
     rep = _representative_data(fronts, {(m.study, m.number) for m in missing})
     return ReportInfo(_storage_label(storage), trials, fronts, train_time_table(trials),
-                      missing, rep, a_th, frac)
+                      missing, rep, a_th, frac, param_importances(storage, studies))

@@ -180,6 +180,15 @@ def render_markdown(info: ReportInfo, figure_files: dict[str, list[Path]]) -> st
         else:
             lines.append(f"[{name}]({shown.name})")
         lines += ["", captions[name] + (f" Also as {others}." if others else ""), ""]
+    if len(info.importances):
+        lines += ["## Hyperparameter importance (`--space tune` studies)", "",
+                  "Optuna's default evaluator over each study's feasible trials, for the energy "
+                  "fraction (importance.csv).", ""]
+        lines.append(markdown_table(
+            ["study", "param", "importance"],
+            [[r.study, r.param, f"{r.importance:.3f}"]
+             for r in info.importances.itertuples(index=False)]))
+        lines.append("")
     lines += ["## Training time per step (ms)", ""]
     lines.append(markdown_table(
         ["algo", "trials", "mean", "std", "train steps"],

@@ -251,3 +251,20 @@ def test_tune_space_samples_and_stores_hyperparameters(tmp_path: Path, algo: str
     meta = json.loads((Path(t.user_attrs["artifact_dir"]) / "trial.json").read_text())
     for name in space:
         assert meta["hyperparameters"][name] == t.params[name]
+
+
+def test_report_gives_hyperparameter_importance_for_tune_studies(tmp_path: Path) -> None:
+    from analysis import write_report
+
+    easy = TINY.replace(zeta_min_db=12.0, m_min=900)  # every action succeeds: all feasible
+    cfg = _cfg(tmp_path, "ql", space="tune", trials=6, scenario=easy)
+    run_study(cfg)
+    res = write_report(cfg.storage, out_dir=tmp_path / "rep")
+    imp = pd.read_csv(tmp_path / "rep" / "importance.csv")
+    assert set(imp["param"]) == {"alpha", "gamma", "explore_fraction", "sinr_bins"}
+    assert abs(imp["importance"].sum() - 1.0) < 1e-6
+    assert "Hyperparameter importance" in res.report_md.read_text()
+    cfg2 = _cfg(tmp_path, "ql", trials=3, scenario=easy, study="paper-space")  # nothing to rank
+    run_study(cfg2)
+    write_report(cfg2.storage, studies=[cfg2.study_name], out_dir=tmp_path / "rep2")
+    assert pd.read_csv(tmp_path / "rep2" / "importance.csv").empty
