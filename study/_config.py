@@ -46,6 +46,9 @@ class StudyConfig:
     grace_period: int = _opt(30, "seconds without heartbeat before a trial is failed")
     max_failures: int = _opt(5, "consecutive failed trials after which a worker gives up")
     scenario: ScenarioConfig = field(default_factory=ScenarioConfig, metadata={"doc": "scenario"})
+    tensorboard: str | None = _opt(
+        None, "folder for SB3's TensorBoard logs of every trial (optional: pip install "
+        "tensorboard; default: none)")
     progress: bool = field(default=True, metadata={"doc": "show a progress bar"})
 
     def resolved_preset(self) -> Preset:
@@ -90,6 +93,13 @@ class StudyConfig:
                 f"{self.heartbeat_interval} and {self.grace_period}"
             )
         check_study_name(self.study_name, self.results)
+        if self.tensorboard is not None:
+            import importlib.util
+
+            if importlib.util.find_spec("tensorboard") is None:
+                raise LinkadaptError(
+                    "--tensorboard needs the tensorboard package: pip install tensorboard"
+                )
 
     def metadata(self) -> StudyMeta:
         """What is stored with the study; resuming with a different value is refused."""

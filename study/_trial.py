@@ -42,6 +42,7 @@ class TrialSpec:
     train_seed: int
     hyperparameters: dict[str, Any] = field(default_factory=dict)
     params: dict[str, float] = field(default_factory=dict)  # reference sweep parameter
+    tensorboard: str | None = None  # SB3's tensorboard_log folder (run name: trial-N)
 
 
 @dataclass
@@ -78,9 +79,11 @@ def _train(
     """Train the agent through its kind's adapter; save its model into ``tmp``; return
     (policy, curve, steps, seconds). ``progress(steps_done)`` is called as training goes."""
     cfg = spec.scenario
+    hp = dict(spec.hyperparameters)
+    if spec.tensorboard and spec.algo.kind == "sb3":
+        hp["tensorboard_log"] = spec.tensorboard
     t = spec.algo.adapter.train(spec.algo.name, cfg, spec.train_episodes * cfg.episode_slots,
-                                spec.train_seed, dict(spec.hyperparameters), spec.params, tmp,
-                                progress)
+                                spec.train_seed, hp, spec.params, tmp, progress)
     return t.policy, t.curve, t.steps, t.seconds
 
 

@@ -86,7 +86,7 @@ class _Objective:
         train_seed = int(np.random.SeedSequence(cfg.seed, spawn_key=(TRAIN_STREAM, trial.number))
                          .generate_state(1)[0])
         tspec = TrialSpec(spec, scenario.replace(w1=w1), self.preset.train_episodes,
-                          self.test_seeds, train_seed, hp, params)
+                          self.test_seeds, train_seed, hp, params, cfg.tensorboard)
         artifact_dir = self.folder / f"trial-{trial.number}"
         meta = {"study": cfg.study_name, "number": trial.number, "algo": spec.name,
                 "kind": spec.kind, "scenario": tspec.scenario.to_dict(), "params": params,

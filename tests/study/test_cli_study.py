@@ -82,3 +82,16 @@ def test_progress_bar_counts_training_steps(tmp_path: Path) -> None:
     assert r.returncode == 0, r.stderr
     assert "20.0k/20.0k" in r.stderr and "step/s" in r.stderr and "trials=1/1" in r.stderr
     assert not list((tmp_path / "results" / "ql-quick" / ".progress").glob("*.json"))
+
+
+def test_tensorboard_without_the_package_is_one_clear_line(tmp_path: Path) -> None:
+    import importlib.util
+
+    if importlib.util.find_spec("tensorboard") is not None:
+        import pytest
+
+        pytest.skip("tensorboard is installed here")
+    r = _cli(["run", "--algo", "sac", "--tensorboard", "tb", "--trials", "1"], tmp_path)
+    assert r.returncode == 2 and "pip install tensorboard" in r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1
+    assert not (tmp_path / "results").exists()  # refused before anything was created
