@@ -324,14 +324,19 @@ def _thresholds(trials: pd.DataFrame) -> tuple[float, float]:
 
 
 def _storage_label(storage: str | optuna.storages.BaseStorage) -> str:
-    if not isinstance(storage, str):
-        return type(storage).__name__
-    try:
-        from sqlalchemy.engine import make_url
+    """The storage as REPORT.md names it: its URL (password hidden) or journal file path."""
+    from study._storage import redact
 
-        return make_url(storage).render_as_string(hide_password=True)
-    except Exception:  # a label only: never fail the report on it
-        return "<storage URL>"
+    if isinstance(storage, str):
+        return redact(storage)
+    url = getattr(storage, "url", None)  # an RDB storage keeps the URL it was opened with
+    if isinstance(url, str):
+        return redact(url)
+    backend = getattr(storage, "_backend", None)  # a journal: its file (Optuna 5.1 internals)
+    path = getattr(backend, "_file_path", None)
+    if isinstance(path, str):
+        return path
+    return type(storage).__name__
 
 
 # ---------------------------------------------------------------------------------- writing
