@@ -18,6 +18,7 @@ from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
+from matplotlib.ticker import MaxNLocator
 
 from ._load import LEARNERS
 
@@ -50,6 +51,21 @@ def _style(algo: str) -> str:
     return "-" if algo in LEARNERS else "--"
 
 
+#: One marker shape per algorithm (with its colour and line style), so every algorithm stays
+#: distinguishable in grey scale too.
+_MARKERS = ("o", "s", "^", "v", "D", "P", "X", "<", ">", "h", "p", "d")
+#: Dash patterns cycled per curve, on top of colour and marker: coinciding or same-hue curves
+#: (mr under genie) stay apart in colour and in grey scale.
+_DASHES = ("-", "--", "-.", ":", (0, (5, 1, 1, 1)), (0, (3, 1, 1, 1, 1, 1)))
+
+
+def _curve_style(i: int, algo: str, colors: Mapping[str, str]) -> dict:
+    """Colour, dash and marker of the i-th curve of a figure (markers every few points)."""
+    return {"color": colors[algo], "ls": _DASHES[i % len(_DASHES)],
+            "marker": _MARKERS[i % len(_MARKERS)], "ms": 3.5, "markevery": 0.1,
+            "mfc": "none" if algo not in LEARNERS else colors[algo], "label": algo}
+
+
 @contextmanager
 def _rc() -> Iterator[None]:
     with mpl.rc_context(_RC):
@@ -62,12 +78,12 @@ def _figure(height_in: float = 2.6) -> tuple[Figure, Axes]:
     return fig, fig.add_subplot()
 
 
-def _legend(fig: Figure, ax: Axes, inside_loc: str) -> None:
+def _legend(fig: Figure, ax: Axes, inside_loc: str, force_outside: bool = False) -> None:
     """Small legends go inside the axes; long ones (many algorithms) below them."""
     handles, labels = ax.get_legend_handles_labels()
     if not handles:
         return
-    if len(handles) <= 4:
+    if len(handles) <= 4 and not force_outside:
         ax.legend(loc=inside_loc, frameon=False)
         return
     fig.set_figheight(fig.get_figheight() + 0.15 * math.ceil(len(handles) / 5))
@@ -105,9 +121,6 @@ def f1_axis_scale(f1: np.ndarray) -> tuple[str, float | None]:
     return ("log", None) if pos.max() / pos.min() > 100.0 else ("linear", None)
 
 
-#: One marker shape per algorithm (with its colour and line style), so every algorithm stays
-#: distinguishable in grey scale too.
-_MARKERS = ("o", "s", "^", "v", "D", "P", "X", "<", ">", "h", "p", "d")
 
 
 def algo_markers(algos: Sequence[str]) -> dict[str, str]:
@@ -188,14 +201,14 @@ def plot_cdf(
     """Empirical CDF per algorithm, with optional reference lines."""
     with _rc():
         fig, ax = _figure()
-        drawn = False
+        drawn = 0
         for algo, values in samples.items():
             x, p = _ecdf(np.asarray(values, dtype=float))
             if x.size == 0:
                 continue
-            ax.step(np.r_[x[0], x], np.r_[0.0, p], where="post", color=colors[algo],
-                    ls=_style(algo), label=algo)  # fmt: skip
-            drawn = True
+            ax.step(np.r_[x[0], x], np.r_[0.0, p], where="post",
+                    **_curve_style(drawn, algo, colors))  # fmt: skip
+            drawn += 1
         if vline is not None:
             ax.axvline(vline, color="0.4", lw=0.8, ls=":", label=vline_label or None)
         if hline is not None:
@@ -217,7 +230,7 @@ def plot_burst_ccdf(histograms: Mapping[str, pd.DataFrame], colors: Mapping[str,
     """
     with _rc():
         fig, ax = _figure()
-        drawn = False
+        drawn = 0
         for algo, hist in histograms.items():
             h = hist[(hist["count"] > 0) & (hist["length"] > 0)]
             if h.empty:
@@ -225,16 +238,16 @@ def plot_burst_ccdf(histograms: Mapping[str, pd.DataFrame], colors: Mapping[str,
             lengths = h["length"].to_numpy(dtype=int)
             counts = np.bincount(lengths, weights=h["count"].to_numpy(dtype=float))[1:]
             ccdf = counts[::-1].cumsum()[::-1] / counts.sum()  # Pr{L >= l}, l = 1..max
-            ax.plot(np.arange(1, ccdf.size + 1), ccdf, marker=".", ms=3, color=colors[algo],
-                    ls=_style(algo), label=algo)  # fmt: skip
-            drawn = True
+            ax.plot(np.arange(1, ccdf.size + 1), ccdf, **_curve_style(drawn, algo, colors))
+            drawn += 1
         if drawn:
             ax.set_yscale("log")
+            ax.xaxis.set_major_locator(MaxNLocator(integer=True))  # lengths are whole slots
         else:
             _no_data(ax, "outage bursts")
         ax.set_xlabel("outage burst length $l$ (consecutive slots)")
         ax.set_ylabel(r"CCDF $\Pr\{L \geq l\}$")
-        ax.grid(True, which="both", alpha=0.3)
+        ax.grid(True, which="major", alpha=0.3)
         _legend(fig, ax, "upper right")
     return fig
 
@@ -243,18 +256,18 @@ def plot_train_reward(curves: Mapping[str, pd.DataFrame], colors: Mapping[str, s
     """Mean training reward per episode (columns ``episode``, ``mean_reward``)."""
     with _rc():
         fig, ax = _figure()
-        drawn = False
+        drawn = 0
         for algo, curve in curves.items():
             if curve.empty:
                 continue
             c = curve.sort_values("episode")
-            ax.plot(c["episode"], c["mean_reward"], color=colors[algo], ls=_style(algo),
-                    label=algo)  # fmt: skip
-            drawn = True
+            ax.plot(c["episode"], c["mean_reward"], lw=0.9, **_curve_style(drawn, algo, colors))
+            drawn += 1
         if not drawn:
             _no_data(ax, "training curve")
+        ax.xaxis.set_major_locator(MaxNLocator(integer=True))  # episodes are whole
         ax.set_xlabel("training episode")
         ax.set_ylabel("mean reward per slot in the episode")
         ax.grid(True, alpha=0.3)
-        _legend(fig, ax, "lower right")
+        _legend(fig, ax, "lower right", force_outside=True)  # never over the curves
     return fig

@@ -111,6 +111,22 @@ def diagnostics_lines(trials: pd.DataFrame) -> list[str]:
     return ["## Does the learned policy adapt?", "", *out, ""] if out else []
 
 
+def coinciding(samples: dict[str, np.ndarray]) -> list[list[str]]:
+    """Groups of algorithms whose empirical distributions are identical (same sorted values)."""
+    groups: list[list[str]] = []
+    keys: list[np.ndarray] = []
+    for algo, v in samples.items():
+        sv = np.sort(np.asarray(v, dtype=float))
+        for g, k in zip(groups, keys, strict=True):
+            if k.shape == sv.shape and np.array_equal(k, sv):
+                g.append(algo)
+                break
+        else:
+            groups.append([algo])
+            keys.append(sv)
+    return [g for g in groups if len(g) > 1]
+
+
 def render_markdown(info: ReportInfo, figure_files: dict[str, list[Path]]) -> str:
     """REPORT.md: definitions, summary, adaptivity in words, figures, timings, checks."""
     storage_label, trials, fronts = info.storage_label, info.trials, info.fronts
@@ -170,6 +186,11 @@ def render_markdown(info: ReportInfo, figure_files: dict[str, list[Path]]) -> st
         "cdf_bursts": "CCDF of outage-burst lengths of the representative models (log scale).",
         "train_reward": "Mean training reward per episode of the representative learners.",
     }
+    for name, col in (("cdf_unavailability", "unavailability"), ("cdf_energy", "energy_fraction")):
+        same = coinciding({a: d[col].to_numpy(float) for a, d in info.rep.episodes.items()})
+        if same:
+            captions[name] += " Coinciding curves (drawn on top of each other): " + "; ".join(
+                " = ".join(g) for g in same) + "."
     lines += ["## Figures", ""]
     for name in FIGURES:
         files = figure_files[name]

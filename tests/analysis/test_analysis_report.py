@@ -280,3 +280,12 @@ def test_report_says_in_words_when_a_best_point_is_constant_or_farms() -> None:
     assert "**ddpg**: its least-energy trial (none is feasible), trial 0, is a constant" in text
     assert "**td3**: its best feasible point, trial 4, depends on its observation" in text
     assert "fbl-la" not in text  # references are not judged
+
+
+def test_coinciding_curves_are_named() -> None:
+    from analysis._report_md import coinciding
+
+    a = np.array([0.0, 0.01, 0.02])
+    got = coinciding({"genie": a, "mr": a[::-1].copy(), "fbl-la": a + 0.001, "olla": a + 0.001})
+    assert got == [["genie", "mr"], ["fbl-la", "olla"]]
+    assert coinciding({"x": a, "y": a + 1}) == []
