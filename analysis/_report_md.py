@@ -127,10 +127,74 @@ def coinciding(samples: dict[str, np.ndarray]) -> list[list[str]]:
     return [g for g in groups if len(g) > 1]
 
 
+def _figure_lines(info: ReportInfo, figure_files: dict[str, list[Path]]) -> list[str]:
+    """The figures with their captions (naming coinciding curves)."""
+    frac = info.feasible_fraction
+    lines: list[str] = []
+    captions = {
+        "pareto": "Feasible trials per algorithm: dominated ○, non-dominated ★, lower hull "
+        "as a line (learners solid, references dashed). f1 = 0 is drawn on a symlog axis "
+        "when the values span decades.",
+        "cdf_unavailability": "CDF of per-episode unavailability of the representative "
+        f"models; dotted line at 1 − A_th, dash-dotted line at CDF = {frac:g}.",
+        "cdf_energy": "CDF of per-episode energy fraction of the representative models.",
+        "cdf_bursts": "CCDF of outage-burst lengths of the representative models (log scale).",
+        "train_reward": "Mean training reward per episode of the representative learners.",
+    }
+    for name, col in (("cdf_unavailability", "unavailability"), ("cdf_energy", "energy_fraction")):
+        same = coinciding({a: d[col].to_numpy(float) for a, d in info.rep.episodes.items()})
+        if same:
+            captions[name] += " Coinciding curves (drawn on top of each other): " + "; ".join(
+                " = ".join(g) for g in same) + "."
+    lines += ["## Figures", ""]
+    for name in FIGURES:
+        files = figure_files[name]
+        shown = next((p for p in files if p.suffix == ".png"), files[0])
+        others = ", ".join(f"[{p.suffix[1:]}]({p.name})" for p in files if p != shown)
+        if shown.suffix == ".png":
+            lines.append(f"![{name}]({shown.name})")
+        else:
+            lines.append(f"[{name}]({shown.name})")
+        lines += ["", captions[name] + (f" Also as {others}." if others else ""), ""]
+    return lines
+
+
+def _tail_lines(info: ReportInfo) -> list[str]:
+    """Hyperparameter importance, training time per step and the artifact check."""
+    train_time, missing = info.train_time, info.missing
+    lines: list[str] = []
+    if len(info.importances):
+        lines += ["## Hyperparameter importance (`--space tune` studies)", "",
+                  "Optuna's default evaluator over each study's feasible trials, for the energy "
+                  "fraction (importance.csv).", ""]
+        lines.append(markdown_table(
+            ["study", "param", "importance"],
+            [[r.study, r.param, f"{r.importance:.3f}"]
+             for r in info.importances.itertuples(index=False)]))
+        lines.append("")
+    lines += ["## Training time per step (ms)", ""]
+    lines.append(markdown_table(
+        ["algo", "trials", "mean", "std", "train steps"],
+        [[_fmt(v) for v in r] for r in train_time.itertuples(index=False)],
+    ))  # fmt: skip
+    lines += ["", "## Missing artifacts", ""]
+    if not missing:
+        lines.append("None: every complete trial's artifacts were found.")
+    else:
+        lines.append(f"{len(missing)} complete trial(s) lack artifacts on this machine; the "
+                     "figures use what exists.")  # fmt: skip
+        lines.append("")
+        lines.append(markdown_table(
+            ["study", "algo", "trial", "artifact_dir", "missing"],
+            [[m.study, m.algo, str(m.number), m.artifact_dir or "-", ", ".join(m.missing)]
+             for m in missing],
+        ))  # fmt: skip
+    return lines
+
+
 def render_markdown(info: ReportInfo, figure_files: dict[str, list[Path]]) -> str:
     """REPORT.md: definitions, summary, adaptivity in words, figures, timings, checks."""
     storage_label, trials, fronts = info.storage_label, info.trials, info.fronts
-    train_time, missing = info.train_time, info.missing
     s = fronts.summary
     a_th, frac = info.availability_th, info.feasible_fraction
     lines = [
@@ -176,55 +240,6 @@ def render_markdown(info: ReportInfo, figure_files: dict[str, list[Path]]) -> st
             + "; ".join(f"{r.algo} ({r.studies})" for r in pooled.itertuples()),
             "",
         ]
-    captions = {
-        "pareto": "Feasible trials per algorithm: dominated ○, non-dominated ★, lower hull "
-        "as a line (learners solid, references dashed). f1 = 0 is drawn on a symlog axis "
-        "when the values span decades.",
-        "cdf_unavailability": "CDF of per-episode unavailability of the representative "
-        f"models; dotted line at 1 − A_th, dash-dotted line at CDF = {frac:g}.",
-        "cdf_energy": "CDF of per-episode energy fraction of the representative models.",
-        "cdf_bursts": "CCDF of outage-burst lengths of the representative models (log scale).",
-        "train_reward": "Mean training reward per episode of the representative learners.",
-    }
-    for name, col in (("cdf_unavailability", "unavailability"), ("cdf_energy", "energy_fraction")):
-        same = coinciding({a: d[col].to_numpy(float) for a, d in info.rep.episodes.items()})
-        if same:
-            captions[name] += " Coinciding curves (drawn on top of each other): " + "; ".join(
-                " = ".join(g) for g in same) + "."
-    lines += ["## Figures", ""]
-    for name in FIGURES:
-        files = figure_files[name]
-        shown = next((p for p in files if p.suffix == ".png"), files[0])
-        others = ", ".join(f"[{p.suffix[1:]}]({p.name})" for p in files if p != shown)
-        if shown.suffix == ".png":
-            lines.append(f"![{name}]({shown.name})")
-        else:
-            lines.append(f"[{name}]({shown.name})")
-        lines += ["", captions[name] + (f" Also as {others}." if others else ""), ""]
-    if len(info.importances):
-        lines += ["## Hyperparameter importance (`--space tune` studies)", "",
-                  "Optuna's default evaluator over each study's feasible trials, for the energy "
-                  "fraction (importance.csv).", ""]
-        lines.append(markdown_table(
-            ["study", "param", "importance"],
-            [[r.study, r.param, f"{r.importance:.3f}"]
-             for r in info.importances.itertuples(index=False)]))
-        lines.append("")
-    lines += ["## Training time per step (ms)", ""]
-    lines.append(markdown_table(
-        ["algo", "trials", "mean", "std", "train steps"],
-        [[_fmt(v) for v in r] for r in train_time.itertuples(index=False)],
-    ))  # fmt: skip
-    lines += ["", "## Missing artifacts", ""]
-    if not missing:
-        lines.append("None: every complete trial's artifacts were found.")
-    else:
-        lines.append(f"{len(missing)} complete trial(s) lack artifacts on this machine; the "
-                     "figures use what exists.")  # fmt: skip
-        lines.append("")
-        lines.append(markdown_table(
-            ["study", "algo", "trial", "artifact_dir", "missing"],
-            [[m.study, m.algo, str(m.number), m.artifact_dir or "-", ", ".join(m.missing)]
-             for m in missing],
-        ))  # fmt: skip
+    lines += _figure_lines(info, figure_files)
+    lines += _tail_lines(info)
     return "\n".join(lines) + "\n"
