@@ -84,6 +84,8 @@ def run_study(cfg: StudyConfig) -> StudyResult:
         if bar:
             bar.update()
             bar.close()
-    # Trials reaped while this run went on (another host's) may have left partial folders.
+    # Trials reaped while this run went on (by heartbeat, or another host's) may have left
+    # partial folders, or a complete-looking folder of a trial that is FAIL in the storage.
     _clean_partials(Path(cfg.results) / cfg.study_name, study)
+    seal_folders(study, Path(cfg.results) / cfg.study_name)
     return StudyResult(cfg.study_name, count_states(study), interrupted, reports)
