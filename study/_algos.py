@@ -20,10 +20,10 @@ from ._errors import LinkadaptError
 if TYPE_CHECKING:
     from ._adapters import Adapter
 
-SpaceFn = Callable[[optuna.Trial, int], dict[str, Any]]
+SpaceFn = Callable[[optuna.Trial], dict[str, Any]]
 
 
-def _off_policy_space(trial: optuna.Trial, total_steps: int) -> dict[str, Any]:
+def _off_policy_space(trial: optuna.Trial) -> dict[str, Any]:
     return {
         "learning_rate": trial.suggest_float("learning_rate", 1e-5, 3e-3, log=True),
         "batch_size": trial.suggest_categorical("batch_size", [64, 128, 256, 512]),
@@ -32,8 +32,8 @@ def _off_policy_space(trial: optuna.Trial, total_steps: int) -> dict[str, Any]:
     }
 
 
-def _sac_space(trial: optuna.Trial, total_steps: int) -> dict[str, Any]:
-    hp = _off_policy_space(trial, total_steps)
+def _sac_space(trial: optuna.Trial) -> dict[str, Any]:
+    hp = _off_policy_space(trial)
     # "auto" (SB3's target-entropy tuning) or a fixed coefficient: a fixed 0.2 swamps rewards
     # of order 1e-4 (issue: SAC stuck at the centre of the box), so both are searched.
     hp["ent_auto"] = trial.suggest_categorical("ent_auto", [True, False])  # see build_model
@@ -42,8 +42,8 @@ def _sac_space(trial: optuna.Trial, total_steps: int) -> dict[str, Any]:
     return hp
 
 
-def _det_space(trial: optuna.Trial, total_steps: int) -> dict[str, Any]:
-    hp = _off_policy_space(trial, total_steps)
+def _det_space(trial: optuna.Trial) -> dict[str, Any]:
+    hp = _off_policy_space(trial)
     hp["action_noise"] = trial.suggest_float("action_noise", 0.02, 0.5, log=True)
     return hp
 
@@ -57,17 +57,17 @@ def _on_policy_space(trial: optuna.Trial, n_steps: list[int]) -> dict[str, Any]:
     }
 
 
-def _a2c_space(trial: optuna.Trial, total_steps: int) -> dict[str, Any]:
+def _a2c_space(trial: optuna.Trial) -> dict[str, Any]:
     return _on_policy_space(trial, [5, 8, 16, 32, 64])
 
 
-def _ppo_space(trial: optuna.Trial, total_steps: int) -> dict[str, Any]:
+def _ppo_space(trial: optuna.Trial) -> dict[str, Any]:
     hp = _on_policy_space(trial, [128, 256, 512, 1024, 2048])
     hp["clip_range"] = trial.suggest_float("clip_range", 0.1, 0.4)
     return hp
 
 
-def _ql_space(trial: optuna.Trial, total_steps: int) -> dict[str, Any]:
+def _ql_space(trial: optuna.Trial) -> dict[str, Any]:
     return {
         "alpha": trial.suggest_float("alpha", 0.01, 0.5, log=True),
         "gamma": trial.suggest_float("gamma", 0.0, 0.99),
@@ -143,10 +143,10 @@ def get_algo(name: str) -> AlgoSpec:
 SPACES = ("paper", "tune", "aligned")
 
 
-def hyperparameters(spec: AlgoSpec, space: str, trial: optuna.Trial, total_steps: int):
+def hyperparameters(spec: AlgoSpec, space: str, trial: optuna.Trial) -> dict[str, Any]:
     """The trial's hyperparameters: Table I (``paper``), sampled over Table I (``tune``), or
     the aligned formulation's settings (``aligned``)."""
     hp = dict(spec.aligned if space == "aligned" else spec.paper)
     if space == "tune" and spec.space is not None:
-        hp.update(spec.space(trial, total_steps))
+        hp.update(spec.space(trial))
     return hp

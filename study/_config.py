@@ -13,7 +13,7 @@ from ._errors import LinkadaptError, has_control
 from ._presets import Preset, get_preset
 from ._sampling import SAMPLERS
 from ._schema import StudyMeta
-from ._storage import DEFAULT_STORAGE
+from ._storage import DEFAULT_STORAGE, check_heartbeat
 
 
 def _opt(default: Any, doc: str, **kw: Any) -> Any:
@@ -87,11 +87,7 @@ class StudyConfig:
             raise LinkadaptError("--trials must be >= 1")
         if self.jobs < 1:
             raise LinkadaptError("--jobs must be >= 1")
-        if self.heartbeat_interval < 1 or self.grace_period <= self.heartbeat_interval:
-            raise LinkadaptError(
-                "need --heartbeat-interval >= 1 and --grace-period > --heartbeat-interval, got "
-                f"{self.heartbeat_interval} and {self.grace_period}"
-            )
+        check_heartbeat(self.heartbeat_interval, self.grace_period)
         check_study_name(self.study_name, self.results)
         if self.tensorboard is not None:
             import importlib.util

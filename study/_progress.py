@@ -85,7 +85,8 @@ class _Progress:
         c = count_states(study)
         total = self.target * (self.per_trial or 1)
         self.bar = tqdm(total=total, initial=min(self._n(c), total), desc=cfg.study_name,
-                        unit="step" if self.per_trial else "trial", unit_scale=True,
+                        unit="step" if self.per_trial else "trial",
+                        unit_scale=bool(self.per_trial),
                         dynamic_ncols=True)
         self._lock = threading.Lock()
         self._show(c)

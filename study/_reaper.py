@@ -24,7 +24,7 @@ from ._schema import (
     WORKER_ATTR,
     is_feasible,
 )
-from ._storage import host_name, retry_callback, with_retries
+from ._storage import fail_trial, host_name, retry_callback, with_retries
 from ._trial import PARTIAL_GLOB, parse_partial, seal_complete, set_aside
 
 
@@ -99,14 +99,10 @@ def reap_dead_workers(study: optuna.Study, orphan_after: float | None = None) ->
             continue
         else:
             reason = f"worker {tag} died"
-        storage = study._storage
-        try:
-            storage.set_trial_user_attr(t._trial_id, FAIL_REASON_ATTR, reason)
-            if storage.set_trial_state_values(t._trial_id, state=TrialState.FAIL):
-                retry(study, storage.get_trial(t._trial_id))
-                reaped.append(t.number)
-        except optuna.exceptions.UpdateFinishedTrialError:
-            pass
+        failed = fail_trial(study, t, reason)
+        if failed is not None:
+            retry(study, failed)
+            reaped.append(t.number)
     return reaped
 
 

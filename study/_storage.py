@@ -172,6 +172,26 @@ def repair_torn_tail(path: Path) -> Path | None:
     return backup
 
 
+def fail_trial(
+    study: optuna.Study, trial: optuna.trial.FrozenTrial, reason: str
+) -> optuna.trial.FrozenTrial | None:
+    """Fail a RUNNING trial that another (dead) process owns, with its reason; return the
+    trial if this call failed it, None if it had already finished.
+
+    Optuna has no public API to record a reason on, or atomically fail, a trial one does not
+    hold (``study.tell`` cannot tell us whether it was this call that finished it). The
+    storage calls are kept to this one function; checked against Optuna 5.1.
+    """
+    storage, trial_id = study._storage, trial._trial_id
+    try:
+        storage.set_trial_user_attr(trial_id, "fail_reason", reason)
+        if storage.set_trial_state_values(trial_id, state=TrialState.FAIL):
+            return storage.get_trial(trial_id)
+    except optuna.exceptions.UpdateFinishedTrialError:
+        pass
+    return None
+
+
 def _first_line(e: BaseException) -> str:
     text = str(getattr(e, "orig", None) or e).strip().splitlines()
     return redact(text[0] if text else type(e).__name__)
@@ -289,6 +309,15 @@ def _driver_url(url: str) -> str:
     return f"{scheme}{sep}{rest}"
 
 
+def check_heartbeat(interval: int, grace_period: int) -> None:
+    """Heartbeats every ``interval`` s, a trial failed after ``grace_period`` s without one."""
+    if interval < 1 or grace_period <= interval:
+        raise LinkadaptError(
+            "need --heartbeat-interval >= 1 and --grace-period > --heartbeat-interval, got "
+            f"{interval} and {grace_period}"
+        )
+
+
 def resolve_url(url: str) -> str:
     """``env:VAR`` → the URL in environment variable VAR, so no password need be in argv
     (where ``ps`` shows it); any other value is the URL itself."""
@@ -365,11 +394,7 @@ def open_storage(
             f"malformed storage URL '{redact(url)}' (expected e.g. sqlite:///results/studies.db, "
             "postgresql://user@host/db or a path ending in .log)"
         )
-    if heartbeat_interval < 1 or grace_period <= heartbeat_interval:
-        raise LinkadaptError(
-            f"need heartbeat interval >= 1 s and grace period > interval, got "
-            f"{heartbeat_interval} s and {grace_period} s"
-        )
+    check_heartbeat(heartbeat_interval, grace_period)
     engine_kwargs: dict = {"pool_pre_ping": True}
     db = sqlite_path(url)
     if db is not None:

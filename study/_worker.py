@@ -30,7 +30,7 @@ from ._schema import (
     WORKER_ATTR,
     availability_constraint,
 )
-from ._storage import is_journal, recorded_url, retry_callback, with_retries
+from ._storage import fail_trial, is_journal, recorded_url, retry_callback, with_retries
 from ._trial import TrialSpec, run_trial
 
 #: Errors of the machine, not of the trial: the next trial would fail the same way.
@@ -56,10 +56,11 @@ class _Objective:
         self.preset = cfg.resolved_preset()
         self.test_seeds = tuple(episode_seeds(cfg.seed, self.preset.test_episodes, TEST_STREAM))
         self.folder = Path(cfg.results) / cfg.study_name
-        self.current: int | None = None  # storage id of the trial being run
+        self.current: int | None = None  # number of the trial being run
 
     def _reserved(self, trial: optuna.Trial) -> bool:
-        ahead = [t for t in _live_states(self.study) if t._trial_id < trial._trial_id]
+        # Trial numbers grow in creation order within a study, in every Optuna storage.
+        ahead = [t for t in _live_states(self.study) if t.number < trial.number]
         return len(ahead) < self.cfg.target
 
     def __call__(self, trial: optuna.Trial) -> tuple[float, float]:
@@ -68,12 +69,11 @@ class _Objective:
             trial.set_user_attr(SURPLUS_ATTR, True)
             trial.set_user_attr(FAIL_REASON_ATTR, SURPLUS_REASON)
             raise SurplusTrial(SURPLUS_REASON)
-        self.current = trial._trial_id
+        self.current = trial.number
         trial.set_user_attr(WORKER_ATTR, _host_tag())
         cfg, spec = self.cfg, self.spec
         scenario = cfg.scenario
         params: dict[str, float] = {}
-        steps = self.preset.train_episodes * scenario.episode_slots
         if spec.kind == "reference":
             w1 = scenario.w1
             sw = spec.sweep
@@ -82,7 +82,7 @@ class _Objective:
         else:
             sw = spec.sweep
             w1 = cfg.w1 if cfg.w1 is not None else trial.suggest_float("w1", sw.low, sw.high)
-        hp = hyperparameters(spec, cfg.space, trial, steps)
+        hp = hyperparameters(spec, cfg.space, trial)
         train_seed = int(np.random.SeedSequence(cfg.seed, spawn_key=(TRAIN_STREAM, trial.number))
                          .generate_state(1)[0])
         tspec = TrialSpec(spec, scenario.replace(w1=w1), self.preset.train_episodes,
@@ -92,7 +92,7 @@ class _Objective:
                 "kind": spec.kind, "scenario": tspec.scenario.to_dict(), "params": params,
                 "hyperparameters": hp, "train_seed": train_seed, "w1": w1,
                 "storage": recorded_url(cfg.storage)}
-        beat = _JournalHeartbeat(self.study, trial._trial_id, cfg.heartbeat_interval) \
+        beat = _JournalHeartbeat(trial, cfg.heartbeat_interval) \
             if is_journal(cfg.storage) else None
         try:
             out = run_trial(tspec, artifact_dir, meta)
@@ -130,8 +130,8 @@ class _JournalHeartbeat:
     of holding the study's last slot for ever. It relies on the hosts' clocks agreeing (NTP).
     """
 
-    def __init__(self, study: optuna.Study, trial_id: int, interval: float) -> None:
-        self.study, self.trial_id, self.interval = study, trial_id, interval
+    def __init__(self, trial: optuna.Trial, interval: float) -> None:
+        self.trial, self.interval = trial, interval
         self._stop = threading.Event()
         self._beat()
         self._thread = threading.Thread(target=self._run, name="linkadapt-heartbeat",
@@ -140,7 +140,7 @@ class _JournalHeartbeat:
 
     def _beat(self) -> None:
         with contextlib.suppress(optuna.exceptions.UpdateFinishedTrialError):
-            self.study._storage.set_trial_user_attr(self.trial_id, HEARTBEAT_ATTR, time.time())
+            self.trial.set_user_attr(HEARTBEAT_ATTR, time.time())
 
     def _run(self) -> None:
         while not self._stop.wait(self.interval):
@@ -238,15 +238,13 @@ class _Collect:
         self.into.append(trial)
 
 
-def _requeue_interrupted(study: optuna.Study, trial_id: int | None) -> None:
+def _requeue_interrupted(study: optuna.Study, number: int | None) -> None:
     """Re-queue the configuration of the trial an interrupt cut short (once it is FAIL)."""
-    if trial_id is None:
+    if number is None:
         return
-    storage = study._storage
-    t = with_retries(lambda: storage.get_trial(trial_id))
+    t = with_retries(lambda: next(x for x in study.get_trials(deepcopy=False)
+                                  if x.number == number))
     if t.state == TrialState.RUNNING:  # interrupted outside Optuna's bookkeeping
-        storage.set_trial_user_attr(trial_id, FAIL_REASON_ATTR, "interrupted")
-        storage.set_trial_state_values(trial_id, state=TrialState.FAIL)
-        t = storage.get_trial(trial_id)
+        t = fail_trial(study, t, "interrupted") or t
     if t.state == TrialState.FAIL:
         retry_callback()(study, t)

@@ -289,3 +289,21 @@ def test_coinciding_curves_are_named() -> None:
     got = coinciding({"genie": a, "mr": a[::-1].copy(), "fbl-la": a + 0.001, "olla": a + 0.001})
     assert got == [["genie", "mr"], ["fbl-la", "olla"]]
     assert coinciding({"x": a, "y": a + 1}) == []
+
+
+@pytest.mark.parametrize("kind", ["sqlite", "journal", "postgres"])
+def test_write_report_library_call_on_every_storage_kind(tmp_path: Path, kind: str,
+                                                         request: pytest.FixtureRequest) -> None:
+    """``write_report(URL)`` opens the storage as ``linkadapt`` does, a journal ``.log`` too."""
+    from study import StudyConfig, run_study
+
+    url = {"sqlite": f"sqlite:///{tmp_path}/s.db", "journal": str(tmp_path / "s.log"),
+           "postgres": None}[kind]
+    if url is None:
+        url = request.getfixturevalue("pg_url")
+    name = f"rep-{kind}-{tmp_path.name[-6:]}"
+    run_study(StudyConfig(algo="fbl-la", study=name, storage=url, trials=2, test_episodes=5,
+                          results=str(tmp_path / "r"), progress=False,
+                          scenario=__import__("envs").ScenarioConfig(episode_slots=20)))
+    res = write_report(url, studies=[name], out_dir=tmp_path / "rep")
+    assert (tmp_path / "rep" / "REPORT.md").is_file() and len(res.trials) == 2
