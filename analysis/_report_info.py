@@ -14,7 +14,6 @@ unless the caller passes another; it is written in summary.csv and REPORT.md.
 
 from __future__ import annotations
 
-import hashlib
 import json
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -23,6 +22,8 @@ from pathlib import Path
 import numpy as np
 import optuna
 import pandas as pd
+
+from study._trial import sha256_file
 
 from ._hull import lower_hull
 from ._load import (
@@ -236,8 +237,7 @@ def _changed_files(adir: Path, stored: object) -> tuple[str, ...]:
     for name, want in hashes.items():
         path = adir / name
         if path.is_file():
-            h = hashlib.sha256(path.read_bytes()).hexdigest()
-            if h != want:
+            if sha256_file(path) != want:
                 out.append(f"{name} changed since its trial completed")
     return tuple(out)
 

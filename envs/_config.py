@@ -169,7 +169,6 @@ FORMULATIONS: dict[str, dict[str, Any]] = {
     "aligned": {
         "reward": "aligned",  # every outage costs λ (availability enters the return)
         "energy_reward": "log",  # linear in log E: each dB of power costs the same
-        "outage_price": 20.0,  # ω1 sweeps the outage/energy trade-off around the edge
         "obs_signal": "gain",  # last slot's pilot g: does not depend on the agent's own action
         "obs_run_length": True,
         "power_scale": "db",  # efficient powers are not squeezed into 0.07 of the action box

@@ -100,9 +100,10 @@ class InXLinkEnv(gym.Env):
         s = slot_kernel(k, a0, a1, g, self._run, self._w1, self.outage_price, SCALAR)
         run = int(s.run)
         self._run = run
-        self._outages += bool(s.outage)
         done = self._t >= self._slots
         price = self.outage_price
+        if self._dual_lr > 0.0:
+            self._outages += bool(s.outage)
         if done and self._dual_lr > 0.0:  # λ for the next episode (RCPO's slower timescale)
             self.outage_price = dual_update(
                 price, self._outages / self._slots, self._budget, self._dual_lr

@@ -286,7 +286,8 @@ SWEEP_PARAMS: dict[str, SweepParam | None] = {
     "mr": None,
     "ra": None,
     "genie": None,
-    # Ranges reach past the feasibility edge (≈ 10 dB, ≈ 1 dB and ≈ 15 dB by default).
+    # Ranges reach past the feasibility edges (9.4 dB, 2.7 dB and 13.8 dB by default, on the
+    # 1000 test episodes of seed 0: docs/results.md).
     "fbl-la": SweepParam("margin_db", 0.0, 25.0),
     "olla": SweepParam("step_up_db", 0.05, 10.0, log=True),
     "const": SweepParam("power_db", -20.0, 20.0),

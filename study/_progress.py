@@ -19,6 +19,7 @@ from typing import Any
 import optuna
 from optuna.trial import TrialState
 
+from ._algos import get_algo
 from ._config import StudyConfig
 from ._reaper import count_states
 from ._storage import with_retries
@@ -81,7 +82,7 @@ class _Progress:
         self.folder = Path(cfg.results) / cfg.study_name
         preset = cfg.resolved_preset()
         self.per_trial = preset.train_episodes * cfg.scenario.episode_slots \
-            if cfg.metadata()["kind"] != "reference" else 0
+            if get_algo(cfg.algo).kind != "reference" else 0
         c = count_states(study)
         total = self.target * (self.per_trial or 1)
         self.bar = tqdm(total=total, initial=min(self._n(c), total), desc=cfg.study_name,

@@ -8,6 +8,7 @@ depends on its observation; the genie (the limit) stands beside it.
 
 from __future__ import annotations
 
+import dataclasses
 import datetime
 import os
 import platform
@@ -36,13 +37,25 @@ DEPENDENCE_DB = 1.0
 #: The study seed of the second test set: best trials and reference edges are both selected on
 #: seed 0's test slots, so they are run again here on slots that played no part in any choice.
 HOLDOUT_SEED = 777
+_HOLDOUT_REFS = ("genie", "fbl-la", "olla", "const")
 
 
 @dataclass
 class RefRow:
-    name: str
-    param: str
+    name: str  # the row's label
+    policy: str  # the reference it runs
+    cfg: ScenarioConfig
+    params: dict[str, float]  # its parameter at the edge (exact, not the rounded label)
     summary: dict[str, Any]
+
+    @property
+    def param(self) -> str:
+        return ", ".join(f"{k}={v:.3g}" for k, v in self.params.items())
+
+    def run(self, seeds: list[int]) -> dict[str, Any]:
+        """The same reference, the same parameter, on other seeds."""
+        pol = make_reference(self.policy, self.cfg, **self.params)
+        return simulate(pol, self.cfg, seeds=seeds).summary
 
 
 @dataclass
@@ -81,15 +94,16 @@ def reference_rows(cfg: ScenarioConfig, seeds: list[int]) -> dict[str, RefRow]:
     """MR, the genie (least energy in hopeless slots, and MR there), and the feasibility edges
     of fbl-la, olla and const (bisection to 0.25 dB), all on ``seeds``."""
     rows: dict[str, RefRow] = {}
-    for name, c in (("mr", cfg), ("genie", cfg), ("genie (mr in hopeless slots)",
-                                                  cfg.replace(genie_hopeless="mr"))):
-        pol = make_reference("mr" if name == "mr" else "genie", c)
-        rows[name] = RefRow(name, "", simulate(pol, c, seeds=seeds).summary)
+    for name, policy, c in (("mr", "mr", cfg), ("genie", "genie", cfg),
+                            ("genie (mr in hopeless slots)", "genie",
+                             cfg.replace(genie_hopeless="mr"))):
+        row = RefRow(name, policy, c, {}, {})
+        rows[name] = dataclasses.replace(row, summary=row.run(seeds))
     for name in ("fbl-la", "olla", "const"):
         edge = feasibility_edge(name, cfg, seeds, tol=0.25)
         if edge.value is None:
             continue
-        rows[name] = RefRow(name, f"{edge.param}={edge.value:.3g}", edge.result.summary)
+        rows[name] = RefRow(name, name, cfg, {edge.param: edge.value}, edge.result.summary)
     return rows
 
 
@@ -149,17 +163,7 @@ def holdout(info: ResultsInfo, seeds: list[int]) -> dict[str, dict[str, Any]]:
 
     from ._models import load_trial_policy
 
-    cfg = info.scenario
-    out: dict[str, dict[str, Any]] = {}
-    for name, r in info.refs.items():
-        if name == "mr" or name.startswith("genie ("):
-            continue
-        params = {}
-        if r.param:
-            k, v = r.param.split("=")
-            params[k] = float(v)
-        pol = make_reference("genie" if name == "genie" else name, cfg, **params)
-        out[name] = simulate(pol, cfg, seeds=seeds).summary
+    out = {name: r.run(seeds) for name, r in info.refs.items() if name in _HOLDOUT_REFS}
     for row in info.learners:
         if row.best is None:
             continue

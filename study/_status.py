@@ -9,6 +9,7 @@ import optuna
 from optuna.trial import TrialState
 
 from analysis import non_dominated
+from envs import ScenarioConfig
 
 from ._errors import LinkadaptError
 from ._reaper import count_states
@@ -93,7 +94,7 @@ def verify_study(storage_url: str, study: str | None = None) -> list[dict[str, A
     for st in _studies(storage_url, study):
         name = st.study_name
         scen = st.user_attrs.get(META_KEY, {}).get("scenario", {})
-        ff = float(scen.get("feasible_fraction", 0.9))
+        ff = float(scen.get("feasible_fraction", ScenarioConfig().feasible_fraction))
         for t in st.get_trials(deepcopy=False, states=(TrialState.COMPLETE,)):
             for p in verify_trial(t, ff):
                 out.append({"study": name, "number": t.number, "problem": p})

@@ -122,6 +122,8 @@ class SafeJournalFileBackend(JournalFileBackend):
     def append_logs(self, logs: list[dict[str, Any]]) -> None:
         from optuna.storages.journal._file import get_lock_file
 
+        # The body of Optuna's append_logs (5.1), with the repair inside the same lock: calling
+        # super() would take the lock again, and the journal's file lock is not re-entrant.
         with get_lock_file(self._lock):
             repair_torn_tail(Path(self._file_path))
             text = "\n".join(json.dumps(log, separators=(",", ":")) for log in logs) + "\n"

@@ -10,6 +10,7 @@ next run on the same host, see :func:`parse_partial`).
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 import os
@@ -182,17 +183,30 @@ def run_trial(spec: TrialSpec, artifact_dir: Path, meta: dict[str, Any]) -> Tria
             shutil.rmtree(tmp, ignore_errors=True)
 
 
+@functools.lru_cache(maxsize=8)
+def _genie_energy(scenario_json: str, seeds: tuple[int, ...]) -> float:
+    cfg = ScenarioConfig.from_dict(json.loads(scenario_json))
+    return simulate(make_reference("genie", cfg), cfg, seeds=list(seeds)).summary[
+        "energy_fraction"]
+
+
+def genie_energy(cfg: ScenarioConfig, seeds: tuple[int, ...]) -> float:
+    """The genie's energy fraction on ``seeds``: computed once per worker and scenario.
+
+    Every trial of a study shares its test seeds and physics; only ω1 (and the reward, which
+    the energy does not depend on) differs between them, so it is left out of the key.
+    """
+    return _genie_energy(cfg.replace(w1=0.5).to_json(), tuple(seeds))
+
+
 def trial_diagnostics(spec: TrialSpec, res: SimResult) -> dict[str, Any]:
     """Action-dependence and fake-learning flags of a recorded test run (envs._diagnostics).
 
     The genie runs on the same seeds (a quarter of a second for 1000 × 500 slots), so the
     outage-farming flag compares with the limit of this very channel.
     """
-    genie = None
-    if spec.algo.name != "genie":
-        g = simulate(make_reference("genie", spec.scenario), spec.scenario,
-                     seeds=list(spec.test_seeds))
-        genie = g.summary["energy_fraction"]
+    genie = None if spec.algo.name == "genie" else genie_energy(spec.scenario,
+                                                                   spec.test_seeds)
     sl = res.slots
     return policy_diagnostics(sl.obs, sl.zeta, sl.blocklength, res.summary, genie)
 

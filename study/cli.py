@@ -28,10 +28,6 @@ class _Parser(argparse.ArgumentParser):
         raise LinkadaptError(message)
 
 
-def _add_scenario(p: argparse.ArgumentParser) -> None:
-    add_scenario_args(p)
-
-
 def _cmd_evaluate(a: argparse.Namespace) -> int:
     from ._evaluate import EvalRequest, evaluate, parse_params, scenario_from_cli
 
@@ -102,13 +98,13 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--trust-model", action="store_true",
                     help="load a model whose hash cannot be checked: model files are code "
                          "(SB3 unpickles them), so only from a trusted source")
-    _add_scenario(ev)
+    add_scenario_args(ev)
     ev.set_defaults(func=_cmd_evaluate)
 
     sc = sub.add_parser("scenario", help="list every scenario setting with its default")
     sc.add_argument("--json", action="store_true")
     sc.add_argument("--markdown", action="store_true", help="the README table")
-    _add_scenario(sc)
+    add_scenario_args(sc)
     sc.set_defaults(func=_cmd_scenario)
 
     from ._cli_study import register
