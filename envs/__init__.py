@@ -19,6 +19,7 @@ from ._batch import (
     summarize,
 )
 from ._channel import EpisodeChannel, draw_episode, draw_episodes
+from ._conditioned import ConditionedPolicy, OmegaConditioned, omega_feature
 from ._config import (
     FORMULATIONS,
     ConfigError,
@@ -58,6 +59,9 @@ if ENV_ID not in registry:
 
 __all__ = [
     "ENV_ID",
+    "ConditionedPolicy",
+    "OmegaConditioned",
+    "omega_feature",
     "FORMULATIONS",
     "Edge",
     "SweepParam",

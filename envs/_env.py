@@ -65,6 +65,17 @@ class InXLinkEnv(gym.Env):
         self._run = 0
 
     @property
+    def w1(self) -> float:
+        """ω1 of the reward (eq. 11); settable between episodes (``OmegaConditioned``)."""
+        return self._w1
+
+    @w1.setter
+    def w1(self, value: float) -> None:
+        if not 0.0 <= float(value) <= 1.0:
+            raise ValueError(f"w1 must lie in [0, 1], got {value}")
+        self._w1 = float(value)
+
+    @property
     def channel(self) -> EpisodeChannel:
         """The current episode's channel (slots 0..S); for diagnostics and the genie."""
         if self._channel is None:

@@ -42,8 +42,11 @@ class Adapter:
 
     def train(self, name: str, cfg: ScenarioConfig, steps: int, seed: int,
               hp: dict[str, Any], params: dict[str, float], folder: Path,
-              progress: Progress = None) -> Trained:
-        """Train from scratch and save the model into ``folder / model_file``."""
+              progress: Progress = None, condition: tuple[float, float] | None = None
+              ) -> Trained:
+        """Train from scratch and save the model into ``folder / model_file``.
+
+        ``condition=(low, high)``: train one ω1-conditioned agent (envs.OmegaConditioned)."""
         raise NotImplementedError
 
     def load(self, name: str, path: Path, scenario: ScenarioConfig, seed: int) -> Any:
@@ -64,7 +67,8 @@ class ReferenceAdapter(Adapter):
             kw["seed"] = int(seed)
         return kw
 
-    def train(self, name, cfg, steps, seed, hp, params, folder, progress=None) -> Trained:
+    def train(self, name, cfg, steps, seed, hp, params, folder, progress=None,
+              condition=None) -> Trained:
         policy = make_reference(name, cfg, **self.kwargs(name, params, seed))
         (folder / self.model_file).write_text(json.dumps({"params": params}))
         return Trained(policy, [], 0, 0.0)
@@ -77,11 +81,14 @@ class ReferenceAdapter(Adapter):
 class QLAdapter(Adapter):
     kind, model_file = "ql", "model.npz"
 
-    def train(self, name, cfg, steps, seed, hp, params, folder, progress=None) -> Trained:
+    def train(self, name, cfg, steps, seed, hp, params, folder, progress=None,
+              condition=None) -> Trained:
         from envs import InXLinkEnv
 
         from ._ql import QLearner
 
+        if condition is not None:
+            raise TrialError("QL has no ω1-conditioned mode (its table has no ω1 axis)")
         agent = QLearner(grid=cfg.ql_bins, seed=seed, action_dims=cfg.action_dim, **hp)
         t0 = time.perf_counter()
         curve = agent.learn(InXLinkEnv(cfg), steps, progress=progress)
@@ -98,14 +105,16 @@ class QLAdapter(Adapter):
 class SB3Adapter(Adapter):
     kind, model_file = "sb3", "model.zip"
 
-    def train(self, name, cfg, steps, seed, hp, params, folder, progress=None) -> Trained:
+    def train(self, name, cfg, steps, seed, hp, params, folder, progress=None,
+              condition=None) -> Trained:
         from stable_baselines3.common.monitor import Monitor
 
-        from envs import InXLinkEnv
+        from envs import InXLinkEnv, OmegaConditioned
 
         from ._sb3 import SB3Policy, StepsCallback, build_model, parameters_finite
 
-        menv = Monitor(InXLinkEnv(cfg))
+        env = InXLinkEnv(cfg)
+        menv = Monitor(OmegaConditioned(env, *condition) if condition is not None else env)
         menv.reset(seed=seed)
         model = build_model(name, menv, hp, seed, steps)
         t0 = time.perf_counter()

@@ -143,10 +143,11 @@ def get_algo(name: str) -> AlgoSpec:
 SPACES = ("paper", "tune", "aligned")
 
 
-def hyperparameters(spec: AlgoSpec, space: str, trial: optuna.Trial) -> dict[str, Any]:
+def hyperparameters(spec: AlgoSpec, space: str, trial: optuna.Trial | None
+                    ) -> dict[str, Any]:
     """The trial's hyperparameters: Table I (``paper``), sampled over Table I (``tune``), or
     the aligned formulation's settings (``aligned``)."""
     hp = dict(spec.aligned if space == "aligned" else spec.paper)
-    if space == "tune" and spec.space is not None:
+    if space == "tune" and spec.space is not None and trial is not None:
         hp.update(spec.space(trial))
     return hp

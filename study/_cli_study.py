@@ -45,9 +45,15 @@ def _space_choices() -> list[str]:
     return list(SPACES)
 
 
+def _agent_choices() -> list[str]:
+    from ._config import AGENTS
+
+    return list(AGENTS)
+
+
 #: Options whose values are a closed list, shown by ``--help`` and checked by argparse.
 _CHOICES = {"algo": _algo_choices, "preset": _preset_choices, "sampler": _sampler_choices,
-            "space": _space_choices}
+            "space": _space_choices, "agent": _agent_choices}
 
 
 def add_study_config_args(p: argparse.ArgumentParser) -> None:

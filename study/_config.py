@@ -15,6 +15,9 @@ from ._sampling import SAMPLERS
 from ._schema import StudyMeta
 from ._storage import DEFAULT_STORAGE, check_heartbeat
 
+#: ``--agent``: how a study's learners are trained.
+AGENTS = ("per-trial", "conditioned")
+
 
 def _opt(default: Any, doc: str, **kw: Any) -> Any:
     return field(default=default, metadata={"doc": doc, **kw})
@@ -45,6 +48,13 @@ class StudyConfig:
     heartbeat_interval: int = _opt(10, "seconds between a worker's heartbeats (RDB storages)")
     grace_period: int = _opt(30, "seconds without heartbeat before a trial is failed")
     max_failures: int = _opt(5, "consecutive failed trials after which a worker gives up")
+    agent: str = _opt(
+        "per-trial", "per-trial: every trial trains its own agent from scratch (the paper); "
+        "conditioned: one ω1-conditioned agent per study, trained once, that each trial "
+        "evaluates at its ω1 (SB3 learners; docs/model.md §6)")
+    shared_episodes: int | None = _opt(
+        None, "training episodes of the conditioned agent (default: 4 × the preset's "
+        "training episodes)")
     scenario: ScenarioConfig = field(default_factory=ScenarioConfig, metadata={"doc": "scenario"})
     tensorboard: str | None = _opt(
         None, "folder for SB3's TensorBoard logs of every trial (optional: pip install "
@@ -67,6 +77,13 @@ class StudyConfig:
         suffix = f"-w1={self.w1:g}" if self.w1 is not None else ""
         return f"{self.algo}-{self.preset}{suffix}"
 
+    @property
+    def shared_train_episodes(self) -> int:
+        """Training episodes of the shared agent under ``agent='conditioned'``."""
+        if self.shared_episodes is not None:
+            return self.shared_episodes
+        return 4 * self.resolved_preset().train_episodes
+
     def validate(self) -> None:
         spec = get_algo(self.algo)
         self.resolved_preset()
@@ -83,6 +100,23 @@ class StudyConfig:
                 raise LinkadaptError(f"--w1 must lie in (0, 1), got {self.w1:g}")
             if spec.kind == "reference":
                 raise LinkadaptError(f"--w1 applies to learners; '{self.algo}' has no ω1")
+        if self.agent not in AGENTS:
+            raise LinkadaptError(
+                f"unknown agent mode '{self.agent}' (choose from {', '.join(AGENTS)})")
+        if self.agent == "conditioned":
+            if spec.kind != "sb3":
+                raise LinkadaptError(
+                    f"--agent conditioned needs an SB3 learner, not '{self.algo}' ({spec.kind})")
+            if self.space == "tune":
+                raise LinkadaptError("--agent conditioned shares one agent, so its "
+                                     "hyperparameters cannot be sampled: use --space paper "
+                                     "or aligned")
+            if self.w1 is not None:
+                raise LinkadaptError("--agent conditioned evaluates one agent at every "
+                                     "trial's sampled ω1: drop --w1")
+        if self.shared_episodes is not None and (
+                self.shared_episodes < 1 or self.agent != "conditioned"):
+            raise LinkadaptError("--shared-episodes must be >= 1, with --agent conditioned")
         if self.trials is not None and self.trials < 1:
             raise LinkadaptError("--trials must be >= 1")
         if self.jobs < 1:
@@ -110,6 +144,9 @@ class StudyConfig:
             "seed": self.seed,
             "sweep_param": spec.sweep.name if spec.sweep else None,
             "sampler": self.sampler,
+            "agent": self.agent,
+            "shared_episodes": self.shared_train_episodes if self.agent == "conditioned"
+            else None,
         }
 
 
@@ -132,7 +169,10 @@ def check_study_name(name: str, results: str) -> None:
 #: Keys whose change would mix incomparable trials in one study.
 #: The sampler is locked too: a resume with another sampler would silently change how the
 #: remaining trials are drawn, and ``random`` promises trial n's parameters from (seed, n).
-_LOCKED = ("algo", "preset", "space", "scenario", "fixed_w1", "seed", "sampler")
+_LOCKED = ("algo", "preset", "space", "scenario", "fixed_w1", "seed", "sampler", "agent",
+           "shared_episodes")
+#: The value of a locked key in a study made before the key existed.
+_BEFORE = {"agent": "per-trial", "shared_episodes": None}
 
 
 def _check_metadata(stored: dict[str, Any], wanted: dict[str, Any], name: str) -> None:
@@ -140,7 +180,7 @@ def _check_metadata(stored: dict[str, Any], wanted: dict[str, Any], name: str) -
     for key in _LOCKED:
         if key == "sampler" and key not in stored:  # a study made before the sampler was locked
             continue
-        a, b = stored.get(key), wanted.get(key)
+        a, b = stored.get(key, _BEFORE.get(key)), wanted.get(key)
         if a == b:
             continue
         if isinstance(a, dict) and isinstance(b, dict):

@@ -10,6 +10,7 @@ from envs import ConfigError, ScenarioConfig
 
 from ._algos import get_algo
 from ._errors import LinkadaptError
+from ._shared import AGENT_FILE, SHARED_DIR
 from ._trial import COMPLETE_MARKER, MODEL_FILES
 
 
@@ -73,6 +74,8 @@ def load_trial_policy(
     if not path.exists():
         raise LinkadaptError(f"model path {path} does not exist")
     folder = path if path.is_dir() else path.parent
+    if folder.name == SHARED_DIR and not (folder / "trial.json").exists():
+        return _load_shared_folder(folder, overrides or {}, storage, trust)
     meta = _trial_meta(folder)
     if not (folder / COMPLETE_MARKER).is_file():
         raise LinkadaptError(
@@ -89,18 +92,93 @@ def load_trial_policy(
             scenario = scenario.replace(**overrides)
         except ConfigError as e:
             raise LinkadaptError(str(e)) from None
+    label = f"{spec.name}:{folder.name}"
+    if (folder / AGENT_FILE).is_file():  # a trial of --agent conditioned: the study's agent
+        pointer = folder / AGENT_FILE
+        if not trust:
+            verify_model(folder, meta, pointer, storage)  # the pointer is the trial's artifact
+        return _conditioned(spec.name, pointer, scenario, label)
     model_file = folder / MODEL_FILES[spec.kind]
     if not model_file.is_file():
         raise LinkadaptError(f"model file {model_file} is missing")
     if not trust:
         verify_model(folder, meta, model_file, storage)
-    label = f"{spec.name}:{folder.name}"
     try:
         policy = spec.adapter.load(spec.name, model_file, scenario,
                                    int(meta.get("train_seed", 0)))
         return policy, scenario, label
     except LinkadaptError:
         raise
+    except Exception as e:  # any decoding failure of a damaged file
+        msg = str(e).splitlines()[0] if str(e) else type(e).__name__
+        raise LinkadaptError(f"model file {model_file} is corrupt or truncated ({msg})") from None
+
+
+def _conditioned(algo: str, pointer: Path, scenario: ScenarioConfig,
+                 label: str) -> tuple[Any, ScenarioConfig, str]:
+    """A conditioned trial's policy: the shared agent its ``agent.json`` names, checked
+    against the hash recorded there, at the scenario's ω1 (the trial's, or ``--set w1=``)."""
+    from envs import ConditionedPolicy
+
+    from ._trial import sha256_file
+
+    try:
+        p = json.loads(pointer.read_text())
+        model_file = (pointer.parent / p["shared_agent"] / MODEL_FILES["sb3"]).resolve()
+        low, high = (float(x) for x in p["w1_range"])
+        want = str(p["model_sha256"])
+    except (OSError, ValueError, KeyError, TypeError) as e:
+        raise LinkadaptError(f"{pointer} is unreadable or incomplete ({e})") from None
+    if not model_file.is_file():
+        raise LinkadaptError(f"the shared agent {model_file} that {pointer} names is missing")
+    if sha256_file(model_file) != want:
+        raise LinkadaptError(f"refusing {model_file}: its SHA-256 is not the one {pointer} "
+                             "recorded (the shared agent was changed)")
+    return ConditionedPolicy(_load_sb3(algo, model_file), scenario.w1, low, high), scenario, \
+        label
+
+
+def _load_shared_folder(folder: Path, overrides: dict[str, Any], storage: str | None,
+                        trust: bool) -> tuple[Any, ScenarioConfig, str]:
+    """``evaluate --model RESULTS/STUDY/shared-agent --set w1=X``: the agent at ω1 = X."""
+    import optuna
+
+    from envs import ConditionedPolicy
+
+    from ._schema import SHARED_AGENT_ATTR
+    from ._shared import read_agent
+    from ._storage import open_storage, with_retries
+
+    try:
+        d = json.loads((folder / AGENT_FILE).read_text())
+        scenario = ScenarioConfig.from_dict(d["scenario"]).replace(**overrides)
+        algo, low, high = str(d["algo"]), *(float(x) for x in d["w1_range"])
+    except (OSError, ValueError, KeyError, TypeError, ConfigError) as e:
+        raise LinkadaptError(f"{folder / AGENT_FILE} is unreadable or invalid ({e})") from None
+    if "w1" not in overrides:
+        raise LinkadaptError("a shared agent is evaluated at a given ω1: add --set w1=VALUE")
+    if not (folder / COMPLETE_MARKER).is_file():
+        raise LinkadaptError(f"{folder} is not a complete shared agent (no {COMPLETE_MARKER})")
+    model_file = folder / MODEL_FILES["sb3"]
+    if not trust:
+        url = storage or d.get("storage")
+        try:
+            st = optuna.load_study(study_name=str(d["study"]),
+                                   storage=open_storage(str(url), create=False))
+            stored = with_retries(lambda: st.user_attrs).get(SHARED_AGENT_ATTR)
+        except (LinkadaptError, KeyError) as e:
+            raise LinkadaptError(f"cannot verify {model_file} ({e}); give --storage URL of "
+                                 "its study, or --trust-model") from None
+        read_agent(folder, stored)
+    policy = ConditionedPolicy(_load_sb3(algo, model_file), scenario.w1, low, high)
+    return policy, scenario, f"{algo}:{folder.parent.name}/{folder.name}"
+
+
+def _load_sb3(algo: str, model_file: Path) -> Any:
+    from ._adapters import ADAPTERS
+
+    try:
+        return ADAPTERS["sb3"].load(algo, model_file, None, 0)
     except Exception as e:  # any decoding failure of a damaged file
         msg = str(e).splitlines()[0] if str(e) else type(e).__name__
         raise LinkadaptError(f"model file {model_file} is corrupt or truncated ({msg})") from None

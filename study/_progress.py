@@ -81,8 +81,9 @@ class _Progress:
         self.study, self.target = study, cfg.target
         self.folder = Path(cfg.results) / cfg.study_name
         preset = cfg.resolved_preset()
-        self.per_trial = preset.train_episodes * cfg.scenario.episode_slots \
-            if get_algo(cfg.algo).kind != "reference" else 0
+        # Trials of references and of a shared (conditioned) agent train nothing: count trials.
+        trains = get_algo(cfg.algo).kind != "reference" and cfg.agent != "conditioned"
+        self.per_trial = preset.train_episodes * cfg.scenario.episode_slots if trains else 0
         c = count_states(study)
         total = self.target * (self.per_trial or 1)
         self.bar = tqdm(total=total, initial=min(self._n(c), total), desc=cfg.study_name,

@@ -52,6 +52,38 @@ class StudyResult:
     reports: list[WorkerReport] = field(default_factory=list)
 
 
+def _shared_agent(cfg: StudyConfig, study: object) -> None:
+    """Build (or find, or wait for) the conditioned agent before any trial runs."""
+    import sys
+
+    import torch
+
+    from ._shared import ensure_shared_agent
+
+    bar = None
+
+    def progress(done: int, total: int) -> None:
+        nonlocal bar
+        if bar is None:
+            from tqdm import tqdm
+
+            bar = tqdm(total=total, desc=f"{cfg.study_name} shared agent", unit="step",
+                       unit_scale=True, dynamic_ncols=True)
+        bar.update(done - bar.n)
+
+    def waiting(owner: str) -> None:
+        print(f"waiting for the shared agent that {owner} is training", file=sys.stderr)
+
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)  # one torch thread per worker process, as the trials use
+    try:
+        ensure_shared_agent(cfg, study, progress if cfg.progress else None, waiting)
+    finally:
+        torch.set_num_threads(threads)
+        if bar is not None:
+            bar.close()
+
+
 def run_study(cfg: StudyConfig) -> StudyResult:
     """Run (or resume) the study until ``cfg.target`` trials are complete."""
     cfg.validate()
@@ -62,6 +94,8 @@ def run_study(cfg: StudyConfig) -> StudyResult:
     _clean_partials(Path(cfg.results) / cfg.study_name, study)
     requeue_lost_retries(study)
     seal_folders(study, Path(cfg.results) / cfg.study_name)
+    if cfg.agent == "conditioned" and count_states(study)["complete"] < cfg.target:
+        _shared_agent(cfg, study)
     bar = _Progress(cfg, study) if cfg.progress else None
     reports: list[WorkerReport] = []
     interrupted = False

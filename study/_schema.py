@@ -23,6 +23,8 @@ RETRY_OF_ATTR = "retry_of"  # number of the failed trial whose configuration thi
 SURPLUS_ATTR = "surplus"
 ARTIFACT_DIR_ATTR = "artifact_dir"
 ARTIFACT_SHA256_ATTR = "artifact_sha256"
+#: Study user attribute: SHA-256 of the files of the ``--agent conditioned`` shared agent.
+SHARED_AGENT_ATTR = "shared_agent"
 #: A journal trial's heartbeat (seconds since the epoch, by its host's clock).
 HEARTBEAT_ATTR = "heartbeat"
 
@@ -39,6 +41,8 @@ class StudyMeta(TypedDict):
     seed: int
     sweep_param: str | None
     sampler: str
+    agent: str  # "per-trial" | "conditioned" (absent in studies made before: per-trial)
+    shared_episodes: int | None  # training episodes of the conditioned agent
 
 
 def is_feasible(constraints: Mapping[str, float] | None) -> bool:

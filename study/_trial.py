@@ -44,6 +44,7 @@ class TrialSpec:
     hyperparameters: dict[str, Any] = field(default_factory=dict)
     params: dict[str, float] = field(default_factory=dict)  # reference sweep parameter
     tensorboard: str | None = None  # SB3's tensorboard_log folder (run name: trial-N)
+    shared: Any = None  # the study's SharedAgent under --agent conditioned: evaluated, not trained
 
 
 @dataclass
@@ -80,6 +81,11 @@ def _train(
     """Train the agent through its kind's adapter; save its model into ``tmp``; return
     (policy, curve, steps, seconds). ``progress(steps_done)`` is called as training goes."""
     cfg = spec.scenario
+    if spec.shared is not None:  # evaluate the study's conditioned agent at this trial's ω1
+        from ._shared import AGENT_FILE
+
+        (tmp / AGENT_FILE).write_text(json.dumps(spec.shared.pointer(cfg.w1), indent=1))
+        return spec.shared.policy(cfg.w1), spec.shared.curve(), 0, 0.0
     hp = dict(spec.hyperparameters)
     if spec.tensorboard and spec.algo.kind == "sb3":
         hp["tensorboard_log"] = spec.tensorboard
@@ -149,7 +155,7 @@ def run_trial(spec: TrialSpec, artifact_dir: Path, meta: dict[str, Any]) -> Tria
     tmp = artifact_dir.parent / partial_name(artifact_dir.name)
     tmp.mkdir()
     reporter = None
-    if spec.algo.kind != "reference":
+    if spec.algo.kind != "reference" and spec.shared is None:
         from ._progress import StepReporter
 
         reporter = StepReporter(artifact_dir.parent, int(meta.get("number", -1)),

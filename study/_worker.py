@@ -57,6 +57,14 @@ class _Objective:
         self.test_seeds = tuple(episode_seeds(cfg.seed, self.preset.test_episodes, TEST_STREAM))
         self.folder = Path(cfg.results) / cfg.study_name
         self.current: int | None = None  # number of the trial being run
+        self.shared = None
+        if cfg.agent == "conditioned":  # run_study built it before any worker started
+            from ._shared import find_shared_agent
+
+            self.shared = find_shared_agent(self.folder, study)
+            if self.shared is None:
+                raise LinkadaptError(f"study '{cfg.study_name}' has no complete shared agent "
+                                     "in its results folder; run the study again to build it")
 
     def _reserved(self, trial: optuna.Trial) -> bool:
         # Trial numbers grow in creation order within a study, in every Optuna storage.
@@ -86,7 +94,8 @@ class _Objective:
         train_seed = int(np.random.SeedSequence(cfg.seed, spawn_key=(TRAIN_STREAM, trial.number))
                          .generate_state(1)[0])
         tspec = TrialSpec(spec, scenario.replace(w1=w1), self.preset.train_episodes,
-                          self.test_seeds, train_seed, hp, params, cfg.tensorboard)
+                          self.test_seeds, train_seed, hp, params, cfg.tensorboard,
+                          self.shared)
         artifact_dir = self.folder / f"trial-{trial.number}"
         meta = {"study": cfg.study_name, "number": trial.number, "algo": spec.name,
                 "kind": spec.kind, "scenario": tspec.scenario.to_dict(), "params": params,
@@ -111,6 +120,10 @@ class _Objective:
         attrs = out.user_attrs()
         attrs.update(w1=w1, seed=train_seed, artifact_dir=str(artifact_dir.absolute()),
                      artifact_sha256=out.sha256)
+        if self.shared is not None:
+            attrs.update(shared_agent_steps=self.shared.steps,
+                         shared_agent_seconds=self.shared.seconds,
+                         shared_agent_sha256=self.shared.model_sha256)
         for k, v in attrs.items():
             trial.set_user_attr(k, v)
         s = out.result.summary

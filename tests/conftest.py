@@ -90,6 +90,22 @@ elif point == "after-rename":  # artifacts in place, the trial not yet told COMP
             die()
         return out
     R.run_trial = run_trial
+elif point == "shared-before-rename":  # the shared agent written and flushed, not in place
+    import study._shared as S
+    real_fsync = S._fsync_tree
+    def fsync_tree(folder):
+        real_fsync(folder)
+        if due():
+            die()
+    S._fsync_tree = fsync_tree
+elif point == "shared-before-seal":  # in place and hashed in the study, no marker yet
+    import study._shared as S
+    real_seal = S.seal_complete
+    def seal_complete(folder):
+        if due():
+            die()
+        return real_seal(folder)
+    S.seal_complete = seal_complete
 
 from study.cli import main
 sys.exit(main(sys.argv[1:]))

@@ -1,0 +1,84 @@
+"""ω-conditioning: one agent for the whole ω1 front (docs/model.md §6).
+
+A conditioned agent sees the reward weight ω1 as one more observation column, scaled onto
+[−1, 1] over the study's ω1 range. During training, :class:`OmegaConditioned` draws ω1 afresh
+for every episode; at test, :class:`ConditionedPolicy` appends the trial's fixed ω1 to every
+observation of the batched simulator. Both use :func:`omega_feature`, so training and test see
+the same column.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from ._env import InXLinkEnv
+
+
+def omega_feature(w1: float, low: float, high: float) -> float:
+    """ω1 ∈ [low, high] mapped linearly onto [−1, 1] (the appended observation column)."""
+    if not low < high:
+        raise ValueError(f"the ω1 range needs low < high, got [{low}, {high}]")
+    return float(np.clip(2.0 * (w1 - low) / (high - low) - 1.0, -1.0, 1.0))
+
+
+class OmegaConditioned(gym.Wrapper):
+    """``InXLinkEnv`` whose ω1 is drawn per episode and observed.
+
+    - **Observation space**: ``Box(-1, 1, (obs_dim + 1,), float32)``: the link's observation,
+      then :func:`omega_feature` of the episode's ω1.
+    - **Action space**: the link's.
+    - **Reward**: the link's, at the episode's ω1 (eq. 11, or the aligned reward).
+    - **Reset**: ω1 ~ U[``low``, ``high``] from ``self.np_random`` after the channel is drawn
+      (so the same seed gives the same channel and the same ω1), or ``options={"w1": x}``.
+    - **info**: the link's, plus ``w1``.
+    """
+
+    def __init__(self, env: InXLinkEnv, low: float, high: float) -> None:
+        super().__init__(env)
+        omega_feature(low, low, high)  # validates the range
+        self.low, self.high = float(low), float(high)
+        n = int(np.prod(env.observation_space.shape)) + 1
+        self.observation_space = gym.spaces.Box(-1.0, 1.0, (n,), np.float32)
+        self.w1 = float(env.unwrapped.w1)
+
+    def _with_w1(self, obs: np.ndarray) -> np.ndarray:
+        col = np.float32(omega_feature(self.w1, self.low, self.high))
+        return np.append(obs, col).astype(np.float32)
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None
+              ) -> tuple[np.ndarray, dict[str, Any]]:
+        opts = dict(options or {})
+        fixed = opts.pop("w1", None)
+        obs, info = self.env.reset(seed=seed, options=opts or None)
+        w1 = float(fixed) if fixed is not None else float(
+            self.env.unwrapped.np_random.uniform(self.low, self.high))
+        self.env.unwrapped.w1 = w1
+        self.w1 = w1
+        return self._with_w1(obs), {**info, "w1": w1}
+
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        return self._with_w1(obs), reward, terminated, truncated, {**info, "w1": self.w1}
+
+
+class ConditionedPolicy:
+    """A conditioned agent's batched policy at one fixed ω1 (for ``simulate``).
+
+    ``act(obs)`` passes ``[obs, omega_feature(w1)]`` (B, obs_dim + 1) to the inner policy.
+    """
+
+    def __init__(self, inner: Any, w1: float, low: float, high: float) -> None:
+        self.inner, self.w1 = inner, float(w1)
+        self.oracle = bool(getattr(inner, "oracle", False))
+        self._col = np.float32(omega_feature(w1, low, high))
+
+    def reset(self, n: int) -> None:
+        self.inner.reset(n)
+
+    def act(self, obs: np.ndarray, gain: np.ndarray | None = None) -> np.ndarray:
+        x = np.asarray(obs, dtype=np.float32)
+        col = np.full((x.shape[0], 1), self._col, dtype=np.float32)
+        return self.inner.act(np.concatenate([x, col], axis=1), gain)

@@ -1,0 +1,183 @@
+"""``--agent conditioned`` end to end: one shared ω1-conditioned agent per study, built once,
+never loaded half-written, evaluated by every trial at its own ω1."""
+
+from __future__ import annotations
+
+import json
+import os
+import select
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import optuna
+import pytest
+from conftest import KILLER, cli_env
+
+from study._schema import SHARED_AGENT_ATTR
+from study._shared import AGENT_FILE, SHARED_DIR
+from study._storage import open_storage
+from study._trial import COMPLETE_MARKER, sha256_file
+
+TEST_EPISODES = 10
+FILES = ("episodes.csv", "bursts.csv", "metrics.json", "trial.json", AGENT_FILE)
+
+
+def _args(db: str, res: Path, name: str, trials: int, *extra: str) -> list[str]:
+    return ["run", "--algo", "sac", "--agent", "conditioned", "--formulation", "aligned",
+            "--space", "aligned", "--storage", db, "--study", name, "--results", str(res),
+            "--trials", str(trials), "--train-episodes", "1", "--shared-episodes", "3",
+            "--test-episodes", str(TEST_EPISODES), "--set", "episode_slots=100",
+            "--no-progress", *extra]
+
+
+def _stored_hashes(db: str, name: str) -> dict[str, str]:
+    st = optuna.load_study(study_name=name, storage=open_storage(db))
+    return st.user_attrs[SHARED_AGENT_ATTR]
+
+
+def _pointers_match(folder: Path, trials: list) -> None:
+    """Every complete trial evaluated the final shared agent (its hash), at its own ω1."""
+    want = sha256_file(folder / SHARED_DIR / "model.zip")
+    for t in trials:
+        if t.state.name == "COMPLETE":
+            p = json.loads((Path(t.user_attrs["artifact_dir"]) / AGENT_FILE).read_text())
+            assert p["model_sha256"] == want and p["w1"] == t.params["w1"]
+            assert t.user_attrs["train_steps"] == 0
+            assert t.user_attrs["shared_agent_steps"] == 300
+
+
+def test_two_workers_exact_n_and_resume_reuses_the_agent(
+    tmp_path, study_name, run_cli, load_trials, check_exact
+):
+    db, res = f"sqlite:///{tmp_path / 's.db'}", tmp_path / "res"
+    folder = res / study_name
+    rc, out, err = run_cli(*_args(db, res, study_name, 3, "--jobs", "2"))
+    assert rc == 0, err
+    assert "3/3 complete" in out
+    check_exact(load_trials(db, study_name), 3, folder, TEST_EPISODES, files=FILES)
+    shared = folder / SHARED_DIR
+    assert (shared / COMPLETE_MARKER).is_file()
+    assert _stored_hashes(db, study_name)["model.zip"] == sha256_file(shared / "model.zip")
+    before = (shared / AGENT_FILE).read_bytes(), (shared / "model.zip").stat().st_mtime_ns
+    _pointers_match(folder, load_trials(db, study_name))
+
+    rc, out, err = run_cli(*_args(db, res, study_name, 5, "--jobs", "2"))
+    assert rc == 0, err
+    trials = load_trials(db, study_name)
+    check_exact(trials, 5, folder, TEST_EPISODES, files=FILES)
+    # Not retrained: the same agent file, written once (its build time is in agent.json).
+    assert ((shared / AGENT_FILE).read_bytes(), (shared / "model.zip").stat().st_mtime_ns) \
+        == before
+    _pointers_match(folder, trials)
+    assert len({t.params["w1"] for t in trials if t.state.name == "COMPLETE"}) == 5
+
+    # Another mode on resume is refused, in one line, and costs nothing stored.
+    args = [a for a in _args(db, res, study_name, 6) if a not in ("--shared-episodes", "3")]
+    args[args.index("conditioned")] = "per-trial"
+    rc, out, err = run_cli(*args)
+    assert rc == 2 and "agent (conditioned -> per-trial)" in err, err
+    assert len(err.strip().splitlines()) == 1 and "Traceback" not in err
+    assert len(load_trials(db, study_name)) == len(trials)
+
+
+def test_trial_equals_a_standalone_evaluate_of_the_agent(tmp_path, study_name, run_cli,
+                                                         load_trials):
+    db, res = f"sqlite:///{tmp_path / 's.db'}", tmp_path / "res"
+    rc, out, err = run_cli(*_args(db, res, study_name, 1))
+    assert rc == 0, err
+    for t in load_trials(db, study_name):
+        m = json.loads((Path(t.user_attrs["artifact_dir"]) / "metrics.json").read_text())
+        at_w1 = ["--set", f"w1={t.params['w1']!r}"]
+        for model, sets in ((t.user_attrs["artifact_dir"], []),
+                            (str(res / study_name / SHARED_DIR), at_w1)):
+            rc, out, err = run_cli("evaluate", "--model", model, "--episodes",
+                                   str(TEST_EPISODES), "--steps", "100", "--json", *sets)
+            assert rc == 0, err
+            ev = json.loads(out)
+            for key in ("energy_fraction", "f1", "feasible_episode_fraction",
+                        "mean_availability"):
+                assert ev[key] == pytest.approx(m[key], rel=1e-12), (model, key)
+    rc, out, err = run_cli("evaluate", "--model", str(res / study_name / SHARED_DIR),
+                           "--episodes", "2")
+    assert rc == 2 and "--set w1=" in err
+
+
+@pytest.mark.parametrize("extra, message", [
+    (["--algo", "ql"], "needs an SB3 learner"),
+    (["--space", "tune"], "cannot be sampled"),
+    (["--w1", "0.4"], "drop --w1"),
+])
+def test_refused_combinations(tmp_path, run_cli, extra, message):
+    db = f"sqlite:///{tmp_path / 's.db'}"
+    args = _args(db, tmp_path / "res", "x", 1)
+    for i in range(0, len(extra), 2):
+        if extra[i] in args:
+            args[args.index(extra[i]) + 1] = extra[i + 1]
+        else:
+            args += extra[i:i + 2]
+    rc, out, err = run_cli(*args)
+    assert rc == 2 and message in err and "Traceback" not in err, err
+    rc, out, err = run_cli("run", "--algo", "sac", "--shared-episodes", "3", "--storage", db)
+    assert rc == 2 and "--shared-episodes" in err
+
+
+@pytest.mark.parametrize("point", ["shared-before-rename", "shared-before-seal"])
+def test_kill_while_the_agent_is_written(tmp_path, study_name, run_cli, load_trials,
+                                         check_exact, point):
+    """Killed after the model is flushed but before it is in place, or in place but before its
+    marker: no trial ever loads it half-made, and the next run completes the study."""
+    db, res = f"sqlite:///{tmp_path / 's.db'}", tmp_path / "res"
+    folder = res / study_name
+    env = {"KILL_AT": point, "KILL_NTH": "1"}
+    p = subprocess.run([sys.executable, "-c", KILLER, *_args(db, res, study_name, 2)],
+                       cwd=tmp_path, env=cli_env(env), capture_output=True, text=True,
+                       timeout=180)
+    assert p.returncode == -9, p.stderr
+    assert not load_trials(db, study_name), "a trial started before the agent was complete"
+    assert not (folder / SHARED_DIR / COMPLETE_MARKER).exists()
+    kept = None
+    if point == "shared-before-seal":
+        kept = (folder / SHARED_DIR / AGENT_FILE).read_bytes()
+    else:
+        assert not (folder / SHARED_DIR).exists()
+        assert list(folder.glob(f".{SHARED_DIR}.partial-*")), "the kill came too late"
+
+    rc, out, err = run_cli(*_args(db, res, study_name, 2))
+    assert rc == 0, err
+    trials = load_trials(db, study_name)
+    check_exact(trials, 2, folder, TEST_EPISODES, files=FILES)
+    assert not list(folder.glob(f".{SHARED_DIR}.partial-*"))
+    assert not list(folder.glob(".shared-agent.lock*"))
+    _pointers_match(folder, trials)
+    if kept is not None:  # in place and hashed: sealed and reused, not retrained
+        assert (folder / SHARED_DIR / AGENT_FILE).read_bytes() == kept
+
+
+def test_a_waiting_worker_takes_over_from_a_dead_builder(tmp_path, study_name, start_cli,
+                                                         load_trials, check_exact, stall):
+    """A builds the agent and stalls mid-training; B waits on the lock; A is killed; B sees
+    the lock's process is gone, trains the agent itself and completes the study."""
+    db, res = f"sqlite:///{tmp_path / 's.db'}", tmp_path / "res"
+    folder = res / study_name
+    hook_env, wait = stall()
+    a = start_cli(*_args(db, res, study_name, 2), env=hook_env)
+    wait(1, a)
+    b = start_cli(*_args(db, res, study_name, 2))
+    deadline, line = time.monotonic() + 120, ""
+    while "waiting for the shared agent" not in line:
+        assert time.monotonic() < deadline and b.poll() is None, b.communicate()
+        if select.select([b.stderr], [], [], 0.5)[0]:
+            line = b.stderr.readline()
+    assert f":{a.pid}" in line
+    a.kill()
+    a.communicate(timeout=30)
+    out, err = b.communicate(timeout=300)
+    assert b.returncode == 0, err
+    trials = load_trials(db, study_name)
+    check_exact(trials, 2, folder, TEST_EPISODES, files=FILES)
+    _pointers_match(folder, trials)
+    built_by = json.loads((folder / SHARED_DIR / AGENT_FILE).read_text())["built_by"]
+    assert built_by.endswith(f":{b.pid}")
+    assert os.path.exists(folder / SHARED_DIR / COMPLETE_MARKER)
