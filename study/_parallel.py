@@ -21,9 +21,19 @@ from ._storage import open_storage, redact
 from ._worker import WorkerReport, quiet_worker_process, run_worker
 
 
+_INTERRUPTED = threading.Event()
+
+
 def _first_interrupt_only(signum: int, frame: Any) -> None:
-    """SIGINT in a worker: raise once, ignore the repeats (terminal + parent both send one)."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    """SIGINT in a worker: raise once, ignore the repeats (terminal + parent both send one).
+
+    A flag, not ``signal.signal(SIGINT, SIG_IGN)`` here: re-installing a handler while the
+    second SIGINT is pending makes CPython raise "Signal 2 ignored due to race condition"
+    (an OSError with a traceback) from inside the handler (seen under load).
+    """
+    if _INTERRUPTED.is_set():
+        return
+    _INTERRUPTED.set()
     raise KeyboardInterrupt
 
 
@@ -56,6 +66,7 @@ _WORKER_DONE = threading.Event()
 
 
 def _worker_entry(cfg: StudyConfig, parent: int | None = None) -> WorkerReport:
+    _INTERRUPTED.clear()  # loky reuses a worker process for later calls
     signal.signal(signal.SIGINT, _first_interrupt_only)
     quiet_worker_process()
     if parent is not None:
