@@ -11,6 +11,7 @@ representative trial) are documented in :mod:`analysis._pareto`, :mod:`analysis.
 :mod:`analysis._report`.
 """
 
+from ._compare import FrontComparison, StudyFront, compare_fronts, comparison_markdown
 from ._hull import HullResult, lower_hull
 from ._load import ReportError, feasible_trials, load_trials
 from ._pareto import DEFAULT_REF, hypervolume_2d, non_dominated
@@ -28,6 +29,10 @@ from ._stats import add_intervals, f1_upper_bound, wilson_interval
 
 __all__ = [
     "DEFAULT_REF",
+    "FrontComparison",
+    "StudyFront",
+    "compare_fronts",
+    "comparison_markdown",
     "Fronts",
     "HullResult",
     "MissingArtifact",

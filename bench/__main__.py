@@ -24,6 +24,7 @@ for _var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
 os.environ.setdefault("CUDA_VISIBLE_DEVICES", "")  # the device is pinned to CPU
 
 from ._common import machine, pin_threads  # noqa: E402
+from .conditioned import format_conditioned, measure_conditioned  # noqa: E402
 from .envs_speed import format_envs, measure_envs  # noqa: E402
 from .parallel import format_parallel, measure_parallel  # noqa: E402
 from .references import TARGETED, format_references, measure_references  # noqa: E402
@@ -42,6 +43,7 @@ MEASUREMENTS: dict[str, tuple[Measure, Format]] = {
     "training": (measure_training, format_training),
     "parallel": (measure_parallel, format_parallel),
     "trial": (measure_trial, format_trial),
+    "conditioned": (measure_conditioned, format_conditioned),
 }
 
 #: Top-level key -> (entry, field) of the headline figures.
@@ -54,6 +56,7 @@ SUMMARY: dict[str, tuple[str, str]] = {
     "parallel_speedup": ("parallel", "speedup"),
     "peak_rss_gib": ("trial", "peak_rss_gib"),
     "study_overhead_fraction": ("trial", "overhead_fraction"),
+    "aligned_study_hours": ("conditioned", "projection"),
 }
 
 RESULTS = Path("results") / "bench.json"
@@ -109,6 +112,15 @@ def _rows(data: dict) -> list[tuple[str, str, str, str, str]]:
                      "≤ 2%", _met(r["overhead_fraction"] <= 0.02), str(r["load"])))
         rows.append(("study overhead, of the shortened trial measured",
                      f"{r['overhead_fraction_measured_trial']:.2%}", "-", "-", str(r["load"])))
+    if (r := get("conditioned")) is not None:
+        p = r["projection"]
+        rows.append(("conditioned front: training steps vs per-trial", f"{r['steps_ratio']:.2f}×",
+                     "≤ 0.2× at 20 trials", "-", str(r["fronts"]["conditioned"]["load"])))
+        rows.append(("conditioned front: wall time vs per-trial", f"{r['wall_ratio']:.2f}×", "-",
+                     "-", str(r["fronts"]["conditioned"]["load"])))
+        rows.append(("full aligned study, 2 cores (projected, conditioned)",
+                     f"{p['hours_2_cores']:.2f} h", "≤ 3 h", _met(p["hours_2_cores"] <= 3),
+                     str(r["load"])))
     return rows
 
 

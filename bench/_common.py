@@ -157,3 +157,29 @@ class CpuMeter:
         self.cores_ours = round(ours / wall, 2)
         self.cores_others = round(max(busy - ours, 0.0) / wall, 2)
         self.cores_steal = round(steal / wall, 2)
+
+
+def in_fresh_process(func: str, **kwargs: object) -> dict:
+    """``bench.MODULE:FUNC(**kwargs)`` run in a new interpreter; its JSON result.
+
+    A measurement run in the bench's own process pays for what earlier measurements left in
+    it (a large heap that every garbage collection walks, torch and SB3 state): a QL trial
+    spanned 2.87 s there against 1.84–1.93 s in a fresh ``linkadapt run`` (issue 12). Each
+    configuration therefore runs in a process of its own, as a study does.
+    """
+    import json
+    import subprocess
+    import sys
+
+    module, _, name = func.partition(":")
+    code = ("import json, sys\n"
+            "from bench._common import pin_threads\n"
+            "pin_threads()\n"
+            f"from {module} import {name} as f\n"
+            "print('BENCH-RESULT ' + json.dumps(f(**json.loads(sys.argv[1]))))\n")
+    p = subprocess.run([sys.executable, "-c", code, json.dumps(kwargs)], capture_output=True,
+                       text=True, env={**os.environ, "OMP_NUM_THREADS": "1"})
+    lines = [x for x in p.stdout.splitlines() if x.startswith("BENCH-RESULT ")]
+    if p.returncode != 0 or not lines:
+        raise RuntimeError(f"{func} failed ({p.returncode}): {p.stderr.strip()[-500:]}")
+    return json.loads(lines[-1][len("BENCH-RESULT "):])

@@ -1,7 +1,9 @@
 """Parallel scaling (issue 6): trials per hour of one study with ``--jobs 2`` against ``--jobs 1``.
 
 The same quick study (``ql`` with a longer training, so a trial takes several seconds) is run
-twice through ``study.run_study`` on a temporary SQLite storage, once per ``jobs``. Two figures:
+twice through ``study.run_study`` on a temporary SQLite storage, once per ``jobs``, each in a
+fresh interpreter (run in the bench's own process after the other measurements, the ``--jobs 1``
+trials were slower than in ``linkadapt run`` and the speedup came out at 2.7×). Two figures:
 end to end (``run_study``'s wall time, worker start-up included) — the headline — and steady
 state (complete trials over the span from the first trial's start to the last one's end in the
 storage). Other engineers' test suites share the two cores: beside the load, the cores the
@@ -17,12 +19,13 @@ from __future__ import annotations
 
 import tempfile
 
-from ._common import CpuMeter, Timer
+from ._common import CpuMeter, Timer, in_fresh_process
 
 TARGET = 1.8
 
 
-def _run(root: str, jobs: int, trials: int, train_episodes: int) -> dict:
+def run_config(root: str, jobs: int, trials: int, train_episodes: int) -> dict:
+    """One configuration, measured in the process it is called in (see ``_run``)."""
     from optuna.trial import TrialState
 
     from study import StudyConfig, open_study, run_study
@@ -54,6 +57,12 @@ def _run(root: str, jobs: int, trials: int, train_episodes: int) -> dict:
         "cores_others": cpu.cores_others,
         "cores_steal": cpu.cores_steal,
     }
+
+
+def _run(root: str, jobs: int, trials: int, train_episodes: int) -> dict:
+    """One configuration in a fresh interpreter (``_common.in_fresh_process``)."""
+    return in_fresh_process("bench.parallel:run_config", root=root, jobs=jobs, trials=trials,
+                            train_episodes=train_episodes)
 
 
 def measure_parallel(quick: bool = False) -> dict:

@@ -218,6 +218,25 @@ def cmd_evidence(a: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_compare(a: argparse.Namespace) -> int:
+    import dataclasses
+
+    from analysis import comparison_markdown
+
+    from ._compare import compare_studies
+
+    c = compare_studies(a.storage, a.studies, None if a.edge == "none" else a.edge)
+    if a.json:
+        print(json.dumps(dataclasses.asdict(c), allow_nan=False, default=float))
+    else:
+        print(comparison_markdown(c))
+        if len(c.fronts) == 2:
+            print(f"\n{c.fronts[1].study} / {c.fronts[0].study}: training steps "
+                  f"{c.ratio('training_steps'):.3f}×, HV {c.ratio('hv'):.4f}×"
+                  + (f", HV in box {c.ratio('hv_box'):.4f}×" if c.box is not None else ""))
+    return 0
+
+
 def register(sub: argparse._SubParsersAction) -> None:
     from ._storage import DEFAULT_STORAGE
 
@@ -264,6 +283,17 @@ def register(sub: argparse._SubParsersAction) -> None:
     rs.add_argument("--results", default="results/evidence", help="their artifact root")
     rs.add_argument("--out", default="docs/results.md", help="output (default: %(default)s)")
     rs.set_defaults(func=cmd_results)
+
+    cp = sub.add_parser("compare", help="fronts of studies on the same test slots, with the "
+                        "training steps each cost (e.g. --agent per-trial vs conditioned)")
+    cp.add_argument("--storage", default=DEFAULT_STORAGE, help="storage URL (default: %(default)s)")
+    cp.add_argument("--study", dest="studies", action="append", required=True,
+                    help="a study to compare (give two or more)")
+    cp.add_argument("--edge", default="fbl-la",
+                    help="reference whose feasibility edge bounds the HV box, or 'none' "
+                         "(default: %(default)s)")
+    cp.add_argument("--json", action="store_true", help="machine-readable output")
+    cp.set_defaults(func=cmd_compare)
 
     dm = sub.add_parser("demo", help="quick studies of sac, ql and the references, then a report")
     dm.add_argument("--storage", default=DEFAULT_STORAGE)

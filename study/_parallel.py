@@ -20,7 +20,6 @@ from ._reaper import _pid_alive, reap_dead_workers
 from ._storage import open_storage, redact
 from ._worker import WorkerReport, quiet_worker_process, run_worker
 
-
 _INTERRUPTED = threading.Event()
 
 
