@@ -149,10 +149,8 @@ def cmd_status(a: argparse.Namespace) -> int:
 
 
 def cmd_report(a: argparse.Namespace) -> int:
-    try:
-        from analysis import ReportError, format_summary, write_report
-    except ImportError as e:  # pragma: no cover - analysis is part of the distribution
-        raise LinkadaptError(f"analysis package unavailable: {e}") from None
+    from analysis import ReportError, format_summary, write_report
+
     from ._storage import open_storage
 
     storage = open_storage(a.storage, create=False)
@@ -162,7 +160,7 @@ def cmd_report(a: argparse.Namespace) -> int:
     except ReportError as e:
         raise LinkadaptError(str(e)) from None
     print(format_summary(res.fronts.summary))
-    missing = getattr(res, "missing_artifacts", [])
+    missing = res.missing_artifacts
     if missing:
         print(f"\n{len(missing)} trial(s) have missing artifacts (listed in REPORT.md)")
     print(f"\nreport written to {a.out}")
@@ -247,8 +245,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     run.set_defaults(func=cmd_run)
 
     st = sub.add_parser("status", help="trials by state and best trade-offs of each study")
-    st.add_argument("--storage", default=DEFAULT_STORAGE)
-    st.add_argument("--study", default=None)
+    st.add_argument("--storage", default=DEFAULT_STORAGE, help="storage URL (default: %(default)s)")
+    st.add_argument("--study", default=None, help="one study (default: every study)")
     st.add_argument("--json", action="store_true", help="machine-readable output")
     st.add_argument("--verify", action="store_true",
                     help="check that every complete trial's stored objectives and constraint "
@@ -256,10 +254,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     st.set_defaults(func=cmd_status)
 
     rp = sub.add_parser("report", help="Pareto fronts, CDFs and CSV tables of the studies")
-    rp.add_argument("--storage", default=DEFAULT_STORAGE)
-    rp.add_argument("--studies", nargs="*", default=None)
-    rp.add_argument("--out", default="results/report")
-    rp.add_argument("--format", default="png", help="comma-separated: png,pdf")
+    rp.add_argument("--storage", default=DEFAULT_STORAGE, help="storage URL (default: %(default)s)")
+    rp.add_argument("--studies", nargs="*", default=None,
+                    help="studies to include (default: every study)")
+    rp.add_argument("--out", default="results/report",
+                    help="output folder (default: %(default)s)")
+    rp.add_argument("--format", default="png",
+                    help="comma-separated figure formats: png,pdf (default: %(default)s)")
     rp.set_defaults(func=cmd_report)
 
     de = sub.add_parser("delete", help="remove a study and its trials from a storage")
@@ -296,9 +297,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     cp.set_defaults(func=cmd_compare)
 
     dm = sub.add_parser("demo", help="quick studies of sac, ql and the references, then a report")
-    dm.add_argument("--storage", default=DEFAULT_STORAGE)
-    dm.add_argument("--results", default="results")
-    dm.add_argument("--jobs", type=int, default=2)
-    dm.add_argument("--out", default="results/report")
-    dm.add_argument("--no-progress", action="store_true")
+    dm.add_argument("--storage", default=DEFAULT_STORAGE, help="storage URL (default: %(default)s)")
+    dm.add_argument("--results", default="results",
+                    help="artifact root (default: %(default)s)")
+    dm.add_argument("--jobs", type=int, default=2,
+                    help="worker processes per study (default: %(default)s)")
+    dm.add_argument("--out", default="results/report",
+                    help="report folder (default: %(default)s)")
+    dm.add_argument("--no-progress", action="store_true", help="no progress bars")
     dm.set_defaults(func=cmd_demo)

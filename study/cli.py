@@ -85,12 +85,17 @@ def build_parser() -> argparse.ArgumentParser:
 
     ev = sub.add_parser("evaluate", help="test a reference policy or a saved model")
     src = ev.add_mutually_exclusive_group(required=True)
-    src.add_argument("--policy", choices=list(REFERENCE_POLICIES))
-    src.add_argument("--model", metavar="PATH", help="a trial's model file or folder")
-    ev.add_argument("--param", action="append", default=[], metavar="KEY=VALUE")
-    ev.add_argument("--episodes", type=int, default=1000)
-    ev.add_argument("--steps", type=int, default=None, help="slots per episode (S)")
-    ev.add_argument("--seed", type=int, default=0)
+    src.add_argument("--policy", choices=list(REFERENCE_POLICIES), help="a reference policy")
+    src.add_argument("--model", metavar="PATH",
+                     help="a trial's model file or folder, or a study's shared-agent folder")
+    ev.add_argument("--param", action="append", default=[], metavar="KEY=VALUE",
+                    help="a reference's parameter, e.g. margin_db=10 (repeatable)")
+    ev.add_argument("--episodes", type=int, default=1000,
+                    help="test episodes (default: %(default)s)")
+    ev.add_argument("--steps", type=int, default=None,
+                    help="slots per episode S (default: the scenario's)")
+    ev.add_argument("--seed", type=int, default=0,
+                    help="seed of the test episodes (default: %(default)s, a study's test set)")
     ev.add_argument("--json", action="store_true", help="one line of strict JSON")
     ev.add_argument("--storage", default=None,
                     help="storage of the model's study, to check the model's SHA-256 "
@@ -102,7 +107,7 @@ def build_parser() -> argparse.ArgumentParser:
     ev.set_defaults(func=_cmd_evaluate)
 
     sc = sub.add_parser("scenario", help="list every scenario setting with its default")
-    sc.add_argument("--json", action="store_true")
+    sc.add_argument("--json", action="store_true", help="machine-readable output")
     sc.add_argument("--markdown", action="store_true", help="the README table")
     add_scenario_args(sc)
     sc.set_defaults(func=_cmd_scenario)

@@ -95,3 +95,16 @@ def test_tensorboard_without_the_package_is_one_clear_line(tmp_path: Path) -> No
     assert r.returncode == 2 and "pip install tensorboard" in r.stderr
     assert len(r.stderr.strip().splitlines()) == 1
     assert not (tmp_path / "results").exists()  # refused before anything was created
+
+
+def test_every_option_of_every_command_has_help_text():
+    import argparse
+
+    from study.cli import build_parser
+
+    parser = build_parser()
+    subs = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    missing = [f"{name} {'/'.join(act.option_strings)}"
+               for name, sp in subs.choices.items() for act in sp._actions
+               if act.option_strings and act.dest != "help" and not act.help]
+    assert not missing, missing
