@@ -235,6 +235,13 @@ def cmd_compare(a: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_dashboard(a: argparse.Namespace) -> int:
+    from ._dashboard import serve
+
+    serve(a.storage, a.results, a.host, a.port)
+    return 0
+
+
 def register(sub: argparse._SubParsersAction) -> None:
     from ._storage import DEFAULT_STORAGE
 
@@ -295,6 +302,17 @@ def register(sub: argparse._SubParsersAction) -> None:
                          "(default: %(default)s)")
     cp.add_argument("--json", action="store_true", help="machine-readable output")
     cp.set_defaults(func=cmd_compare)
+
+    db = sub.add_parser("dashboard", help="optuna-dashboard over the storage, feasible trials "
+                        "as best trials (pip install optuna-dashboard)")
+    db.add_argument("--storage", default=DEFAULT_STORAGE, help="storage URL (default: %(default)s)")
+    db.add_argument("--results", default="results",
+                    help="artifact root; its .artifacts/ is the artifact store (default: "
+                         "%(default)s)")
+    db.add_argument("--host", default="127.0.0.1", help="address to listen on (default: "
+                    "%(default)s)")
+    db.add_argument("--port", type=int, default=8080, help="port (default: %(default)s)")
+    db.set_defaults(func=cmd_dashboard)
 
     dm = sub.add_parser("demo", help="quick studies of sac, ql and the references, then a report")
     dm.add_argument("--storage", default=DEFAULT_STORAGE, help="storage URL (default: %(default)s)")

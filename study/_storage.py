@@ -194,6 +194,25 @@ def fail_trial(
     return None
 
 
+#: Optuna's legacy system attribute for constraints (a list), which optuna-dashboard 0.21 reads.
+LEGACY_CONSTRAINTS_KEY = "constraints"
+
+
+def store_legacy_constraints(trial: optuna.Trial, values: list[float]) -> None:
+    """Store ``values`` also under the legacy list attribute ``constraints``.
+
+    ``Trial.set_constraint(name, v)`` (Optuna 5) stores ``constraints:NAME``; optuna-dashboard
+    0.21 reads only the list, so without it the dashboard shows no constraint and colours
+    infeasible trials as feasible. Optuna reads both forms (``FrozenTrial.constraints`` then
+    holds ``{"0": v, "availability": v}``: the same feasibility). Public storage calls only:
+    the trial's id comes from its study's name and its number.
+    """
+    st = trial.storage
+    study_id = st.get_study_id_from_name(trial.study.study_name)
+    trial_id = st.get_trial_id_from_study_id_trial_number(study_id, trial.number)
+    st.set_trial_system_attr(trial_id, LEGACY_CONSTRAINTS_KEY, [float(v) for v in values])
+
+
 def _first_line(e: BaseException) -> str:
     text = str(getattr(e, "orig", None) or e).strip().splitlines()
     return redact(text[0] if text else type(e).__name__)

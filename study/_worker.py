@@ -19,6 +19,7 @@ from envs import TEST_STREAM, TRAIN_STREAM, episode_seeds
 
 from ._algos import get_algo, hyperparameters
 from ._config import StudyConfig
+from ._dashboard import artifact_store
 from ._errors import LinkadaptError
 from ._open import open_study
 from ._reaper import _fail_stale, _host_tag, _live_states, _seal, reap_dead_workers
@@ -30,7 +31,14 @@ from ._schema import (
     WORKER_ATTR,
     availability_constraint,
 )
-from ._storage import fail_trial, is_journal, recorded_url, retry_callback, with_retries
+from ._storage import (
+    fail_trial,
+    is_journal,
+    recorded_url,
+    retry_callback,
+    store_legacy_constraints,
+    with_retries,
+)
 from ._trial import TrialSpec, run_trial
 
 #: Errors of the machine, not of the trial: the next trial would fail the same way.
@@ -57,6 +65,7 @@ class _Objective:
         self.test_seeds = tuple(episode_seeds(cfg.seed, self.preset.test_episodes, TEST_STREAM))
         self.folder = Path(cfg.results) / cfg.study_name
         self.current: int | None = None  # number of the trial being run
+        self.store = artifact_store(cfg.results)
         self.shared = None
         if cfg.agent == "conditioned":  # run_study built it before any worker started
             from ._shared import find_shared_agent
@@ -105,6 +114,7 @@ class _Objective:
             if is_journal(cfg.storage) else None
         try:
             out = run_trial(tspec, artifact_dir, meta)
+            register_artifacts(trial, artifact_dir, self.store)
         except KeyboardInterrupt:
             trial.set_user_attr(FAIL_REASON_ATTR, "interrupted")
             raise
@@ -127,11 +137,27 @@ class _Objective:
         for k, v in attrs.items():
             trial.set_user_attr(k, v)
         s = out.result.summary
-        trial.set_constraint(AVAILABILITY, availability_constraint(
-            scenario.feasible_fraction, s["feasible_episode_fraction"]))
+        constraint = availability_constraint(scenario.feasible_fraction,
+                                             s["feasible_episode_fraction"])
+        trial.set_constraint(AVAILABILITY, constraint)
+        store_legacy_constraints(trial, [constraint])  # what optuna-dashboard reads
         # Last, so that it includes the storage writes above.
         trial.set_user_attr("wall_seconds", time.perf_counter() - t_start)
         return s["f1"], s["energy_fraction"]
+
+
+def register_artifacts(trial: optuna.Trial, folder: Path, store: Any) -> None:
+    """Register a trial's artifact files with Optuna's artifact API (the dashboard's Artifacts
+    tab; ``optuna.artifacts.get_all_artifact_meta``). The store holds copies; the report and
+    ``evaluate --model`` keep reading ``trial-N/``."""
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
+        for path in sorted(folder.iterdir()):
+            if path.is_file() and not path.name.startswith("."):
+                optuna.artifacts.upload_artifact(artifact_store=store, file_path=str(path),
+                                                 study_or_trial=trial)
 
 
 class _JournalHeartbeat:
