@@ -14,7 +14,7 @@ from envs import ScenarioConfig
 from ._errors import LinkadaptError
 from ._reaper import count_states
 from ._schema import AVAILABILITY, META_KEY, availability_constraint, is_feasible
-from ._storage import open_storage, redact, with_retries
+from ._storage import LEGACY_CONSTRAINTS_KEY, open_storage, redact, with_retries
 
 
 def _studies(storage_url: str, study: str | None) -> list[optuna.Study]:
@@ -82,6 +82,9 @@ def verify_trial(t: optuna.trial.FrozenTrial, feasible_fraction: float) -> list[
     got = (t.constraints or {}).get(AVAILABILITY)
     if got is None or abs(got - want) > 1e-12:
         problems.append(f"constraint {got} != {want} from metrics.json")
+    legacy = t.system_attrs.get(LEGACY_CONSTRAINTS_KEY)  # what optuna-dashboard reads
+    if legacy is not None and (len(legacy) != 1 or abs(float(legacy[0]) - want) > 1e-12):
+        problems.append(f"legacy constraint list {legacy} != [{want}] from metrics.json")
     stored_feasible = got is not None and got <= 0
     if stored_feasible != bool(m["feasible"]):
         problems.append(f"stored feasible={stored_feasible}, metrics.json says {m['feasible']}")

@@ -52,9 +52,10 @@ def test_requeued_trial_gets_its_own_feasibility(
         assert verify_trial(t, 0.9) == [], t.number
     (retry,) = [t for t in trials if t.user_attrs.get("retry_of") == dead.number]
     assert retry.state == TrialState.COMPLETE
-    assert retry.constraints == {"availability": pytest.approx(
-        0.9 - json.loads((Path(retry.user_attrs["artifact_dir"]) / "metrics.json").read_text())[
-            "feasible_episode_fraction"])}
+    own = 0.9 - json.loads((Path(retry.user_attrs["artifact_dir"]) / "metrics.json")
+                           .read_text())["feasible_episode_fraction"]
+    # Optuna 5's named constraint, and the legacy list optuna-dashboard reads: both the retry's.
+    assert retry.constraints == {"availability": pytest.approx(own), "0": pytest.approx(own)}
     rc, out, err = run_cli("status", "--storage", db, "--verify")
     assert rc == 0 and "verified" in out, err
 
