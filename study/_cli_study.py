@@ -7,6 +7,7 @@ import dataclasses
 import json
 import sys
 import typing
+from pathlib import Path
 from typing import Any
 
 from ._errors import LinkadaptError
@@ -226,12 +227,25 @@ def cmd_compare(a: argparse.Namespace) -> int:
     c = compare_studies(a.storage, a.studies, None if a.edge == "none" else a.edge)
     if a.json:
         print(json.dumps(dataclasses.asdict(c), allow_nan=False, default=float))
-    else:
-        print(comparison_markdown(c))
-        if len(c.fronts) == 2:
-            print(f"\n{c.fronts[1].study} / {c.fronts[0].study}: training steps "
-                  f"{c.ratio('training_steps'):.3f}×, HV {c.ratio('hv'):.4f}×"
-                  + (f", HV in box {c.ratio('hv_box'):.4f}×" if c.box is not None else ""))
+        return 0
+    text = comparison_markdown(c)
+    if len(c.fronts) == 2:
+        text += (f"\n\n{c.fronts[1].study} / {c.fronts[0].study}: training steps "
+                 f"{c.ratio('training_steps'):.3f}×, HV {c.ratio('hv'):.4f}×"
+                 + (f", HV in box {c.ratio('hv_box'):.4f}×" if c.box is not None else ""))
+    print(text)
+    if a.out:
+        import platform
+        import time
+
+        from ._storage import redact
+
+        cmd = " ".join(["linkadapt compare", "--storage", redact(a.storage),
+                        *[x for s in a.studies for x in ("--study", s)], "--edge", a.edge])
+        Path(a.out).write_text(
+            f"<!-- written by `{cmd} --out {a.out}` on {time.strftime('%Y-%m-%d')}, "
+            f"{platform.machine()}; do not edit -->\n\n{text}\n")
+        print(f"written to {a.out}")
     return 0
 
 
@@ -301,6 +315,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                     help="reference whose feasibility edge bounds the HV box, or 'none' "
                          "(default: %(default)s)")
     cp.add_argument("--json", action="store_true", help="machine-readable output")
+    cp.add_argument("--out", default=None, help="also write the Markdown to this file")
     cp.set_defaults(func=cmd_compare)
 
     db = sub.add_parser("dashboard", help="optuna-dashboard over the storage, feasible trials "

@@ -108,3 +108,23 @@ def test_every_option_of_every_command_has_help_text():
                for name, sp in subs.choices.items() for act in sp._actions
                if act.option_strings and act.dest != "help" and not act.help]
     assert not missing, missing
+
+
+def test_compare_two_studies_and_refuse_different_test_slots(tmp_path, run_cli):
+    db = f"sqlite:///{tmp_path / 's.db'}"
+    common = ["--storage", db, "--trials", "3", "--test-episodes", "30", "--set",
+              "episode_slots=100", "--no-progress", "--results", str(tmp_path / "r")]
+    for algo, seed in (("fbl-la", "0"), ("olla", "0"), ("const", "1")):
+        rc, out, err = run_cli("run", "--algo", algo, "--seed", seed, *common)
+        assert rc == 0, err
+    rc, out, err = run_cli("compare", "--storage", db, "--study", "fbl-la-quick", "--study",
+                           "olla-quick", "--out", str(tmp_path / "c.md"))
+    assert rc == 0, err
+    assert "| fbl-la-quick | 3 |" in out and "HV in box" in out
+    assert (tmp_path / "c.md").read_text().startswith("<!-- written by `linkadapt compare")
+    rc, out, err = run_cli("compare", "--storage", db, "--study", "fbl-la-quick", "--study",
+                           "const-quick")
+    assert rc == 2 and "not on the same test slots" in err and len(err.splitlines()) == 1
+    rc, out, err = run_cli("compare", "--storage", db, "--study", "fbl-la-quick", "--study",
+                           "nope")
+    assert rc == 2 and "no study nope" in err
