@@ -16,6 +16,10 @@ PAPER_TRIALS, PAPER_TRAIN_STEPS, PAPER_TEST_EPISODES = 100, 25_000, 1000
 CORES = 2
 
 
+#: Cores that other processes may use during a timing for its wall time to count as idle.
+IDLE_OTHERS = 0.2
+
+
 def pin_threads() -> int:
     """One torch thread, CPU only (BLAS threads are pinned by ``bench/__main__`` at import)."""
     import torch

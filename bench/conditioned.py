@@ -20,7 +20,7 @@ import statistics
 import tempfile
 import time
 
-from ._common import CORES, Timer, in_fresh_process, load
+from ._common import CORES, IDLE_OTHERS, CpuMeter, Timer, in_fresh_process, load
 
 #: The aligned preset: 100 episodes × 500 slots a trial; the shared agent trains 4× that.
 ALIGNED_TRIAL_STEPS, SHARED_FACTOR, TRIALS = 50_000, 4, 100
@@ -40,9 +40,10 @@ def step_ms(algo: str, quick: bool) -> dict:
         steps = 5_000 if quick else 25_000
         agent = QLearner(grid=cfg.ql_bins, seed=0, action_dims=cfg.action_dim,
                          **ALGORITHMS["ql"].aligned)
-        with Timer() as t:
+        with Timer() as t, CpuMeter() as meter:
             agent.learn(InXLinkEnv(cfg), steps)
-        return {"ms_per_step": round(1e3 * t.seconds / steps, 4), "load": t.load}
+        return {"ms_per_step": round(1e3 * t.seconds / steps, 4), "load": t.load,
+                "cores_others": meter.cores_others, "idle": meter.cores_others <= IDLE_OTHERS}
     from stable_baselines3.common.monitor import Monitor
 
     from study._algos import ALGORITHMS
@@ -56,13 +57,16 @@ def step_ms(algo: str, quick: bool) -> dict:
     chunk = 2048 if algo == "ppo" else (300 if quick else 1000)
     model.learn(total_timesteps=start, progress_bar=False)
     runs, loads = [], []
-    for _ in range(2 if quick else 3):
-        with Timer() as t:
-            model.learn(total_timesteps=chunk, reset_num_timesteps=False, progress_bar=False)
-        runs.append(1e3 * t.seconds / chunk)
-        loads.append(t.load)
+    with CpuMeter() as meter:
+        for _ in range(2 if quick else 3):
+            with Timer() as t:
+                model.learn(total_timesteps=chunk, reset_num_timesteps=False,
+                            progress_bar=False)
+            runs.append(1e3 * t.seconds / chunk)
+            loads.append(t.load)
     return {"ms_per_step": round(statistics.median(runs), 4), "runs_ms": runs,
-            "load": max(loads)}
+            "load": max(loads), "cores_others": meter.cores_others,
+            "idle": meter.cores_others <= IDLE_OTHERS}
 
 
 def run_front(root: str, agent: str, trials: int, train_episodes: int,
@@ -78,7 +82,7 @@ def run_front(root: str, agent: str, trials: int, train_episodes: int,
                       train_episodes=train_episodes, test_episodes=test_episodes, jobs=2,
                       agent=agent, results=f"{root}/results", progress=False,
                       scenario=formulation("aligned"))
-    with Timer() as t:
+    with Timer() as t, CpuMeter() as meter:
         run_study(cfg)
     done = [x for x in open_study(cfg).get_trials(deepcopy=False)
             if x.state == TrialState.COMPLETE]
@@ -87,7 +91,8 @@ def run_front(root: str, agent: str, trials: int, train_episodes: int,
     walls = sorted(float(x.user_attrs["wall_seconds"]) for x in done)
     return {"agent": agent, "complete": len(done), "steps_per_front": steps + shared,
             "shared_agent_steps": shared, "wall_seconds": round(t.seconds, 2),
-            "median_trial_seconds": round(walls[len(walls) // 2], 3), "load": t.load}
+            "median_trial_seconds": round(walls[len(walls) // 2], 3), "load": t.load,
+            "cores_study": meter.cores_ours, "cores_others": meter.cores_others}
 
 
 def _projection(ms: dict[str, float], trial_s: float, eval_s: float) -> dict:
@@ -134,14 +139,17 @@ def measure_conditioned(quick: bool = False) -> dict:
 def format_conditioned(r: dict) -> str:
     ms = r["ms_per_step"]
     lines = ["ms per training step, aligned settings, ω-conditioned env, after learning starts: "
-             + ", ".join(f"{a} {v:.3f}" for a, v in ms.items()) + " (loads "
-             + ", ".join(str(x["load"]) for x in r["ms_runs"].values()) + ")",
+             + ", ".join(f"{a} {v:.3f}" for a, v in ms.items()) + " (other processes used "
+             + ", ".join(str(x["cores_others"]) for x in r["ms_runs"].values()) + " cores"
+             + ("" if all(x["idle"] for x in r["ms_runs"].values()) else
+                "; BUSY: not idle figures") + ")",
              f"one SAC front of {r['trials']} trials ({r['train_episodes']} training episodes "
              f"each, {r['test_episodes']} test episodes), --jobs 2:"]
     for f in r["fronts"].values():
         lines.append(f"  {f['agent']:11s}: {f['steps_per_front']:>8,d} training steps, "
                      f"{f['wall_seconds']:7.1f} s wall, {f['median_trial_seconds']:.2f} s "
-                     f"per trial (median), load {f['load']}")
+                     f"per trial (median), load {f['load']}, cores: study "
+                     f"{f['cores_study']}, others {f['cores_others']}")
     p = r["projection"]
     lines += [f"  conditioned / per-trial: {r['steps_ratio']:.2f}× the steps, "
               f"{r['wall_ratio']:.2f}× the wall time (at 100 trials: shared agent = "

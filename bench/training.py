@@ -25,11 +25,13 @@ import numpy as np
 
 from ._common import (
     CORES,
+    IDLE_OTHERS,
     PAPER_MS_PER_STEP,
     PAPER_TEST_EPISODES,
     PAPER_TRAIN_STEPS,
     PAPER_TRIALS,
     SB3_ALGOS,
+    CpuMeter,
     Timer,
     pin_threads,
 )
@@ -117,6 +119,8 @@ def measure_algo(algo: str, quick: bool) -> dict:
     runs: dict[str, list[float]] = {"env": [], "null": []}
     cpu: dict[str, list[float]] = {"env": [], "null": []}
     loads = []
+    meter = CpuMeter()
+    meter.__enter__()
     for r in range(repeats):
         order = ("env", "null") if r % 2 == 0 else ("null", "env")  # alternate: drift cancels
         for kind in order:
@@ -124,6 +128,7 @@ def measure_algo(algo: str, quick: bool) -> dict:
             runs[kind].append(s / steps)
             cpu[kind].append(c / steps)
             loads.append(ld)
+    meter.__exit__(None, None, None)
     med = statistics.median
     env_s, null_s = med(runs["env"]), med(runs["null"])
     env_c, null_c = med(cpu["env"]), med(cpu["null"])
@@ -139,6 +144,10 @@ def measure_algo(algo: str, quick: bool) -> dict:
         "overhead": round(env_c / null_c, 4),
         "overhead_wall": round(env_s / null_s, 4),
         "load": max(loads),
+        # Wall time per step counts only if nothing else ran meanwhile (the load average
+        # lags and counts this process itself; the other processes' CPU time does not).
+        "cores_others": meter.cores_others,
+        "idle": meter.cores_others <= IDLE_OTHERS,
         "test_seconds": round(_test_seconds(models["env"], quick), 3),
     }
 
@@ -177,6 +186,8 @@ def format_training(r: dict) -> str:
             f"{x['overhead_wall']:6.3f} {'≤ ' + format(r['targets'][a], '.2f'):>7s} "
             f"{r['paper_ms_per_step'][a]:9.3f} {x['test_seconds']:7.2f} "
             f"{r['paper_projection_hours'][a]:16.2f} {x['load']:5.2f}"
+            + ("" if x.get("idle", True) else
+               f"  BUSY: others used {x['cores_others']} cores; wall ms not an idle figure")
         )
     lines.append(
         f"  paper preset (100 trials × 25,000 steps + 1000 × 500 test each), all five on "
