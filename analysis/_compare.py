@@ -61,8 +61,10 @@ def _steps(g: pd.DataFrame) -> tuple[int, int]:
     own = int(np.nansum(done["train_steps"].to_numpy(dtype=float))) \
         if "train_steps" in done else 0
     shared = 0
-    if "shared_agent_steps" in done and done["shared_agent_steps"].notna().any():
-        shared = int(done["shared_agent_steps"].dropna().iloc[0])
+    if "shared_agent_steps" in done:  # each distinct shared agent counts once
+        agents = done[done["shared_agent_steps"].notna()]
+        key = "shared_agent_sha256" if "shared_agent_sha256" in agents else "shared_agent_steps"
+        shared = int(agents.drop_duplicates(key)["shared_agent_steps"].sum())
     return own + shared, shared
 
 

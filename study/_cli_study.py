@@ -217,6 +217,19 @@ def cmd_evidence(a: argparse.Namespace) -> int:
     return 0
 
 
+def _finite(x: Any) -> Any:
+    """NaN and infinities as null, everywhere in ``x`` (strict JSON)."""
+    import math
+
+    if isinstance(x, float):
+        return x if math.isfinite(x) else None
+    if isinstance(x, dict):
+        return {k: _finite(v) for k, v in x.items()}
+    if isinstance(x, list | tuple):
+        return [_finite(v) for v in x]
+    return x
+
+
 def cmd_compare(a: argparse.Namespace) -> int:
     import dataclasses
 
@@ -226,7 +239,7 @@ def cmd_compare(a: argparse.Namespace) -> int:
 
     c = compare_studies(a.storage, a.studies, None if a.edge == "none" else a.edge)
     if a.json:
-        print(json.dumps(dataclasses.asdict(c), allow_nan=False, default=float))
+        print(json.dumps(_finite(dataclasses.asdict(c)), allow_nan=False))
         return 0
     text = comparison_markdown(c)
     if len(c.fronts) == 2:

@@ -120,7 +120,7 @@ def _conditioned(algo: str, pointer: Path, scenario: ScenarioConfig,
     against the hash recorded there, at the scenario's ω1 (the trial's, or ``--set w1=``)."""
     from envs import ConditionedPolicy
 
-    from ._trial import sha256_file
+    from ._shared import _load
 
     try:
         p = json.loads(pointer.read_text())
@@ -131,11 +131,8 @@ def _conditioned(algo: str, pointer: Path, scenario: ScenarioConfig,
         raise LinkadaptError(f"{pointer} is unreadable or incomplete ({e})") from None
     if not model_file.is_file():
         raise LinkadaptError(f"the shared agent {model_file} that {pointer} names is missing")
-    if sha256_file(model_file) != want:
-        raise LinkadaptError(f"refusing {model_file}: its SHA-256 is not the one {pointer} "
-                             "recorded (the shared agent was changed)")
-    return ConditionedPolicy(_load_sb3(algo, model_file), scenario.w1, low, high), scenario, \
-        label
+    policy = ConditionedPolicy(_load(algo, str(model_file), want), scenario.w1, low, high)
+    return policy, scenario, label
 
 
 def _load_shared_folder(folder: Path, overrides: dict[str, Any], storage: str | None,
@@ -143,42 +140,30 @@ def _load_shared_folder(folder: Path, overrides: dict[str, Any], storage: str | 
     """``evaluate --model RESULTS/STUDY/shared-agent --set w1=X``: the agent at ω1 = X."""
     import optuna
 
-    from envs import ConditionedPolicy
-
     from ._schema import SHARED_AGENT_ATTR
     from ._shared import read_agent
     from ._storage import open_storage, with_retries
+    from ._trial import sha256_file
 
-    try:
-        d = json.loads((folder / AGENT_FILE).read_text())
-        scenario = ScenarioConfig.from_dict(d["scenario"]).replace(**overrides)
-        algo, low, high = str(d["algo"]), *(float(x) for x in d["w1_range"])
-    except (OSError, ValueError, KeyError, TypeError, ConfigError) as e:
-        raise LinkadaptError(f"{folder / AGENT_FILE} is unreadable or invalid ({e})") from None
     if "w1" not in overrides:
         raise LinkadaptError("a shared agent is evaluated at a given ω1: add --set w1=VALUE")
     if not (folder / COMPLETE_MARKER).is_file():
         raise LinkadaptError(f"{folder} is not a complete shared agent (no {COMPLETE_MARKER})")
-    model_file = folder / MODEL_FILES["sb3"]
-    if not trust:
-        url = storage or d.get("storage")
+    try:
+        d = json.loads((folder / AGENT_FILE).read_text())
+        scenario = ScenarioConfig.from_dict(d["scenario"]).replace(**overrides)
+    except (OSError, ValueError, KeyError, TypeError, ConfigError) as e:
+        raise LinkadaptError(f"{folder / AGENT_FILE} is unreadable or invalid ({e})") from None
+    if trust:  # checked against itself: only the files' own consistency
+        stored = {p.name: sha256_file(p) for p in folder.iterdir() if p.is_file()}
+    else:
         try:
             st = optuna.load_study(study_name=str(d["study"]),
-                                   storage=open_storage(str(url), create=False))
+                                   storage=open_storage(str(storage or d.get("storage")),
+                                                        create=False))
             stored = with_retries(lambda: st.user_attrs).get(SHARED_AGENT_ATTR)
         except (LinkadaptError, KeyError) as e:
-            raise LinkadaptError(f"cannot verify {model_file} ({e}); give --storage URL of "
-                                 "its study, or --trust-model") from None
-        read_agent(folder, stored)
-    policy = ConditionedPolicy(_load_sb3(algo, model_file), scenario.w1, low, high)
-    return policy, scenario, f"{algo}:{folder.parent.name}/{folder.name}"
-
-
-def _load_sb3(algo: str, model_file: Path) -> Any:
-    from ._adapters import ADAPTERS
-
-    try:
-        return ADAPTERS["sb3"].load(algo, model_file, None, 0)
-    except Exception as e:  # any decoding failure of a damaged file
-        msg = str(e).splitlines()[0] if str(e) else type(e).__name__
-        raise LinkadaptError(f"model file {model_file} is corrupt or truncated ({msg})") from None
+            raise LinkadaptError(f"cannot verify {folder} ({e}); give --storage URL of its "
+                                 "study, or --trust-model") from None
+    agent = read_agent(folder, stored)
+    return agent.policy(scenario.w1), scenario, f"{agent.algo}:{folder.parent.name}/{folder.name}"

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import io
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -181,5 +182,7 @@ def parameters_finite(model: BaseAlgorithm) -> bool:
     return all(bool(torch.isfinite(p).all()) for p in model.policy.parameters())
 
 
-def load_model(algo: str, path: Path) -> BaseAlgorithm:
-    return SB3_CLASSES[algo].load(str(path), device="cpu")
+def load_model(algo: str, path: Path | io.BufferedIOBase) -> BaseAlgorithm:
+    """A saved model, from a path or from the bytes of one (SB3 takes either)."""
+    src = path if isinstance(path, io.IOBase) else str(path)
+    return SB3_CLASSES[algo].load(src, device="cpu")

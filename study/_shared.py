@@ -7,16 +7,18 @@ seeds. Safety across workers and hosts that share the results folder:
 - **Built once.** The builder holds ``RESULTS/STUDY/.shared-agent.lock``, created with
   ``O_EXCL`` and touched every few seconds. Others wait; a lock whose process is dead (same
   host) or untouched for ``grace_period`` s (any host) is taken over.
-- **Never half-written.** The model is written into a hidden partial folder, fsynced and
-  renamed into place as ``shared-agent/``; then its SHA-256 goes to the study's user
-  attribute ``shared_agent``; then the ``.complete`` marker is written. A trial loads the model
-  only if the marker is there and the file's SHA-256 is the stored one.
+- **Never half-written.** The model is written into a hidden partial folder; its SHA-256 goes
+  to the study's user attribute ``shared_agent``; the ``.complete`` marker is added; the folder
+  is fsynced and renamed into place as ``shared-agent/`` — so it appears complete in one step.
+  A trial loads the model only if the marker is there and the bytes it loads have the stored
+  SHA-256. A builder that lost its lock (taken over) never publishes.
 - **Not retrained on resume.** A complete agent is found and reused.
 """
 
 from __future__ import annotations
 
 import contextlib
+import io
 import json
 import os
 import shutil
@@ -44,8 +46,8 @@ from ._trial import (
     _fsync_path,
     _fsync_tree,
     partial_name,
-    seal_complete,
     set_aside,
+    sha256_bytes,
     sha256_file,
 )
 
@@ -101,12 +103,18 @@ class SharedAgent:
 
 @lru_cache(maxsize=4)
 def _load(algo: str, path: str, sha: str) -> Any:
-    """Load a model file, after checking it is the one whose hash was stored."""
-    from ._adapters import ADAPTERS
+    """Load a model file, after checking it is the one whose hash was stored. The bytes are
+    read once: the ones hashed are the ones loaded."""
+    from ._sb3 import SB3Policy, load_model
 
-    if sha256_file(Path(path)) != sha:
+    data = Path(path).read_bytes()
+    if sha256_bytes(data) != sha:
         raise LinkadaptError(f"refusing {path}: its SHA-256 is not the one the study stored")
-    return ADAPTERS["sb3"].load(algo, Path(path), None, 0)
+    try:
+        return SB3Policy(load_model(algo, io.BytesIO(data)))
+    except Exception as e:  # any decoding failure of a damaged file
+        msg = str(e).splitlines()[0] if str(e) else type(e).__name__
+        raise LinkadaptError(f"model file {path} is corrupt or truncated ({msg})") from None
 
 
 def read_agent(folder: Path, stored: dict[str, str] | None) -> SharedAgent:
@@ -130,47 +138,65 @@ def read_agent(folder: Path, stored: dict[str, str] | None) -> SharedAgent:
 def find_shared_agent(folder: Path, study: optuna.Study) -> SharedAgent | None:
     """The complete shared agent of ``study`` in ``folder`` (RESULTS/STUDY), or None.
 
-    A folder renamed into place by a builder that died before its marker is sealed when the
-    study holds its hashes, and set aside otherwise (it is then rebuilt).
+    The agent appears in one step (renamed into place with its marker, after its hashes are
+    in the study), so a folder without the marker is never one to use: None (not ready).
     """
     path = folder / SHARED_DIR
-    if not path.is_dir():
+    if not (path / COMPLETE_MARKER).is_file():
         return None
     stored = with_retries(lambda: study.user_attrs).get(SHARED_AGENT_ATTR)
-    if not (path / COMPLETE_MARKER).is_file():
-        try:
-            read_agent(path, stored)
-        except LinkadaptError:
-            set_aside(path)
-            return None
-        seal_complete(path)
     return read_agent(path, stored)
+
+
+def _evaluated_hashes(study: optuna.Study) -> set[str]:
+    """SHA-256 of the shared agents that complete trials of ``study`` evaluated."""
+    from optuna.trial import TrialState
+
+    trials = with_retries(lambda: study.get_trials(deepcopy=False,
+                                                   states=(TrialState.COMPLETE,)))
+    return {str(t.user_attrs["shared_agent_sha256"]) for t in trials
+            if "shared_agent_sha256" in t.user_attrs}
 
 
 def ensure_shared_agent(cfg: Any, study: optuna.Study,
                         progress: Callable[[int, int], None] | None = None,
                         on_wait: Callable[[str], None] | None = None) -> SharedAgent:
-    """The study's shared agent: found, or trained here under the lock, or awaited."""
+    """The study's shared agent: found, or trained here under the lock, or awaited.
+
+    Refused (one line) when complete trials evaluated an agent that is no longer there: a new
+    one would mix two agents in one study.
+    """
     folder = Path(cfg.results) / cfg.study_name
     folder.mkdir(parents=True, exist_ok=True)
     told = False
     while True:
         agent = find_shared_agent(folder, study)
         if agent is not None:
-            _break_if_stale(folder / _LOCK, cfg.grace_period)  # a builder that died sealing
+            _break_if_stale(folder / _LOCK, cfg.grace_period)  # a builder that died after
             return agent
-        with _lock(folder / _LOCK, cfg.heartbeat_interval, cfg.grace_period) as owner:
-            if owner is None:  # we hold the lock
+        with _lock(folder / _LOCK, cfg.heartbeat_interval, cfg.grace_period) as held:
+            if held.mine:
                 agent = find_shared_agent(folder, study)  # built while we waited for it
-                return agent if agent is not None else _build(cfg, study, folder, progress)
+                if agent is not None:
+                    return agent
+                used = _evaluated_hashes(study)
+                if used:
+                    raise LinkadaptError(
+                        f"complete trials of study '{cfg.study_name}' evaluated a shared agent "
+                        f"that is missing or changed in {folder / SHARED_DIR}; restore it, or "
+                        "start a new --study (a second agent would mix two in one study)")
+                return _build(cfg, study, folder, progress, held)
             if on_wait is not None and not told:
-                on_wait(owner)
+                on_wait(held.owner)
                 told = True
         time.sleep(1.0)
 
 
 def _build(cfg: Any, study: optuna.Study, folder: Path,
-           progress: Callable[[int, int], None] | None) -> SharedAgent:
+           progress: Callable[[int, int], None] | None, held: _Held) -> SharedAgent:
+    from ._adapters import MODEL_FILES
+    from ._trial import write_curve
+
     spec = get_algo(cfg.algo)
     scenario = cfg.scenario
     steps = cfg.shared_train_episodes * scenario.episode_slots
@@ -179,6 +205,9 @@ def _build(cfg: Any, study: optuna.Study, folder: Path,
     seed = shared_train_seed(cfg.seed)
     for p in folder.glob(f".{SHARED_DIR}.partial-*"):  # a dead builder's: we hold the lock
         shutil.rmtree(p, ignore_errors=True)
+    final = folder / SHARED_DIR
+    if final.exists():  # no marker (find_shared_agent said so): not a finished agent
+        set_aside(final)
     tmp = folder / partial_name(SHARED_DIR)
     tmp.mkdir()
     try:
@@ -187,91 +216,131 @@ def _build(cfg: Any, study: optuna.Study, folder: Path,
                                condition=(low, high))
         if progress is not None:
             progress(t.steps, steps)
-        import pandas as pd
-
-        pd.DataFrame({"episode": np.arange(1, len(t.curve) + 1), "mean_reward": t.curve}
-                     ).to_csv(tmp / "train_curve.csv", index=False)
+        write_curve(tmp, t.curve)
         (tmp / AGENT_FILE).write_text(json.dumps({
             "algo": spec.name, "study": cfg.study_name, "storage": recorded_url(cfg.storage),
             "w1_range": [low, high], "steps": t.steps, "seconds": t.seconds,
             "train_seed": seed, "hyperparameters": hp, "scenario": scenario.to_dict(),
             "built_by": f"{host_name()}:{os.getpid()}", "built_at": time.time()},
             indent=1, default=str))
-        _fsync_tree(tmp)
-        final = folder / SHARED_DIR
-        if final.exists():  # an earlier builder's folder that failed its check
-            set_aside(final)
-        os.replace(tmp, final)
-        _fsync_path(folder)
-        hashes = {n: sha256_file(final / n) for n in (AGENT_FILE, "model.zip")}
+        hashes = {n: sha256_file(tmp / n) for n in (AGENT_FILE, MODEL_FILES["sb3"])}
+        if not held.still_mine():  # taken over while we trained: the new holder publishes
+            raise LinkadaptError("lost the shared agent's lock while training it "
+                                 "(stopped for longer than --grace-period?); run again")
+        # Hashes first, then the marker, then one rename: the folder appears complete.
         with_retries(lambda: study.set_user_attr(SHARED_AGENT_ATTR, hashes))
-        seal_complete(final)
+        (tmp / COMPLETE_MARKER).write_text("complete\n")
+        _fsync_tree(tmp)
+        _publish(tmp, final)
         return read_agent(final, hashes)
     finally:
         if tmp.exists():
             shutil.rmtree(tmp, ignore_errors=True)
 
 
-@contextlib.contextmanager
-def _lock(path: Path, interval: float, grace: float) -> Iterator[str | None]:
-    """Try to take the builder's lock: yields None if this process holds it (a thread
-    touches it every ``interval`` s until the block ends), else the holder's ``HOST:PID``."""
-    token = uuid.uuid4().hex
-    me = {"host": host_name(), "pid": os.getpid(), "token": token}
+def _publish(tmp: Path, final: Path) -> None:
+    """Rename the finished agent into place, durably."""
+    os.replace(tmp, final)
+    _fsync_path(final.parent)
+
+
+class _Held:
+    """The outcome of trying the lock: ``mine``, or ``owner`` (HOST:PID) holds it."""
+
+    def __init__(self, path: Path, token: str | None, owner: str = "") -> None:
+        self.path, self.token, self.owner = path, token, owner
+
+    @property
+    def mine(self) -> bool:
+        return self.token is not None
+
+    def still_mine(self) -> bool:
+        return self.mine and _read_lock(self.path).get("token") == self.token
+
+
+def _read_lock(path: Path) -> dict[str, Any]:
     try:
-        fd = os.open(path, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
+        d = json.loads(path.read_text())
+        return d if isinstance(d, dict) else {}
+    except (OSError, ValueError):
+        return {}
+
+
+def _create_lock(path: Path, content: dict[str, Any]) -> bool:
+    """Create ``path`` holding ``content``, atomically (written aside, then hard-linked:
+    never an empty or half-written lock); False if it exists."""
+    tmp = path.with_name(f"{path.name}.new-{uuid.uuid4().hex[:8]}")
+    tmp.write_text(json.dumps(content))
+    try:
+        os.link(tmp, path)
+        return True
     except FileExistsError:
+        return False
+    finally:
+        tmp.unlink()
+
+
+@contextlib.contextmanager
+def _lock(path: Path, interval: float, grace: float) -> Iterator[_Held]:
+    """Try to take the builder's lock. While this process holds it, a thread touches it every
+    ``interval`` s (only while it is still this process's lock)."""
+    token = uuid.uuid4().hex
+    if not _create_lock(path, {"host": host_name(), "pid": os.getpid(), "token": token}):
         _break_if_stale(path, grace)
-        try:
-            held = json.loads(path.read_text())
-            yield f"{held.get('host')}:{held.get('pid')}"
-        except (OSError, ValueError):
-            yield "another worker"
+        held = _read_lock(path)
+        yield _Held(path, None, f"{held.get('host', '?')}:{held.get('pid', '?')}")
         return
-    with os.fdopen(fd, "w") as f:
-        json.dump(me, f)
+    me = _Held(path, token)
     stop = threading.Event()
 
     def touch() -> None:
         while not stop.wait(max(1.0, min(interval, grace / 3))):
-            with contextlib.suppress(OSError):
-                os.utime(path)
+            if me.still_mine():
+                with contextlib.suppress(OSError):
+                    os.utime(path)
 
     beat = threading.Thread(target=touch, name="linkadapt-shared-lock", daemon=True)
     beat.start()
     try:
-        yield None
+        yield me
     finally:
         stop.set()
         beat.join(timeout=5)
-        with contextlib.suppress(OSError, ValueError):
-            if json.loads(path.read_text()).get("token") == token:
+        if me.still_mine():
+            with contextlib.suppress(OSError):
                 path.unlink()
 
 
 def _break_if_stale(path: Path, grace: float) -> None:
-    """Remove the lock of a dead builder: its process is gone (this host), or it has not
-    been touched for ``grace`` s (any host). The lock is moved aside first, and moved back
-    if what was moved is not the lock judged stale (another waiter took over meanwhile)."""
+    """Remove the lock of a dead builder.
+
+    Stale: its process is gone (same host; a live process on this host keeps its lock however
+    long it is stopped), or it is unreadable or untouched for ``grace`` s (another host). One
+    breaker at a time (an ``O_EXCL`` ``.break`` file), which re-reads the lock and removes it
+    only if it is still the one judged stale.
+    """
     try:
-        held = json.loads(path.read_text())
         age = time.time() - path.stat().st_mtime
-    except (OSError, ValueError):
-        return
-    here = held.get("host") == host_name() and isinstance(held.get("pid"), int)
-    if not ((here and not _pid_alive(held["pid"])) or age > grace):
-        return
-    aside = path.with_name(f"{path.name}.stale-{uuid.uuid4().hex[:8]}")
-    try:
-        os.rename(path, aside)
     except OSError:
         return
+    held = _read_lock(path)
+    here = held.get("host") == host_name() and isinstance(held.get("pid"), int)
+    stale = (not _pid_alive(held["pid"])) if here else age > grace
+    if not stale:
+        return
+    guard = path.with_name(path.name + ".break")
     try:
-        moved = json.loads(aside.read_text())
-    except (OSError, ValueError):
-        moved = {}
-    if moved.get("token") != held.get("token"):  # not the one judged stale: put it back
+        fd = os.open(guard, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
+    except FileExistsError:
+        with contextlib.suppress(OSError):  # a breaker that died holding it
+            if time.time() - guard.stat().st_mtime > grace:
+                guard.unlink()
+        return
+    os.close(fd)
+    try:
+        if _read_lock(path).get("token") == held.get("token"):
+            with contextlib.suppress(OSError):
+                path.unlink()
+    finally:
         with contextlib.suppress(OSError):
-            os.link(aside, path)
-    with contextlib.suppress(OSError):
-        aside.unlink()
+            guard.unlink()

@@ -217,6 +217,10 @@ def trial_diagnostics(spec: TrialSpec, res: SimResult) -> dict[str, Any]:
     return policy_diagnostics(sl.obs, sl.zeta, sl.blocklength, res.summary, genie)
 
 
+def sha256_bytes(data: bytes) -> str:
+    return hashlib.sha256(data).hexdigest()
+
+
 def sha256_file(path: Path) -> str:
     h = hashlib.sha256()
     with open(path, "rb") as f:
@@ -254,11 +258,15 @@ def write_artifacts(folder: Path, out: TrialOutcome, meta: dict[str, Any]) -> No
         folder / "bursts.csv", index=False
     )
     if meta.get("kind") != "reference":
-        pd.DataFrame(
-            {"episode": np.arange(1, len(out.curve) + 1), "mean_reward": out.curve}
-        ).to_csv(folder / "train_curve.csv", index=False)
+        write_curve(folder, out.curve)
     metrics = out.user_attrs()
     with open(folder / "metrics.json", "w") as f:
         json.dump(metrics, f, indent=1, default=float)
     with open(folder / "trial.json", "w") as f:
         json.dump(meta, f, indent=1, default=str)
+
+
+def write_curve(folder: Path, curve: list[float]) -> None:
+    """``train_curve.csv``: mean reward per training episode."""
+    pd.DataFrame({"episode": np.arange(1, len(curve) + 1), "mean_reward": curve}).to_csv(
+        folder / "train_curve.csv", index=False)

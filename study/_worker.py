@@ -22,7 +22,14 @@ from ._config import StudyConfig
 from ._dashboard import artifact_store
 from ._errors import LinkadaptError
 from ._open import open_study
-from ._reaper import _fail_stale, _host_tag, _live_states, _seal, reap_dead_workers
+from ._reaper import (
+    _fail_stale,
+    _host_tag,
+    _live_states,
+    _seal,
+    count_states,
+    reap_dead_workers,
+)
 from ._schema import (
     AVAILABILITY,
     FAIL_REASON_ATTR,
@@ -219,8 +226,10 @@ def run_worker(cfg: StudyConfig, on_trial: Any = None) -> WorkerReport:
     if get_algo(cfg.algo).kind == "sb3":
         _prepare_sb3()
     study = open_study(cfg)
-    objective = _Objective(cfg, study)
     report = WorkerReport()
+    if count_states(study)["complete"] >= cfg.target:  # nothing to do: build nothing either
+        return report
+    objective = _Objective(cfg, study)
     consecutive_failures = 0
     while True:
         counts = [t.state for t in _live_states(study)]

@@ -90,7 +90,7 @@ elif point == "after-rename":  # artifacts in place, the trial not yet told COMP
             die()
         return out
     R.run_trial = run_trial
-elif point == "shared-before-rename":  # the shared agent written and flushed, not in place
+elif point == "shared-before-rename":  # hashed, marked and flushed, not yet in place
     import study._shared as S
     real_fsync = S._fsync_tree
     def fsync_tree(folder):
@@ -98,14 +98,14 @@ elif point == "shared-before-rename":  # the shared agent written and flushed, n
         if due():
             die()
     S._fsync_tree = fsync_tree
-elif point == "shared-before-seal":  # in place and hashed in the study, no marker yet
+elif point == "shared-after-publish":  # in place, complete; the builder dies before using it
     import study._shared as S
-    real_seal = S.seal_complete
-    def seal_complete(folder):
+    real_publish = S._publish
+    def publish(tmp, final):
+        real_publish(tmp, final)
         if due():
             die()
-        return real_seal(folder)
-    S.seal_complete = seal_complete
+    S._publish = publish
 
 from study.cli import main
 sys.exit(main(sys.argv[1:]))

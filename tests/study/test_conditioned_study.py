@@ -5,10 +5,10 @@ from __future__ import annotations
 
 import json
 import os
-import select
+import queue
 import subprocess
 import sys
-import time
+import threading
 from pathlib import Path
 
 import optuna
@@ -123,11 +123,12 @@ def test_refused_combinations(tmp_path, run_cli, extra, message):
     assert rc == 2 and "--shared-episodes" in err
 
 
-@pytest.mark.parametrize("point", ["shared-before-rename", "shared-before-seal"])
+@pytest.mark.parametrize("point", ["shared-before-rename", "shared-after-publish"])
 def test_kill_while_the_agent_is_written(tmp_path, study_name, run_cli, load_trials,
                                          check_exact, point):
-    """Killed after the model is flushed but before it is in place, or in place but before its
-    marker: no trial ever loads it half-made, and the next run completes the study."""
+    """Killed with the agent flushed but not in place, or in place before any trial: no trial
+    ever loads it half-made, and the next run completes the study (rebuilding the agent, or
+    reusing the one in place without retraining it)."""
     db, res = f"sqlite:///{tmp_path / 's.db'}", tmp_path / "res"
     folder = res / study_name
     env = {"KILL_AT": point, "KILL_NTH": "1"}
@@ -136,13 +137,14 @@ def test_kill_while_the_agent_is_written(tmp_path, study_name, run_cli, load_tri
                        timeout=180)
     assert p.returncode == -9, p.stderr
     assert not load_trials(db, study_name), "a trial started before the agent was complete"
-    assert not (folder / SHARED_DIR / COMPLETE_MARKER).exists()
     kept = None
-    if point == "shared-before-seal":
+    if point == "shared-after-publish":
+        assert (folder / SHARED_DIR / COMPLETE_MARKER).is_file()
         kept = (folder / SHARED_DIR / AGENT_FILE).read_bytes()
     else:
         assert not (folder / SHARED_DIR).exists()
-        assert list(folder.glob(f".{SHARED_DIR}.partial-*")), "the kill came too late"
+        (partial,) = folder.glob(f".{SHARED_DIR}.partial-*")
+        assert (partial / COMPLETE_MARKER).is_file(), "the kill came before the hashes"
 
     rc, out, err = run_cli(*_args(db, res, study_name, 2))
     assert rc == 0, err
@@ -151,8 +153,24 @@ def test_kill_while_the_agent_is_written(tmp_path, study_name, run_cli, load_tri
     assert not list(folder.glob(f".{SHARED_DIR}.partial-*"))
     assert not list(folder.glob(".shared-agent.lock*"))
     _pointers_match(folder, trials)
-    if kept is not None:  # in place and hashed: sealed and reused, not retrained
+    assert _stored_hashes(db, study_name)["model.zip"] == \
+        sha256_file(folder / SHARED_DIR / "model.zip")
+    if kept is not None:  # complete and in place: reused, not retrained
         assert (folder / SHARED_DIR / AGENT_FILE).read_bytes() == kept
+
+
+def test_a_missing_agent_that_trials_used_is_not_silently_rebuilt(tmp_path, study_name,
+                                                                  run_cli):
+    db, res = f"sqlite:///{tmp_path / 's.db'}", tmp_path / "res"
+    rc, out, err = run_cli(*_args(db, res, study_name, 1))
+    assert rc == 0, err
+    import shutil
+
+    shutil.rmtree(res / study_name / SHARED_DIR)
+    rc, out, err = run_cli(*_args(db, res, study_name, 1))  # complete: nothing to do
+    assert rc == 0, err
+    rc, out, err = run_cli(*_args(db, res, study_name, 2))
+    assert rc == 2 and "would mix two" in err and len(err.strip().splitlines()) == 1, err
 
 
 def test_a_waiting_worker_takes_over_from_a_dead_builder(tmp_path, study_name, start_cli,
@@ -165,16 +183,19 @@ def test_a_waiting_worker_takes_over_from_a_dead_builder(tmp_path, study_name, s
     a = start_cli(*_args(db, res, study_name, 2), env=hook_env)
     wait(1, a)
     b = start_cli(*_args(db, res, study_name, 2))
-    deadline, line = time.monotonic() + 120, ""
+    lines: queue.Queue[str] = queue.Queue()
+    reader = threading.Thread(target=lambda: [lines.put(x) for x in b.stderr], daemon=True)
+    reader.start()
+    line = ""
     while "waiting for the shared agent" not in line:
-        assert time.monotonic() < deadline and b.poll() is None, b.communicate()
-        if select.select([b.stderr], [], [], 0.5)[0]:
-            line = b.stderr.readline()
+        line = lines.get(timeout=120)  # B prints it once it finds the lock held
     assert f":{a.pid}" in line
     a.kill()
     a.communicate(timeout=30)
-    out, err = b.communicate(timeout=300)
-    assert b.returncode == 0, err
+    assert b.wait(timeout=300) == 0
+    reader.join(timeout=30)
+    err = "".join(lines.queue)
+    assert "Traceback" not in err, err
     trials = load_trials(db, study_name)
     check_exact(trials, 2, folder, TEST_EPISODES, files=FILES)
     _pointers_match(folder, trials)
