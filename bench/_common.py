@@ -85,20 +85,6 @@ def machine() -> dict:
     }
 
 
-def _proc_table() -> dict[int, tuple[int, float]]:
-    """pid -> (ppid, CPU seconds so far) of every process."""
-    tick = os.sysconf("SC_CLK_TCK")
-    out = {}
-    for stat in Path("/proc").glob("[0-9]*/stat"):
-        try:
-            fields = stat.read_text().rsplit(")", 1)[1].split()
-            cpu = (int(fields[11]) + int(fields[12])) / tick  # utime + stime
-            out[int(stat.parent.name)] = (int(fields[1]), cpu)
-        except (OSError, ValueError, IndexError):
-            continue
-    return out
-
-
 def _machine_cpu() -> tuple[float, float]:
     """(busy, steal) CPU seconds of the whole machine since boot, from /proc/stat."""
     vals = [int(x) for x in Path("/proc/stat").read_text().splitlines()[0].split()[1:]]
@@ -108,82 +94,73 @@ def _machine_cpu() -> tuple[float, float]:
     return (sum(vals[:8]) - idle - steal) / tick, steal / tick
 
 
-class CpuMeter:
-    """Cores used by this process and its descendants, and by everything else, over a block.
+class QuietMeter:
+    """Cores this process and its reaped descendants used over a block, and everything else,
+    from counters read at its start and end only: no sampling thread.
 
-    A thread samples /proc every ``interval`` seconds; a process's CPU counts up to its last
-    sample (loky keeps its workers alive after a run, so none is lost). ``ours`` + ``others``
-    is what the machine was busy with; ``steal`` is what the hypervisor took.
+    A sampling thread in the measured process competes with a trial for the GIL and a core:
+    in the ``--jobs 1`` parallel bench (the trial runs in the measuring process) it cost a QL
+    trial about a second, 4.85–4.99 s against 3.65–4.15 s without it (measured idle, issue
+    12). Use this one around work done in this process or in children it waits for.
     """
 
-    def __init__(self, interval: float = 0.25) -> None:
-        self.interval = interval
+    def __enter__(self) -> QuietMeter:
+        import resource
 
-    def _ours(self) -> dict[int, float]:
-        table = _proc_table()
-        me, mine = os.getpid(), {}
-        for pid, (_, cpu) in table.items():
-            p, depth = pid, 0
-            while p not in (0, 1) and depth < 32:
-                if p == me:
-                    mine[pid] = cpu
-                    break
-                p, depth = table.get(p, (0, 0.0))[0], depth + 1
-        return mine
-
-    def _sample(self) -> None:
-        for pid, cpu in self._ours().items():
-            self._seen[pid] = max(cpu, self._seen.get(pid, 0.0))
-
-    def _loop(self) -> None:
-        while not self._stop.wait(self.interval):
-            self._sample()
-
-    def __enter__(self) -> CpuMeter:
-        import threading
-
-        self._base = self._ours()
-        self._seen = dict(self._base)
+        self._r0 = _rusage_seconds(resource.RUSAGE_SELF) + \
+            _rusage_seconds(resource.RUSAGE_CHILDREN)
         self._m0 = _machine_cpu()
         self._t0 = time.perf_counter()
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._loop, daemon=True)
-        self._thread.start()
         return self
 
     def __exit__(self, *exc: object) -> None:
-        self._stop.set()
-        self._thread.join()
-        self._sample()
+        import resource
+
         wall = time.perf_counter() - self._t0
+        ours = _rusage_seconds(resource.RUSAGE_SELF) + \
+            _rusage_seconds(resource.RUSAGE_CHILDREN) - self._r0
         busy, steal = (b - a for a, b in zip(self._m0, _machine_cpu(), strict=True))
-        ours = sum(c - self._base.get(pid, 0.0) for pid, c in self._seen.items())
+        self.seconds = wall
         self.cores_ours = round(ours / wall, 2)
         self.cores_others = round(max(busy - ours, 0.0) / wall, 2)
         self.cores_steal = round(steal / wall, 2)
 
 
+def _rusage_seconds(who: int) -> float:
+    import resource
+
+    r = resource.getrusage(who)
+    return r.ru_utime + r.ru_stime
+
+
 def in_fresh_process(func: str, **kwargs: object) -> dict:
     """``bench.MODULE:FUNC(**kwargs)`` run in a new interpreter; its JSON result.
 
-    A measurement run in the bench's own process pays for what earlier measurements left in
-    it (a large heap that every garbage collection walks, torch and SB3 state): a QL trial
-    spanned 2.87 s there against 1.84–1.93 s in a fresh ``linkadapt run`` (issue 12). Each
-    configuration therefore runs in a process of its own, as a study does.
+    Each configuration runs in a process of its own, as a study does, and its CPU use is
+    measured from here (:class:`QuietMeter`), so no meter runs inside the measured process.
+    The result gains ``process``: wall seconds, cores used by the child and its workers, and
+    by everything else.
     """
     import json
     import subprocess
     import sys
 
     module, _, name = func.partition(":")
+    meter = QuietMeter()
     code = ("import json, sys\n"
             "from bench._common import pin_threads\n"
             "pin_threads()\n"
             f"from {module} import {name} as f\n"
             "print('BENCH-RESULT ' + json.dumps(f(**json.loads(sys.argv[1]))))\n")
-    p = subprocess.run([sys.executable, "-c", code, json.dumps(kwargs)], capture_output=True,
-                       text=True, env={**os.environ, "OMP_NUM_THREADS": "1"})
+    with meter:  # measured from here, the parent: nothing runs in the measured process
+        p = subprocess.run([sys.executable, "-c", code, json.dumps(kwargs)],
+                           capture_output=True, text=True,
+                           env={**os.environ, "OMP_NUM_THREADS": "1"})
     lines = [x for x in p.stdout.splitlines() if x.startswith("BENCH-RESULT ")]
     if p.returncode != 0 or not lines:
         raise RuntimeError(f"{func} failed ({p.returncode}): {p.stderr.strip()[-500:]}")
-    return json.loads(lines[-1][len("BENCH-RESULT "):])
+    out = json.loads(lines[-1][len("BENCH-RESULT "):])
+    # The whole child's life (interpreter start-up included) and its workers, once reaped.
+    out["process"] = {"wall_seconds": round(meter.seconds, 2), "cores_ours": meter.cores_ours,
+                      "cores_others": meter.cores_others, "cores_steal": meter.cores_steal}
+    return out

@@ -20,7 +20,7 @@ import statistics
 import tempfile
 import time
 
-from ._common import CORES, IDLE_OTHERS, CpuMeter, Timer, in_fresh_process, load
+from ._common import CORES, IDLE_OTHERS, Timer, in_fresh_process, load
 
 #: The aligned preset: 100 episodes × 500 slots a trial; the shared agent trains 4× that.
 ALIGNED_TRIAL_STEPS, SHARED_FACTOR, TRIALS = 50_000, 4, 100
@@ -40,10 +40,9 @@ def step_ms(algo: str, quick: bool) -> dict:
         steps = 5_000 if quick else 25_000
         agent = QLearner(grid=cfg.ql_bins, seed=0, action_dims=cfg.action_dim,
                          **ALGORITHMS["ql"].aligned)
-        with Timer() as t, CpuMeter() as meter:
+        with Timer() as t:
             agent.learn(InXLinkEnv(cfg), steps)
-        return {"ms_per_step": round(1e3 * t.seconds / steps, 4), "load": t.load,
-                "cores_others": meter.cores_others, "idle": meter.cores_others <= IDLE_OTHERS}
+        return {"ms_per_step": round(1e3 * t.seconds / steps, 4), "load": t.load}
     from stable_baselines3.common.monitor import Monitor
 
     from study._algos import ALGORITHMS
@@ -57,16 +56,13 @@ def step_ms(algo: str, quick: bool) -> dict:
     chunk = 2048 if algo == "ppo" else (300 if quick else 1000)
     model.learn(total_timesteps=start, progress_bar=False)
     runs, loads = [], []
-    with CpuMeter() as meter:
-        for _ in range(2 if quick else 3):
-            with Timer() as t:
-                model.learn(total_timesteps=chunk, reset_num_timesteps=False,
-                            progress_bar=False)
-            runs.append(1e3 * t.seconds / chunk)
-            loads.append(t.load)
+    for _ in range(2 if quick else 3):
+        with Timer() as t:
+            model.learn(total_timesteps=chunk, reset_num_timesteps=False, progress_bar=False)
+        runs.append(1e3 * t.seconds / chunk)
+        loads.append(t.load)
     return {"ms_per_step": round(statistics.median(runs), 4), "runs_ms": runs,
-            "load": max(loads), "cores_others": meter.cores_others,
-            "idle": meter.cores_others <= IDLE_OTHERS}
+            "load": max(loads)}
 
 
 def run_front(root: str, agent: str, trials: int, train_episodes: int,
@@ -82,7 +78,7 @@ def run_front(root: str, agent: str, trials: int, train_episodes: int,
                       train_episodes=train_episodes, test_episodes=test_episodes, jobs=2,
                       agent=agent, results=f"{root}/results", progress=False,
                       scenario=formulation("aligned"))
-    with Timer() as t, CpuMeter() as meter:
+    with Timer() as t:
         run_study(cfg)
     done = [x for x in open_study(cfg).get_trials(deepcopy=False)
             if x.state == TrialState.COMPLETE]
@@ -91,8 +87,7 @@ def run_front(root: str, agent: str, trials: int, train_episodes: int,
     walls = sorted(float(x.user_attrs["wall_seconds"]) for x in done)
     return {"agent": agent, "complete": len(done), "steps_per_front": steps + shared,
             "shared_agent_steps": shared, "wall_seconds": round(t.seconds, 2),
-            "median_trial_seconds": round(walls[len(walls) // 2], 3), "load": t.load,
-            "cores_study": meter.cores_ours, "cores_others": meter.cores_others}
+            "median_trial_seconds": round(walls[len(walls) // 2], 3), "load": t.load}
 
 
 def _projection(ms: dict[str, float], trial_s: float, eval_s: float) -> dict:
@@ -110,17 +105,25 @@ def _projection(ms: dict[str, float], trial_s: float, eval_s: float) -> dict:
             "per_trial_hours_2_cores": round(sum(per_trial.values()) / CORES, 2)}
 
 
+def _idle(r: dict) -> dict:
+    """Flatten the child's ``process`` figures; idle: others used ≤ IDLE_OTHERS cores."""
+    proc = r.pop("process")
+    r.update(cores_study=proc["cores_ours"], cores_others=proc["cores_others"],
+             idle=proc["cores_others"] <= IDLE_OTHERS)
+    return r
+
+
 def measure_conditioned(quick: bool = False) -> dict:
     t0, load0 = time.perf_counter(), load()
-    ms_runs = {a: in_fresh_process("bench.conditioned:step_ms", algo=a, quick=quick)
+    ms_runs = {a: _idle(in_fresh_process("bench.conditioned:step_ms", algo=a, quick=quick))
                for a in (*LEARNERS, "ql")}
     ms = {a: r["ms_per_step"] for a, r in ms_runs.items()}
     trials, train_episodes, test_episodes = (4, 1, 200) if quick else (10, 2, 1000)
     with tempfile.TemporaryDirectory(prefix="bench-conditioned-") as root:
-        fronts = {agent: in_fresh_process("bench.conditioned:run_front", root=root, agent=agent,
-                                          trials=trials, train_episodes=train_episodes,
-                                          test_episodes=test_episodes)
-                  for agent in ("per-trial", "conditioned")}
+        fronts = {agent: _idle(in_fresh_process(
+            "bench.conditioned:run_front", root=root, agent=agent, trials=trials,
+            train_episodes=train_episodes, test_episodes=test_episodes))
+            for agent in ("per-trial", "conditioned")}
     # A conditioned trial is its test phase plus bookkeeping; scaled to 1000 test episodes.
     eval_s = fronts["conditioned"]["median_trial_seconds"] * 1000 / test_episodes
     per, cond = fronts["per-trial"], fronts["conditioned"]

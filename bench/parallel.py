@@ -2,8 +2,9 @@
 
 The same quick study (``ql`` with a longer training, so a trial takes several seconds) is run
 twice through ``study.run_study`` on a temporary SQLite storage, once per ``jobs``, each in a
-fresh interpreter (run in the bench's own process after the other measurements, the ``--jobs 1``
-trials were slower than in ``linkadapt run`` and the speedup came out at 2.7×). Two figures:
+fresh interpreter whose CPU use is counted from outside (a /proc-sampling thread in the
+measuring process made every ``--jobs 1`` trial, which runs in that process, about a second
+slower, and the speedup came out above 2×, more than two cores allow). Two figures:
 end to end (``run_study``'s wall time, worker start-up included) — the headline — and steady
 state (complete trials over the span from the first trial's start to the last one's end in the
 storage). Other engineers' test suites share the two cores: beside the load, the cores the
@@ -19,7 +20,7 @@ from __future__ import annotations
 
 import tempfile
 
-from ._common import CpuMeter, Timer, in_fresh_process
+from ._common import Timer, in_fresh_process
 
 TARGET = 1.8
 
@@ -33,7 +34,7 @@ def run_config(root: str, jobs: int, trials: int, train_episodes: int) -> dict:
     cfg = StudyConfig(algo="ql", study=f"scaling-jobs{jobs}", storage=f"sqlite:///{root}/s.db",
                       trials=trials, train_episodes=train_episodes, test_episodes=200,
                       jobs=jobs, results=f"{root}/results", progress=False)
-    with Timer() as t, CpuMeter() as cpu:
+    with Timer() as t:
         res = run_study(cfg)
     done = [x for x in open_study(cfg).get_trials(deepcopy=False)
             if x.state == TrialState.COMPLETE]
@@ -53,16 +54,17 @@ def run_config(root: str, jobs: int, trials: int, train_episodes: int) -> dict:
         "median_trial_seconds": round(per_trial[len(per_trial) // 2], 2),
         "median_overhead_seconds": round(over[len(over) // 2], 3),
         "load": t.load,
-        "cores_study": cpu.cores_ours,
-        "cores_others": cpu.cores_others,
-        "cores_steal": cpu.cores_steal,
     }
 
 
 def _run(root: str, jobs: int, trials: int, train_episodes: int) -> dict:
     """One configuration in a fresh interpreter (``_common.in_fresh_process``)."""
-    return in_fresh_process("bench.parallel:run_config", root=root, jobs=jobs, trials=trials,
-                            train_episodes=train_episodes)
+    r = in_fresh_process("bench.parallel:run_config", root=root, jobs=jobs, trials=trials,
+                         train_episodes=train_episodes)
+    proc = r.pop("process")
+    r.update(cores_study=proc["cores_ours"], cores_others=proc["cores_others"],
+             cores_steal=proc["cores_steal"])
+    return r
 
 
 def measure_parallel(quick: bool = False) -> dict:

@@ -31,7 +31,7 @@ from ._common import (
     PAPER_TRAIN_STEPS,
     PAPER_TRIALS,
     SB3_ALGOS,
-    CpuMeter,
+    QuietMeter,
     Timer,
     pin_threads,
 )
@@ -119,7 +119,7 @@ def measure_algo(algo: str, quick: bool) -> dict:
     runs: dict[str, list[float]] = {"env": [], "null": []}
     cpu: dict[str, list[float]] = {"env": [], "null": []}
     loads = []
-    meter = CpuMeter()
+    meter = QuietMeter()  # counters only: a sampling thread would slow the training measured
     meter.__enter__()
     for r in range(repeats):
         order = ("env", "null") if r % 2 == 0 else ("null", "env")  # alternate: drift cancels
