@@ -114,8 +114,9 @@ def _rows(data: dict) -> list[tuple[str, str, str, str, str]]:
                      f"{r['overhead_fraction_measured_trial']:.2%}", "-", "-", str(r["load"])))
     if (r := get("conditioned")) is not None:
         p = r["projection"]
-        rows.append(("conditioned front: training steps vs per-trial", f"{r['steps_ratio']:.2f}×",
-                     "≤ 0.2× at 20 trials", "-", str(r["fronts"]["conditioned"]["load"])))
+        rows.append((f"conditioned front of {r['trials']} trials: steps vs per-trial",
+                     f"{r['steps_ratio']:.2f}×", "-", "-",
+                     str(r["fronts"]["conditioned"]["load"])))
         rows.append(("conditioned front: wall time vs per-trial", f"{r['wall_ratio']:.2f}×", "-",
                      "-", str(r["fronts"]["conditioned"]["load"])))
         rows.append(("full aligned study, 2 cores (projected, conditioned)",
