@@ -13,7 +13,9 @@ SMALL = ["--formulation", "aligned", "--space", "aligned", "--w1", "0.4", "--tri
          "--no-progress"]
 
 
-@pytest.mark.parametrize("algo", ["sac", "td3", "ddpg", "a2c", "ppo", "ql"])
+# SAC and QL in `make test`; the other four (40 s) in `make test-slow`.
+@pytest.mark.parametrize("algo", ["sac", "ql", *(pytest.param(a, marks=pytest.mark.slow)
+                                               for a in ("td3", "ddpg", "a2c", "ppo"))])
 def test_every_learner_trains_under_the_aligned_formulation(tmp_path, run_cli, algo):
     db = f"sqlite:///{tmp_path / 's.db'}"
     rc, out, err = run_cli("run", "--algo", algo, "--storage", db, "--results",

@@ -123,7 +123,8 @@ def test_refused_combinations(tmp_path, run_cli, extra, message):
     assert rc == 2 and "--shared-episodes" in err
 
 
-@pytest.mark.parametrize("point", ["shared-before-rename", "shared-after-publish"])
+@pytest.mark.parametrize("point", ["shared-before-rename",
+                                   pytest.param("shared-after-publish", marks=pytest.mark.slow)])
 def test_kill_while_the_agent_is_written(tmp_path, study_name, run_cli, load_trials,
                                          check_exact, point):
     """Killed with the agent flushed but not in place, or in place before any trial: no trial

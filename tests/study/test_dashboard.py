@@ -76,6 +76,9 @@ def test_artifacts_are_registered_with_optuna(fbl_study):
     assert names == sorted(p.name for p in Path(t.user_attrs["artifact_dir"]).iterdir()
                            if not p.name.startswith("."))
     assert (root / "res" / ".artifacts").is_dir()
+    # Linked, not copied: the Artifacts tab costs no second copy of the trial's files.
+    model = Path(t.user_attrs["artifact_dir"]) / "model.json"
+    assert model.stat().st_nlink == 2
 
 
 def test_dashboard_command_without_a_storage_is_one_line(tmp_path, run_cli):
