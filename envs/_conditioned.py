@@ -43,10 +43,11 @@ class OmegaConditioned(gym.Wrapper):
         n = int(np.prod(env.observation_space.shape)) + 1
         self.observation_space = gym.spaces.Box(-1.0, 1.0, (n,), np.float32)
         self.w1 = float(env.unwrapped.w1)
+        self._col = np.float32(omega_feature(self.w1, low, high))
 
     def _with_w1(self, obs: np.ndarray) -> np.ndarray:
-        col = np.float32(omega_feature(self.w1, self.low, self.high))
-        return np.append(obs, col).astype(np.float32)
+        # The column is fixed for the episode: computed at reset, not in every step.
+        return np.append(obs, self._col).astype(np.float32)
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None
               ) -> tuple[np.ndarray, dict[str, Any]]:
@@ -57,6 +58,7 @@ class OmegaConditioned(gym.Wrapper):
             self.env.unwrapped.np_random.uniform(self.low, self.high))
         self.env.unwrapped.w1 = w1
         self.w1 = w1
+        self._col = np.float32(omega_feature(w1, self.low, self.high))
         return self._with_w1(obs), {**info, "w1": w1}
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
