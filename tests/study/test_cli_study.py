@@ -67,7 +67,7 @@ import warnings, optuna, scipy.special, scipy.stats, gymnasium, matplotlib, torc
 import pandas, stable_baselines3, matplotlib.figure, matplotlib.backends.backend_agg
 import stable_baselines3.common.base_class
 before, level = list(warnings.filters), optuna.logging.get_verbosity()
-import envs, study, analysis, study._runner, study._storage, study._sb3, study.cli
+import envs, study, analysis, linkadapt, study._runner, study._storage, study._sb3, study.cli
 assert warnings.filters == before, [f for f in warnings.filters if f not in before]
 assert optuna.logging.get_verbosity() == level
 """
