@@ -30,7 +30,7 @@ from ._config import (
     parse_overrides,
 )
 from ._diagnostics import obs_dependence_db, policy_diagnostics
-from ._edge import Edge, feasibility_edge
+from ._edge import EDGE_TOL_DB, Edge, feasibility_edge
 from ._env import InXLinkEnv
 from ._fading import ar1_correlation, ar1_fading, block_fading
 from ._fbl import outage_probability, required_sinr, required_sinr_table
@@ -58,6 +58,7 @@ if ENV_ID not in registry:
     register(id=ENV_ID, entry_point="envs._env:InXLinkEnv")
 
 __all__ = [
+    "EDGE_TOL_DB",
     "ENV_ID",
     "ConditionedPolicy",
     "OmegaConditioned",

@@ -24,11 +24,15 @@ class Edge(NamedTuple):
     evaluations: int
 
 
+#: The bisection's tolerance [dB] above the true edge: the edges every table and comparison use.
+EDGE_TOL_DB = 0.25
+
+
 def feasibility_edge(
     name: str,
     cfg: ScenarioConfig,
     seeds: list[int],
-    tol: float = 0.25,
+    tol: float = EDGE_TOL_DB,
     low: float | None = None,
     high: float | None = None,
 ) -> Edge:

@@ -269,9 +269,25 @@ def cmd_dashboard(a: argparse.Namespace) -> int:
     return 0
 
 
+EVIDENCE_STORAGE = "sqlite:///results/evidence.db"
+
+
 def register(sub: argparse._SubParsersAction) -> None:
+    """Add the study commands to the ``linkadapt`` parser."""
+    _register_study_commands(sub)
+    _register_evidence_commands(sub)
+    _register_tool_commands(sub)
+
+
+def _storage(p: argparse.ArgumentParser, default: str | None = None,
+             what: str = "storage URL") -> None:
     from ._storage import DEFAULT_STORAGE
 
+    p.add_argument("--storage", default=default or DEFAULT_STORAGE,
+                   help=what + " (default: %(default)s)")
+
+
+def _register_study_commands(sub: argparse._SubParsersAction) -> None:
     run = sub.add_parser("run", help="run or resume a study (Algorithm 1)")
     add_study_config_args(run)
     add_scenario_args(run)
@@ -279,7 +295,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     run.set_defaults(func=cmd_run)
 
     st = sub.add_parser("status", help="trials by state and best trade-offs of each study")
-    st.add_argument("--storage", default=DEFAULT_STORAGE, help="storage URL (default: %(default)s)")
+    _storage(st)
     st.add_argument("--study", default=None, help="one study (default: every study)")
     st.add_argument("--json", action="store_true", help="machine-readable output")
     st.add_argument("--verify", action="store_true",
@@ -288,7 +304,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     st.set_defaults(func=cmd_status)
 
     rp = sub.add_parser("report", help="Pareto fronts, CDFs and CSV tables of the studies")
-    rp.add_argument("--storage", default=DEFAULT_STORAGE, help="storage URL (default: %(default)s)")
+    _storage(rp)
     rp.add_argument("--studies", nargs="*", default=None,
                     help="studies to include (default: every study)")
     rp.add_argument("--out", default="results/report",
@@ -298,30 +314,16 @@ def register(sub: argparse._SubParsersAction) -> None:
     rp.set_defaults(func=cmd_report)
 
     de = sub.add_parser("delete", help="remove a study and its trials from a storage")
-    de.add_argument("--storage", default=DEFAULT_STORAGE, help="storage URL (default: %(default)s)")
+    _storage(de)
     de.add_argument("--study", required=True, help="name of the study to delete")
     de.add_argument("--yes", action="store_true", help="do not ask for confirmation")
     de.set_defaults(func=cmd_delete)
 
-    ev = sub.add_parser("evidence", help="train the studies behind docs/results.md (resumable)")
-    ev.add_argument("--storage", default="sqlite:///results/evidence.db",
-                    help="storage of the evidence studies (default: %(default)s)")
-    ev.add_argument("--results", default="results/evidence",
-                    help="artifact root (default: %(default)s)")
-    ev.add_argument("--part", default="1/1",
-                    help="K/N: run the K-th of N interleaved shares (one process per core)")
-    ev.set_defaults(func=cmd_evidence)
 
-    rs = sub.add_parser("results", help="docs/results.md from the evidence studies")
-    rs.add_argument("--storage", default="sqlite:///results/evidence.db",
-                    help="storage of the evidence studies (default: %(default)s)")
-    rs.add_argument("--results", default="results/evidence", help="their artifact root")
-    rs.add_argument("--out", default="docs/results.md", help="output (default: %(default)s)")
-    rs.set_defaults(func=cmd_results)
-
+def _register_tool_commands(sub: argparse._SubParsersAction) -> None:
     cp = sub.add_parser("compare", help="fronts of studies on the same test slots, with the "
                         "training steps each cost (e.g. --agent per-trial vs conditioned)")
-    cp.add_argument("--storage", default=DEFAULT_STORAGE, help="storage URL (default: %(default)s)")
+    _storage(cp)
     cp.add_argument("--study", dest="studies", action="append", required=True,
                     help="a study to compare (give two or more)")
     cp.add_argument("--edge", default="fbl-la",
@@ -333,7 +335,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
     db = sub.add_parser("dashboard", help="optuna-dashboard over the storage, feasible trials "
                         "as best trials (pip install optuna-dashboard)")
-    db.add_argument("--storage", default=DEFAULT_STORAGE, help="storage URL (default: %(default)s)")
+    _storage(db)
     db.add_argument("--results", default="results",
                     help="artifact root; its .artifacts/ is the artifact store (default: "
                          "%(default)s)")
@@ -343,7 +345,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     db.set_defaults(func=cmd_dashboard)
 
     dm = sub.add_parser("demo", help="quick studies of sac, ql and the references, then a report")
-    dm.add_argument("--storage", default=DEFAULT_STORAGE, help="storage URL (default: %(default)s)")
+    _storage(dm)
     dm.add_argument("--results", default="results",
                     help="artifact root (default: %(default)s)")
     dm.add_argument("--jobs", type=int, default=2,
@@ -352,3 +354,19 @@ def register(sub: argparse._SubParsersAction) -> None:
                     help="report folder (default: %(default)s)")
     dm.add_argument("--no-progress", action="store_true", help="no progress bars")
     dm.set_defaults(func=cmd_demo)
+
+
+def _register_evidence_commands(sub: argparse._SubParsersAction) -> None:
+    ev = sub.add_parser("evidence", help="train the studies behind docs/results.md (resumable)")
+    _storage(ev, EVIDENCE_STORAGE, "storage of the evidence studies")
+    ev.add_argument("--results", default="results/evidence",
+                    help="artifact root (default: %(default)s)")
+    ev.add_argument("--part", default="1/1",
+                    help="K/N: run the K-th of N interleaved shares (one process per core)")
+    ev.set_defaults(func=cmd_evidence)
+
+    rs = sub.add_parser("results", help="docs/results.md from the evidence studies")
+    _storage(rs, EVIDENCE_STORAGE, "storage of the evidence studies")
+    rs.add_argument("--results", default="results/evidence", help="their artifact root")
+    rs.add_argument("--out", default="docs/results.md", help="output (default: %(default)s)")
+    rs.set_defaults(func=cmd_results)

@@ -53,7 +53,7 @@ def compare_studies(url: str, studies: Sequence[str], edge: str | None = "fbl-la
         cfg = ScenarioConfig.from_dict(metas[0]["scenario"])
         seeds = episode_seeds(metas[0]["seed"], metas[0]["preset"]["test_episodes"], TEST_STREAM)
         try:
-            e = feasibility_edge(edge, cfg, seeds, tol=0.25)
+            e = feasibility_edge(edge, cfg, seeds)
         except ValueError as err:
             raise LinkadaptError(str(err)) from None
         if e.result is None:

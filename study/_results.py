@@ -21,6 +21,7 @@ import optuna
 from optuna.trial import TrialState
 
 from envs import (
+    EDGE_TOL_DB,
     ScenarioConfig,
     episode_seeds,
     feasibility_edge,
@@ -93,7 +94,7 @@ class ResultsInfo:
 
 def reference_rows(cfg: ScenarioConfig, seeds: list[int]) -> dict[str, RefRow]:
     """MR, the genie (least energy in hopeless slots, and MR there), and the feasibility edges
-    of fbl-la, olla and const (bisection to 0.25 dB), all on ``seeds``."""
+    of fbl-la, olla and const (bisection to ``EDGE_TOL_DB``), all on ``seeds``."""
     rows: dict[str, RefRow] = {}
     for name, policy, c in (("mr", "mr", cfg), ("genie", "genie", cfg),
                             ("genie (mr in hopeless slots)", "genie",
@@ -101,7 +102,7 @@ def reference_rows(cfg: ScenarioConfig, seeds: list[int]) -> dict[str, RefRow]:
         row = RefRow(name, policy, c, {}, {})
         rows[name] = dataclasses.replace(row, summary=row.run(seeds))
     for name in ("fbl-la", "olla", "const"):
-        edge = feasibility_edge(name, cfg, seeds, tol=0.25)
+        edge = feasibility_edge(name, cfg, seeds)
         if edge.value is None:
             continue
         rows[name] = RefRow(name, name, cfg, {edge.param: edge.value}, edge.result.summary)
@@ -160,8 +161,6 @@ def results_info(storage_url: str, results: str = "results/evidence") -> Results
 
 def holdout(info: ResultsInfo, seeds: list[int]) -> dict[str, dict[str, Any]]:
     """Every selected learner model and every reference at its seed-0 edge, on ``seeds``."""
-    from pathlib import Path
-
     from ._models import load_trial_policy
 
     out = {name: r.run(seeds) for name, r in info.refs.items() if name in _HOLDOUT_REFS}
@@ -197,6 +196,10 @@ def verdict(row: dict[str, Any], refs: dict[str, RefRow]) -> list[str]:
     return out
 
 
+def _ratio(x: float, ref: float | None, nd: int = 2) -> str:
+    return f"{x / ref:.{nd}f}" if ref else "–"
+
+
 def render_markdown(info: ResultsInfo) -> str:
     refs = info.refs
     fbl, genie = refs.get("fbl-la"), refs["genie"]
@@ -217,20 +220,7 @@ def render_markdown(info: ResultsInfo) -> str:
         f"(mean power moves by > {DEPENDENCE_DB:g} dB across the deciles of what it observes).",
         "",
         *_targets(info, e_fbl, f1_fbl, e_genie),
-        "## References (the bars and the limit)",
-        "",
-        "| reference | parameter | energy_fraction | f1 | feasible episodes |",
-        "|---|---|---|---|---|",
-    ]
-    for r in refs.values():
-        s = r.summary
-        lines.append(f"| {r.name} | {r.param or '–'} | {_f(s['energy_fraction'])} | "
-                     f"{_f(s['f1'], 5)} | {s['feasible_episode_fraction']:.3f} |")
-    lines += [
-        "",
-        "Edges are found by bisection of the parameter to 0.25 dB (`envs.feasibility_edge`). "
-        "The genie spends the least energy in slots that no action can rescue; the row below "
-        "it spends MR's there, as the first release did.",
+        *_references_section(refs),
         "",
         "## Best feasible trial of every learner",
         "",
@@ -240,48 +230,80 @@ def render_markdown(info: ResultsInfo) -> str:
     ]
     for row in info.learners:
         lines.append(_learner_line(row, refs, e_fbl, f1_fbl, e_genie))
-    if info.holdout:
-        ho = info.holdout
-        e_fbl_h = ho["fbl-la"]["energy_fraction"] if "fbl-la" in ho else None
-        lines += ["", f"## Out of sample: the same choices on a second unseen test set "
-                  f"(study seed {info.holdout_seed})", "",
-                  "Best trials and reference edges above are both selected on the same test "
-                  "slots. Here the selected models, and the references at the parameter found "
-                  "there, run on 1000 × 500 slots that played no part in any choice.", "",
-                  "| policy | energy_fraction | × fbl-la | f1 | feasible episodes | feasible |",
-                  "|---|---|---|---|---|---|"]
-        for label, sm in ho.items():
-            ratio = f"{sm['energy_fraction'] / e_fbl_h:.2f}" if e_fbl_h else "–"
-            lines.append(f"| {label} | {_f(sm['energy_fraction'])} | {ratio} | "
-                         f"{_f(sm['f1'], 5)} | {sm['feasible_episode_fraction']:.3f} | "
-                         f"{'yes' if sm['feasible'] else 'no'} |")
-    if info.seeds:
-        lines += ["", "## Seed spread (same ω1, same test seeds, different training seeds)", "",
-                  "| learner | ω1 | seeds | feasible | energy mean | min | max | × fbl-la (mean) |",
-                  "|---|---|---|---|---|---|---|---|"]
-        for s in info.seeds:
-            e = np.array(s.energies)
-            ratio = f"{e.mean() / e_fbl:.2f}" if e_fbl else "–"
-            lines.append(f"| {s.label} | {s.w1:g} | {len(e)} | {sum(s.feasible)}/{len(e)} | "
-                         f"{e.mean():.4f} | {e.min():.4f} | {e.max():.4f} | {ratio} |")
-    if any(r.trials for r in info.ablations):
-        lines += ["", f"## Ablation (SAC, ω1 = {SEED_W1:g}, one ingredient of the aligned "
-                  "formulation undone each; one training seed)", "",
-                  "| variant | feasible | energy_fraction | × fbl-la | feasible episodes | "
-                  "power moves [dB] | verdict |", "|---|---|---|---|---|---|---|"]
-        for row in info.ablations:
-            t = row.best or row.closest
-            if t is None:
-                lines.append(f"| {row.label} | not run | | | | | |")
-                continue
-            ratio = f"{t['energy_fraction'] / e_fbl:.2f}" if e_fbl else "–"
-            v = verdict(t, refs)
-            lines.append(f"| {row.label} | {row.feasible}/{row.trials} | "
-                         f"{_f(t['energy_fraction'])} | {ratio} | "
-                         f"{t['feasible_episode_fraction']:.3f} | "
-                         f"{t.get('obs_dependence_db', 0.0):.1f} | "
-                         f"{'counts' if not v else '; '.join(v)} |")
+    lines += _holdout_section(info)
+    lines += _seeds_section(info, e_fbl)
+    lines += _ablation_section(info, e_fbl)
     return "\n".join(lines) + "\n"
+
+
+def _references_section(refs: dict[str, RefRow]) -> list[str]:
+    lines = ["## References (the bars and the limit)", "",
+             "| reference | parameter | energy_fraction | f1 | feasible episodes |",
+             "|---|---|---|---|---|"]
+    for r in refs.values():
+        s = r.summary
+        lines.append(f"| {r.name} | {r.param or '–'} | {_f(s['energy_fraction'])} | "
+                     f"{_f(s['f1'], 5)} | {s['feasible_episode_fraction']:.3f} |")
+    return [*lines, "",
+            f"Edges are found by bisection of the parameter to {EDGE_TOL_DB:g} dB "
+            "(`envs.feasibility_edge`). "
+            "The genie spends the least energy in slots that no action can rescue; the row below "
+            "it spends MR's there, as the first release did."]
+
+
+def _holdout_section(info: ResultsInfo) -> list[str]:
+    ho = info.holdout
+    if not ho:
+        return []
+    e_fbl_h = ho["fbl-la"]["energy_fraction"] if "fbl-la" in ho else None
+    lines = ["", f"## Out of sample: the same choices on a second unseen test set "
+             f"(study seed {info.holdout_seed})", "",
+             "Best trials and reference edges above are both selected on the same test "
+             "slots. Here the selected models, and the references at the parameter found "
+             "there, run on 1000 × 500 slots that played no part in any choice.", "",
+             "| policy | energy_fraction | × fbl-la | f1 | feasible episodes | feasible |",
+             "|---|---|---|---|---|---|"]
+    for label, sm in ho.items():
+        lines.append(f"| {label} | {_f(sm['energy_fraction'])} | "
+                     f"{_ratio(sm['energy_fraction'], e_fbl_h)} | "
+                     f"{_f(sm['f1'], 5)} | {sm['feasible_episode_fraction']:.3f} | "
+                     f"{'yes' if sm['feasible'] else 'no'} |")
+    return lines
+
+
+def _seeds_section(info: ResultsInfo, e_fbl: float | None) -> list[str]:
+    if not info.seeds:
+        return []
+    lines = ["", "## Seed spread (same ω1, same test seeds, different training seeds)", "",
+             "| learner | ω1 | seeds | feasible | energy mean | min | max | × fbl-la (mean) |",
+             "|---|---|---|---|---|---|---|---|"]
+    for s in info.seeds:
+        e = np.array(s.energies)
+        lines.append(f"| {s.label} | {s.w1:g} | {len(e)} | {sum(s.feasible)}/{len(e)} | "
+                     f"{e.mean():.4f} | {e.min():.4f} | {e.max():.4f} | "
+                     f"{_ratio(e.mean(), e_fbl)} |")
+    return lines
+
+
+def _ablation_section(info: ResultsInfo, e_fbl: float | None) -> list[str]:
+    if not any(r.trials for r in info.ablations):
+        return []
+    lines = ["", f"## Ablation (SAC, ω1 = {SEED_W1:g}, one ingredient of the aligned "
+             "formulation undone each; one training seed)", "",
+             "| variant | feasible | energy_fraction | × fbl-la | feasible episodes | "
+             "power moves [dB] | verdict |", "|---|---|---|---|---|---|---|"]
+    for row in info.ablations:
+        t = row.best or row.closest
+        if t is None:
+            lines.append(f"| {row.label} | not run | | | | | |")
+            continue
+        v = verdict(t, info.refs)
+        lines.append(f"| {row.label} | {row.feasible}/{row.trials} | "
+                     f"{_f(t['energy_fraction'])} | {_ratio(t['energy_fraction'], e_fbl)} | "
+                     f"{t['feasible_episode_fraction']:.3f} | "
+                     f"{t.get('obs_dependence_db', 0.0):.1f} | "
+                     f"{'counts' if not v else '; '.join(v)} |")
+    return lines
 
 
 def _targets(info: ResultsInfo, e_fbl: float | None, f1_fbl: float | None,
@@ -326,8 +348,8 @@ def _learner_line(row: LearnRow, refs: dict[str, RefRow], e_fbl: float | None,
     if row.best is None:
         shown = f"no feasible trial (closest shown): {shown}"
     return (f"| {row.label} | {row.trials} | {row.feasible} | {_f(e)} | "
-            f"{e / e_fbl:.2f} | {e / e_genie:.1f} | {_f(f1, 5)} | "
-            f"{(f1 / f1_fbl if f1_fbl else float('nan')):.2f} | "
+            f"{_ratio(e, e_fbl)} | {_ratio(e, e_genie, 1)} | {_f(f1, 5)} | "
+            f"{_ratio(f1, f1_fbl)} | "
             f"{t['feasible_episode_fraction']:.3f} | {t.get('train_steps', 0):,} | "
             f"{t.get('obs_dependence_db', 0.0):.1f} | {shown} |")
 

@@ -400,15 +400,7 @@ def open_storage(
     """
     url = resolve_url(url)
     if is_journal(url):
-        path = Path(url)
-        if not create and not path.is_file():
-            raise LinkadaptError(f"no journal storage at {url} (run `linkadapt run` first)")
-        try:
-            path.parent.mkdir(parents=True, exist_ok=True)
-            lock = JournalFileOpenLock(str(path))
-            return JournalStorage(SafeJournalFileBackend(str(path), lock_obj=lock))
-        except OSError as e:
-            raise LinkadaptError(f"cannot open journal storage {url}: {e.strerror}") from None
+        return _open_journal(url, create)
     scheme = url.partition("://")[0]
     if "://" not in url or not re.fullmatch(r"[a-zA-Z][\w+.-]*", scheme):
         raise LinkadaptError(
@@ -419,17 +411,39 @@ def open_storage(
     engine_kwargs: dict = {"pool_pre_ping": True}
     db = sqlite_path(url)
     if db is not None:
-        if not create and not db.is_file():
-            raise LinkadaptError(f"no SQLite storage at {db} (from {redact(url)})")
-        try:
-            db.parent.mkdir(parents=True, exist_ok=True)
-            with sqlite3.connect(db, timeout=60) as con:  # WAL: readers never block the writer
-                con.execute("PRAGMA journal_mode=WAL")
-        except (OSError, sqlite3.Error) as e:
-            raise LinkadaptError(f"cannot open SQLite storage {url}: {e}") from None
+        _prepare_sqlite(db, url, create)
         engine_kwargs["connect_args"] = {"timeout": 60}
     elif url.startswith(("postgres", "mysql")):
         engine_kwargs["connect_args"] = {"connect_timeout": 10}
+    return _open_rdb(url, engine_kwargs, heartbeat_interval, grace_period)
+
+
+def _open_journal(url: str, create: bool) -> JournalStorage:
+    path = Path(url)
+    if not create and not path.is_file():
+        raise LinkadaptError(f"no journal storage at {url} (run `linkadapt run` first)")
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        lock = JournalFileOpenLock(str(path))
+        return JournalStorage(SafeJournalFileBackend(str(path), lock_obj=lock))
+    except OSError as e:
+        raise LinkadaptError(f"cannot open journal storage {url}: {e.strerror}") from None
+
+
+def _prepare_sqlite(db: Path, url: str, create: bool) -> None:
+    if not create and not db.is_file():
+        raise LinkadaptError(f"no SQLite storage at {db} (from {redact(url)})")
+    try:
+        db.parent.mkdir(parents=True, exist_ok=True)
+        with sqlite3.connect(db, timeout=60) as con:  # WAL: readers never block the writer
+            con.execute("PRAGMA journal_mode=WAL")
+    except (OSError, sqlite3.Error) as e:
+        raise LinkadaptError(f"cannot open SQLite storage {url}: {e}") from None
+
+
+def _open_rdb(url: str, engine_kwargs: dict, heartbeat_interval: int,
+              grace_period: int) -> RetryingRDBStorage:
+    scheme = url.partition("://")[0]
     driver_url = _driver_url(url)
     attempts = 8
     for attempt in range(attempts):

@@ -46,7 +46,7 @@ from ._storage import (
     store_legacy_constraints,
     with_retries,
 )
-from ._trial import TrialSpec, run_trial
+from ._trial import TrialOutcome, TrialSpec, run_trial
 
 #: Errors of the machine, not of the trial: the next trial would fail the same way.
 _FATAL_ERRNOS = (errno.ENOSPC, errno.EDQUOT, errno.EROFS)
@@ -95,20 +95,8 @@ class _Objective:
             raise SurplusTrial(SURPLUS_REASON)
         self.current = trial.number
         trial.set_user_attr(WORKER_ATTR, _host_tag())
-        cfg, spec = self.cfg, self.spec
-        scenario = cfg.scenario
-        params: dict[str, float] = {}
-        if spec.kind == "reference":
-            w1 = scenario.w1
-            sw = spec.sweep
-            if sw:
-                params[sw.name] = trial.suggest_float(sw.name, sw.low, sw.high, log=sw.log)
-        else:
-            sw = spec.sweep
-            w1 = cfg.w1 if cfg.w1 is not None else trial.suggest_float("w1", sw.low, sw.high)
-        hp = hyperparameters(spec, cfg.space, trial)
-        train_seed = int(np.random.SeedSequence(cfg.seed, spawn_key=(TRAIN_STREAM, trial.number))
-                         .generate_state(1)[0])
+        cfg, spec, scenario = self.cfg, self.spec, self.cfg.scenario
+        w1, params, hp, train_seed = self._sample(trial)
         tspec = TrialSpec(spec, scenario.replace(w1=w1), self.preset.train_episodes,
                           self.test_seeds, train_seed, hp, params, cfg.tensorboard,
                           self.shared)
@@ -134,6 +122,31 @@ class _Objective:
         finally:
             if beat is not None:
                 beat.stop()
+        self._record(trial, out, w1, train_seed, artifact_dir)
+        # Last, so that it includes the storage writes above.
+        trial.set_user_attr("wall_seconds", time.perf_counter() - t_start)
+        s = out.result.summary
+        return s["f1"], s["energy_fraction"]
+
+    def _sample(self, trial: optuna.Trial) -> tuple[float, dict[str, float], dict, int]:
+        """The trial's ω1, sweep parameter, hyperparameters and training seed."""
+        cfg, spec = self.cfg, self.spec
+        params: dict[str, float] = {}
+        sw = spec.sweep
+        if spec.kind == "reference":
+            w1 = cfg.scenario.w1
+            if sw:
+                params[sw.name] = trial.suggest_float(sw.name, sw.low, sw.high, log=sw.log)
+        else:
+            w1 = cfg.w1 if cfg.w1 is not None else trial.suggest_float("w1", sw.low, sw.high)
+        hp = hyperparameters(spec, cfg.space, trial)
+        train_seed = int(np.random.SeedSequence(cfg.seed, spawn_key=(TRAIN_STREAM, trial.number))
+                         .generate_state(1)[0])
+        return w1, params, hp, train_seed
+
+    def _record(self, trial: optuna.Trial, out: TrialOutcome, w1: float, train_seed: int,
+                artifact_dir: Path) -> None:
+        """Store the finished trial's attributes and its availability constraint."""
         attrs = out.user_attrs()
         attrs.update(w1=w1, seed=train_seed, artifact_dir=str(artifact_dir.absolute()),
                      artifact_sha256=out.sha256)
@@ -143,14 +156,10 @@ class _Objective:
                          shared_agent_sha256=self.shared.model_sha256)
         for k, v in attrs.items():
             trial.set_user_attr(k, v)
-        s = out.result.summary
-        constraint = availability_constraint(scenario.feasible_fraction,
-                                             s["feasible_episode_fraction"])
+        constraint = availability_constraint(self.cfg.scenario.feasible_fraction,
+                                             out.result.summary["feasible_episode_fraction"])
         trial.set_constraint(AVAILABILITY, constraint)
         store_legacy_constraints(trial, [constraint])  # what optuna-dashboard reads
-        # Last, so that it includes the storage writes above.
-        trial.set_user_attr("wall_seconds", time.perf_counter() - t_start)
-        return s["f1"], s["energy_fraction"]
 
 
 def register_artifacts(trial: optuna.Trial, folder: Path, store: Any) -> None:
