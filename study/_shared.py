@@ -22,7 +22,6 @@ import io
 import json
 import os
 import shutil
-import threading
 import time
 import uuid
 from collections.abc import Callable, Iterator
@@ -38,6 +37,7 @@ from envs import TRAIN_STREAM, ConditionedPolicy
 
 from ._algos import get_algo, hyperparameters
 from ._errors import LinkadaptError
+from ._periodic import every
 from ._reaper import _pid_alive
 from ._schema import SHARED_AGENT_ATTR
 from ._storage import host_name, recorded_url, with_retries
@@ -291,21 +291,16 @@ def _lock(path: Path, interval: float, grace: float) -> Iterator[_Held]:
         yield _Held(path, None, f"{held.get('host', '?')}:{held.get('pid', '?')}")
         return
     me = _Held(path, token)
-    stop = threading.Event()
 
     def touch() -> None:
-        while not stop.wait(max(1.0, min(interval, grace / 3))):
-            if me.still_mine():
-                with contextlib.suppress(OSError):
-                    os.utime(path)
+        if me.still_mine():
+            with contextlib.suppress(OSError):
+                os.utime(path)
 
-    beat = threading.Thread(target=touch, name="linkadapt-shared-lock", daemon=True)
-    beat.start()
     try:
-        yield me
+        with every(max(1.0, min(interval, grace / 3)), touch, "linkadapt-shared-lock"):
+            yield me
     finally:
-        stop.set()
-        beat.join(timeout=5)
         if me.still_mine():
             with contextlib.suppress(OSError):
                 path.unlink()

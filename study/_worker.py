@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import contextlib
 import errno
-import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -22,6 +21,7 @@ from ._config import StudyConfig
 from ._dashboard import artifact_store
 from ._errors import LinkadaptError
 from ._open import open_study
+from ._periodic import every
 from ._reaper import (
     _fail_stale,
     _host_tag,
@@ -105,11 +105,12 @@ class _Objective:
                 "kind": spec.kind, "scenario": tspec.scenario.to_dict(), "params": params,
                 "hyperparameters": hp, "train_seed": train_seed, "w1": w1,
                 "storage": recorded_url(cfg.storage)}
-        beat = _JournalHeartbeat(trial, cfg.heartbeat_interval) \
-            if is_journal(cfg.storage) else None
+        beat = _journal_heartbeat(trial, cfg.heartbeat_interval) \
+            if is_journal(cfg.storage) else contextlib.nullcontext()
         try:
-            out = run_trial(tspec, artifact_dir, meta)
-            register_artifacts(trial, artifact_dir, self.store)
+            with beat:
+                out = run_trial(tspec, artifact_dir, meta)
+                register_artifacts(trial, artifact_dir, self.store)
         except KeyboardInterrupt:
             trial.set_user_attr(FAIL_REASON_ATTR, "interrupted")
             raise
@@ -119,9 +120,6 @@ class _Objective:
             if isinstance(e, OSError) and e.errno in _FATAL_ERRNOS:
                 trial.set_user_attr("fatal", True)  # disk full etc.: stop, re-queue, resume
             raise
-        finally:
-            if beat is not None:
-                beat.stop()
         self._record(trial, out, w1, train_seed, artifact_dir)
         # Last, so that it includes the storage writes above.
         trial.set_user_attr("wall_seconds", time.perf_counter() - t_start)
@@ -176,7 +174,7 @@ def register_artifacts(trial: optuna.Trial, folder: Path, store: Any) -> None:
                                                  study_or_trial=trial)
 
 
-class _JournalHeartbeat:
+def _journal_heartbeat(trial: optuna.Trial, interval: float) -> contextlib.AbstractContextManager:
     """Heartbeats for journal storages, which have none of their own (RDB storages do).
 
     While a trial runs, a thread stores the time every ``interval`` seconds as a user
@@ -185,25 +183,12 @@ class _JournalHeartbeat:
     of holding the study's last slot for ever. It relies on the hosts' clocks agreeing (NTP).
     """
 
-    def __init__(self, trial: optuna.Trial, interval: float) -> None:
-        self.trial, self.interval = trial, interval
-        self._stop = threading.Event()
-        self._beat()
-        self._thread = threading.Thread(target=self._run, name="linkadapt-heartbeat",
-                                        daemon=True)
-        self._thread.start()
-
-    def _beat(self) -> None:
+    def beat() -> None:
         with contextlib.suppress(optuna.exceptions.UpdateFinishedTrialError):
-            self.trial.set_user_attr(HEARTBEAT_ATTR, time.time())
+            trial.set_user_attr(HEARTBEAT_ATTR, time.time())
 
-    def _run(self) -> None:
-        while not self._stop.wait(self.interval):
-            self._beat()
-
-    def stop(self) -> None:
-        self._stop.set()
-        self._thread.join(timeout=5)
+    beat()
+    return every(interval, beat, "linkadapt-heartbeat")
 
 
 @dataclass
