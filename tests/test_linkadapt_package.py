@@ -4,6 +4,8 @@ import json
 import subprocess
 import sys
 
+import pytest
+
 import envs
 import study
 
@@ -48,3 +50,37 @@ def test_gymnasium_make_through_the_linkadapt_module() -> None:
                "obs, _ = env.reset(seed=0); print(env.spec.id, obs.shape)")
     assert r.returncode == 0, r.stderr
     assert r.stdout.split()[0] == envs.ENV_ID
+
+
+def test_pyproject_maps_linkadapt_onto_the_facade() -> None:
+    """The editable install above would hide a broken mapping until the next reinstall."""
+    import tomllib
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    st = tomllib.loads((root / "pyproject.toml").read_text())["tool"]["setuptools"]
+    assert (root / st["package-dir"]["linkadapt"] / "__init__.py").is_file()
+    assert set(st["packages"]) == {"envs", "study", "analysis", "linkadapt"}
+    # every package folder of the checkout is shipped (no subpackage forgotten)
+    pkgs = {p.parent.relative_to(root).as_posix() for top in ("envs", "study", "analysis")
+            for p in (root / top).rglob("__init__.py")}
+    assert pkgs == {"envs", "study", "analysis", st["package-dir"]["linkadapt"]}
+
+
+@pytest.mark.slow
+def test_the_wheel_ships_linkadapt_and_every_module(tmp_path) -> None:
+    from pathlib import Path
+    from zipfile import ZipFile
+
+    root = Path(__file__).resolve().parents[1]
+    r = subprocess.run([sys.executable, "-m", "pip", "wheel", "-q", "--no-deps",
+                        "--no-build-isolation", "-w", str(tmp_path), str(root)],
+                       capture_output=True, text=True, timeout=300, cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    (wheel,) = tmp_path.glob("linkadapt-*.whl")
+    names = set(ZipFile(wheel).namelist())
+    assert "linkadapt/__init__.py" in names
+    for pkg in ("envs", "study", "analysis"):
+        for f in (root / pkg).glob("*.py"):
+            assert f"{pkg}/{f.name}" in names
+    assert not any(n.startswith("study/_linkadapt/") for n in names)

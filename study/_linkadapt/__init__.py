@@ -7,11 +7,12 @@ job), so this facade lives here and pyproject maps the name ``linkadapt`` onto t
     import linkadapt
     linkadapt.__version__
     linkadapt.run_study(linkadapt.StudyConfig(algo="sac", trials=20))
-    linkadapt.write_report("results/study.db")
+    linkadapt.write_report("sqlite:///results/studies.db")
     env = linkadapt.InXLinkEnv(linkadapt.ScenarioConfig())
 
-Importing it changes no global state: ``main`` (the ``linkadapt`` command) imports the CLI,
-which pins BLAS threads and silences Optuna, only when it is called.
+Importing it changes no global state. ``main`` is the ``linkadapt`` command itself: it loads
+the CLI only when called, and then does what the command does to its process (one BLAS thread
+unless set, Optuna and library warnings quiet, SIGTERM handled as Ctrl-C).
 """
 
 from __future__ import annotations
@@ -46,7 +47,8 @@ from study import (
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run the ``linkadapt`` command line with ``argv`` (default ``sys.argv[1:]``)."""
+    """Run the ``linkadapt`` command line with ``argv`` (default ``sys.argv[1:]``); returns the
+    exit status. It changes this process as the command would (see the module docstring)."""
     from study.cli import main as _main
 
     return _main(argv)

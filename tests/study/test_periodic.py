@@ -4,6 +4,7 @@ import threading
 import time
 
 import optuna
+import pytest
 
 from study._periodic import every
 from study._schema import HEARTBEAT_ATTR
@@ -21,28 +22,28 @@ def _until(cond, deadline_s: float = 60.0) -> bool:
     return False
 
 
-def _alive(name: str) -> bool:
-    return any(t.name == name for t in threading.enumerate())
+def _new_threads(before: set[threading.Thread], name: str) -> list[threading.Thread]:
+    """Threads called ``name`` started since ``before`` (not ones other tests left)."""
+    return [t for t in threading.enumerate() if t.name == name and t not in before]
 
 
 def test_every_beats_until_the_block_ends_and_then_stops() -> None:
     beats: list[float] = []
+    before = set(threading.enumerate())
     with every(0.01, lambda: beats.append(time.monotonic()), "test-beat"):
         assert _until(lambda: len(beats) >= 3)
-        assert _alive("test-beat")
+        assert len(_new_threads(before, "test-beat")) == 1
     n = len(beats)
-    assert not _alive("test-beat")
+    assert _new_threads(before, "test-beat") == []
     time.sleep(0.05)
     assert len(beats) == n  # the thread is joined: no beat after the block
 
 
-def test_every_stops_when_the_block_raises() -> None:
-    try:
-        with every(0.01, lambda: None, "test-raise"):
-            raise KeyError("x")
-    except KeyError:
-        pass
-    assert not _alive("test-raise")
+def test_every_stops_when_the_block_raises_and_passes_the_error_on() -> None:
+    before = set(threading.enumerate())
+    with pytest.raises(KeyError), every(0.01, lambda: None, "test-raise"):
+        raise KeyError("x")
+    assert _new_threads(before, "test-raise") == []
 
 
 def test_journal_heartbeat_advances_while_the_trial_runs(tmp_path) -> None:
@@ -53,9 +54,11 @@ def test_journal_heartbeat_advances_while_the_trial_runs(tmp_path) -> None:
     def stored() -> float | None:
         return study.get_trials(deepcopy=False)[0].user_attrs.get(HEARTBEAT_ATTR)
 
-    with _journal_heartbeat(trial, 0.02):
-        first = stored()
-        assert first is not None  # a beat at once, before the first interval
+    before = set(threading.enumerate())
+    beat = _journal_heartbeat(trial, 0.02)
+    first = stored()
+    assert first is not None  # a beat at once, before the thread even starts
+    with beat:
         assert _until(lambda: stored() > first)
     study.tell(trial, [0.0, 0.0])
-    assert not _alive("linkadapt-heartbeat")
+    assert _new_threads(before, "linkadapt-heartbeat") == []

@@ -1,6 +1,7 @@
 """docs/results.md rendering: the four rules and the ratios against brute force, on real
 reference edges (a small scenario), and the hand-written tail kept across regenerations."""
 
+import dataclasses
 from pathlib import Path
 
 import pytest
@@ -108,6 +109,10 @@ def test_markdown_without_optional_sections_or_an_fbl_la_edge(refs) -> None:
     md = render_markdown(info)  # fbl-la found no edge: no ratios, no crash
     assert "## Verdict" not in md
     assert _row(md, "sac/aligned", "## Best feasible trial")[4] == "–"
+    fbl = refs["fbl-la"]
+    info.refs = {**refs, "fbl-la": dataclasses.replace(fbl, summary={**fbl.summary, "f1": 0.0})}
+    row = _row(render_markdown(info), "sac/aligned", "## Best feasible trial")
+    assert row[7] == "–" and row[4] != "–"  # f1 ratio to a zero f1: "–", energy ratio kept
 
 
 def test_the_hand_written_tail_is_kept(tmp_path: Path) -> None:
