@@ -129,6 +129,7 @@ def test_sigkill_during_sb3_training_then_resume(
     assert json.loads(out)["policy"].startswith("sac:")
 
 
+@pytest.mark.slow  # a fuzz of the kill points the tests above hit deterministically
 def test_repeated_sigkill_of_two_job_run_at_random_moments(
     tmp_path, study_name, start_cli, run_cli, load_trials, check_exact
 ):
