@@ -9,6 +9,7 @@ Library API::
 from ._algos import ALGORITHMS, LEARNERS, AlgoSpec, get_algo
 from ._errors import LinkadaptError
 from ._evaluate import EvalRequest, evaluate
+from ._judge import Judgement, judge_studies
 from ._presets import PRESETS, Preset, get_preset
 from ._runner import StudyConfig, StudyResult, count_states, open_study, run_study
 from ._storage import DEFAULT_STORAGE, open_storage, redact
@@ -21,6 +22,7 @@ __all__ = [
     "PRESETS",
     "AlgoSpec",
     "EvalRequest",
+    "Judgement",
     "LinkadaptError",
     "Preset",
     "StudyConfig",
@@ -30,6 +32,7 @@ __all__ = [
     "evaluate",
     "get_algo",
     "get_preset",
+    "judge_studies",
     "open_storage",
     "open_study",
     "redact",

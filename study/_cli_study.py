@@ -262,6 +262,25 @@ def cmd_compare(a: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_judge(a: argparse.Namespace) -> int:
+    import time
+
+    from ._judge import judge_studies, judgement_dict, judgement_markdown
+
+    t0 = time.monotonic()
+
+    def say(line: str) -> None:
+        print(f"[{time.monotonic() - t0:5.0f} s] {line}", file=sys.stderr, flush=True)
+
+    js = judge_studies(a.storage, a.studies, None if a.no_holdout else a.holdout_seed,
+                       progress=None if a.json else say)
+    if a.json:
+        print(json.dumps(_finite([judgement_dict(j) for j in js]), allow_nan=False))
+    else:
+        print(judgement_markdown(js), end="")
+    return 0
+
+
 def cmd_dashboard(a: argparse.Namespace) -> int:
     from ._dashboard import serve
 
@@ -321,6 +340,8 @@ def _register_study_commands(sub: argparse._SubParsersAction) -> None:
 
 
 def _register_tool_commands(sub: argparse._SubParsersAction) -> None:
+    from ._judge import HOLDOUT_SEED
+
     cp = sub.add_parser("compare", help="fronts of studies on the same test slots, with the "
                         "training steps each cost (e.g. --agent per-trial vs conditioned)")
     _storage(cp)
@@ -332,6 +353,18 @@ def _register_tool_commands(sub: argparse._SubParsersAction) -> None:
     cp.add_argument("--json", action="store_true", help="machine-readable output")
     cp.add_argument("--out", default=None, help="also write the Markdown to this file")
     cp.set_defaults(func=cmd_compare)
+
+    jd = sub.add_parser("judge", help="does a study's best learned policy count? feasible, "
+                        "beats const and fbl-la at their edges, acts on its observation; the "
+                        "genie beside it, and the same on unseen slots")
+    _storage(jd)
+    jd.add_argument("--study", dest="studies", action="append", default=None,
+                    help="a learner study to judge (repeatable; default: every learner study)")
+    jd.add_argument("--holdout-seed", type=int, default=HOLDOUT_SEED,
+                    help="study seed of the second, unseen test set (default: %(default)s)")
+    jd.add_argument("--no-holdout", action="store_true", help="skip the second test set")
+    jd.add_argument("--json", action="store_true", help="machine-readable output")
+    jd.set_defaults(func=cmd_judge)
 
     db = sub.add_parser("dashboard", help="optuna-dashboard over the storage, feasible trials "
                         "as best trials (pip install optuna-dashboard)")

@@ -8,7 +8,6 @@ depends on its observation; the genie (the limit) stands beside it.
 
 from __future__ import annotations
 
-import dataclasses
 import datetime
 import os
 import platform
@@ -24,40 +23,15 @@ from envs import (
     EDGE_TOL_DB,
     ScenarioConfig,
     episode_seeds,
-    feasibility_edge,
-    make_reference,
     simulate,
 )
 
 from ._evidence import ABLATIONS, LEARNERS, SEED_W1, plan
+from ._judge import DEPENDENCE_DB, HOLDOUT_SEED, RefRow, reference_rows, verdict
 from ._runner import AVAILABILITY
 from ._storage import open_storage, with_retries
 
-#: A learner's action "depends on its observation" when its mean power moves by more than
-#: this [dB] across the deciles of what it observes.
-DEPENDENCE_DB = 1.0
-#: The study seed of the second test set: best trials and reference edges are both selected on
-#: seed 0's test slots, so they are run again here on slots that played no part in any choice.
-HOLDOUT_SEED = 777
 _HOLDOUT_REFS = ("genie", "fbl-la", "olla", "const")
-
-
-@dataclass
-class RefRow:
-    name: str  # the row's label
-    policy: str  # the reference it runs
-    cfg: ScenarioConfig
-    params: dict[str, float]  # its parameter at the edge (exact, not the rounded label)
-    summary: dict[str, Any]
-
-    @property
-    def param(self) -> str:
-        return ", ".join(f"{k}={v:.3g}" for k, v in self.params.items())
-
-    def run(self, seeds: list[int]) -> dict[str, Any]:
-        """The same reference, the same parameter, on other seeds."""
-        pol = make_reference(self.policy, self.cfg, **self.params)
-        return simulate(pol, self.cfg, seeds=seeds).summary
 
 
 @dataclass
@@ -90,23 +64,6 @@ class ResultsInfo:
     #: on a second unseen seed set (label → summary).
     holdout: dict[str, dict[str, Any]] = field(default_factory=dict)
     holdout_seed: int = HOLDOUT_SEED
-
-
-def reference_rows(cfg: ScenarioConfig, seeds: list[int]) -> dict[str, RefRow]:
-    """MR, the genie (least energy in hopeless slots, and MR there), and the feasibility edges
-    of fbl-la, olla and const (bisection to ``EDGE_TOL_DB``), all on ``seeds``."""
-    rows: dict[str, RefRow] = {}
-    for name, policy, c in (("mr", "mr", cfg), ("genie", "genie", cfg),
-                            ("genie (mr in hopeless slots)", "genie",
-                             cfg.replace(genie_hopeless="mr"))):
-        row = RefRow(name, policy, c, {}, {})
-        rows[name] = dataclasses.replace(row, summary=row.run(seeds))
-    for name in ("fbl-la", "olla", "const"):
-        edge = feasibility_edge(name, cfg, seeds)
-        if edge.value is None:
-            continue
-        rows[name] = RefRow(name, name, cfg, {edge.param: edge.value}, edge.result.summary)
-    return rows
 
 
 def _attrs(t: optuna.trial.FrozenTrial, study: str) -> dict[str, Any]:
@@ -177,23 +134,6 @@ def holdout(info: ResultsInfo, seeds: list[int]) -> dict[str, dict[str, Any]]:
 
 def _f(x: float | None, nd: int = 4) -> str:
     return "–" if x is None else f"{x:.{nd}f}"
-
-
-def verdict(row: dict[str, Any], refs: dict[str, RefRow]) -> list[str]:
-    """What a learned result fails of the four rules (empty: it counts)."""
-    out = []
-    if not row["feasible_stored"]:
-        out.append("infeasible")
-    e = row["energy_fraction"]
-    if "const" in refs and not e < refs["const"].summary["energy_fraction"]:
-        out.append("does not beat const")
-    if "fbl-la" in refs and not e < refs["fbl-la"].summary["energy_fraction"]:
-        out.append("does not beat fbl-la")
-    if row.get("constant_policy") or row.get("obs_dependence_db", 0.0) < DEPENDENCE_DB:
-        out.append("action ignores the observation")
-    if row.get("outage_farming"):
-        out.append("farms outages")
-    return out
 
 
 def _ratio(x: float, ref: float | None, nd: int = 2) -> str:

@@ -21,7 +21,8 @@ def test_import_gives_the_version_and_the_entry_points() -> None:
 import json, sys, importlib.metadata as md
 import linkadapt, study, analysis, envs
 same = {n: getattr(linkadapt, n) is getattr(m, n) for m, names in (
-    (study, ["run_study", "StudyConfig", "evaluate", "EvalRequest", "open_study"]),
+    (study, ["run_study", "StudyConfig", "evaluate", "EvalRequest", "open_study",
+             "judge_studies"]),
     (analysis, ["write_report", "compare_fronts", "load_trials"]),
     (envs, ["InXLinkEnv", "ScenarioConfig", "simulate", "make_reference"])) for n in names}
 missing = [n for n in linkadapt.__all__ if not hasattr(linkadapt, n)]

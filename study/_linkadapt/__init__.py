@@ -41,6 +41,7 @@ from study import (
     evaluate,
     get_algo,
     get_preset,
+    judge_studies,
     open_study,
     run_study,
 )
@@ -72,6 +73,7 @@ __all__ = [
     "feasibility_edge",
     "get_algo",
     "get_preset",
+    "judge_studies",
     "load_trials",
     "main",
     "make_reference",

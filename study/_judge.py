@@ -1,0 +1,263 @@
+"""``linkadapt judge``: does a study's best learned policy count? (library API: judge_studies)
+
+A learned result counts only when, on unseen test slots, it is feasible, beats the best
+constant action (``const`` at its feasibility edge), beats the classical reference (fbl-la at
+its edge), and its action depends on its observation; the genie, the limit, stands beside it.
+All of them run on the study's own test slots (its scenario, seed and test episodes), so the
+comparison is paired. The best trial and the edges are both *selected* on those slots, so
+``holdout_seed`` runs the same choices once more on slots that played no part in any choice.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import optuna
+from optuna.trial import TrialState
+
+from envs import TEST_STREAM, ScenarioConfig, episode_seeds, feasibility_edge, make_reference
+from envs import simulate as _simulate
+
+from ._errors import LinkadaptError
+from ._schema import META_KEY, is_feasible
+from ._storage import open_storage, redact, with_retries
+
+#: A learner's action "depends on its observation" when its mean power moves by more than
+#: this [dB] across the deciles of what it observes (``envs.obs_dependence_db``).
+DEPENDENCE_DB = 1.0
+#: The default second test set: a study seed no study of the evidence uses.
+HOLDOUT_SEED = 777
+#: The references a learned result is judged against, and the limit beside them.
+JUDGED_REFS = ("genie", "fbl-la", "const")
+
+
+@dataclass
+class RefRow:
+    name: str  # the row's label
+    policy: str  # the reference it runs
+    cfg: ScenarioConfig
+    params: dict[str, float]  # its parameter at the edge (exact, not the rounded label)
+    summary: dict[str, Any]
+
+    @property
+    def param(self) -> str:
+        return ", ".join(f"{k}={v:.3g}" for k, v in self.params.items())
+
+    def run(self, seeds: list[int]) -> dict[str, Any]:
+        """The same reference, the same parameter, on other seeds."""
+        pol = make_reference(self.policy, self.cfg, **self.params)
+        return _simulate(pol, self.cfg, seeds=seeds).summary
+
+
+def reference_rows(cfg: ScenarioConfig, seeds: list[int],
+                   names: Sequence[str] = ("mr", "genie", "genie (mr in hopeless slots)",
+                                           "fbl-la", "olla", "const")) -> dict[str, RefRow]:
+    """MR, the genie (least energy in hopeless slots, and MR there), and the feasibility edges
+    of fbl-la, olla and const (bisection to ``envs.EDGE_TOL_DB``), those of ``names``, all on
+    ``seeds``. A reference feasible nowhere in its range has no row."""
+    fixed = {"mr": ("mr", cfg), "genie": ("genie", cfg),
+             "genie (mr in hopeless slots)": ("genie", cfg.replace(genie_hopeless="mr"))}
+    rows: dict[str, RefRow] = {}
+    for name in names:
+        if name in fixed:
+            policy, c = fixed[name]
+            row = RefRow(name, policy, c, {}, {})
+            rows[name] = dataclasses.replace(row, summary=row.run(seeds))
+            continue
+        edge = feasibility_edge(name, cfg, seeds)
+        if edge.value is not None:
+            rows[name] = RefRow(name, name, cfg, {edge.param: edge.value}, edge.result.summary)
+    return rows
+
+
+def verdict(row: dict[str, Any], refs: dict[str, RefRow]) -> list[str]:
+    """What a learned result fails of the four rules (empty: it counts)."""
+    out = []
+    if not row["feasible_stored"]:
+        out.append("infeasible")
+    e = row["energy_fraction"]
+    if "const" in refs and not e < refs["const"].summary["energy_fraction"]:
+        out.append("does not beat const")
+    if "fbl-la" in refs and not e < refs["fbl-la"].summary["energy_fraction"]:
+        out.append("does not beat fbl-la")
+    if row.get("constant_policy") or row.get("obs_dependence_db", 0.0) < DEPENDENCE_DB:
+        out.append("action ignores the observation")
+    if row.get("outage_farming"):
+        out.append("farms outages")
+    return out
+
+
+@dataclass
+class Judgement:
+    """One study's best feasible trial (or the one nearest feasibility) against the rules."""
+
+    study: str
+    algo: str
+    trials: int  # COMPLETE
+    feasible: int
+    best: dict[str, Any] | None  # the trial judged: its attributes, number and ω1
+    refs: dict[str, RefRow]
+    verdict: list[str]  # empty: the result counts
+    holdout_seed: int | None = None
+    holdout: dict[str, dict[str, Any]] = field(default_factory=dict)  # label → summary
+    holdout_verdict: list[str] = field(default_factory=list)
+
+    @property
+    def counts(self) -> bool:
+        return self.best is not None and not self.verdict
+
+
+def _trial_row(t: optuna.trial.FrozenTrial) -> dict[str, Any]:
+    return {**t.user_attrs, "number": t.number, "feasible_stored": is_feasible(t.constraints)}
+
+
+def _judged_trial(trials: list[optuna.trial.FrozenTrial]) -> dict[str, Any] | None:
+    """The best feasible trial (least energy); else the one nearest feasibility."""
+    rows = [_trial_row(t) for t in trials]
+    feas = [r for r in rows if r["feasible_stored"]]
+    if feas:
+        return min(feas, key=lambda r: r["energy_fraction"])
+    return max(rows, key=lambda r: r["feasible_episode_fraction"]) if rows else None
+
+
+def _holdout(j: Judgement, url: str, seeds: list[int]) -> None:
+    from ._models import load_trial_policy
+
+    refs = {n: dataclasses.replace(r, summary=r.run(seeds)) for n, r in j.refs.items()}
+    if j.best is None:
+        j.holdout = {n: r.summary for n, r in refs.items()}
+        return
+    policy, scen, _ = load_trial_policy(Path(j.best["artifact_dir"]), storage=url)
+    s = _simulate(policy, scen, seeds=seeds).summary
+    j.holdout = {"best trial": s, **{n: r.summary for n, r in refs.items()}}
+    j.holdout_verdict = verdict({**j.best, "feasible_stored": bool(s["feasible"]),
+                                 "energy_fraction": s["energy_fraction"]}, refs)
+
+
+def judge_studies(url: str, studies: Sequence[str] | None = None,
+                  holdout_seed: int | None = HOLDOUT_SEED,
+                  progress: Any = None) -> list[Judgement]:
+    """Judge every learner study of the storage ``url`` (or those named) by the four rules.
+
+    References are computed once per set of test slots. ``holdout_seed``: also run the judged
+    trial and the references at their edge parameters on that study seed's test slots (None:
+    skip). ``progress``: a callable given one line of text per step (None: quiet).
+    """
+    storage = open_storage(url, create=False)
+    names = [s.study_name for s in with_retries(lambda: optuna.get_all_study_summaries(storage))]
+    missing = [s for s in studies or () if s not in names]
+    if missing:
+        raise LinkadaptError(f"no study {', '.join(missing)} in {redact(url)}")
+    chosen = list(studies) if studies else names
+    say = progress or (lambda _line: None)
+    cache: dict[str, dict[str, RefRow]] = {}
+    out = []
+    for name in chosen:
+        st = optuna.load_study(study_name=name, storage=storage)
+        meta = with_retries(lambda st=st: st.user_attrs).get(META_KEY)
+        if not meta:
+            raise LinkadaptError(f"study '{name}' is not a linkadapt study")
+        if meta.get("kind") == "reference":
+            if studies:
+                raise LinkadaptError(f"study '{name}' runs the reference {meta['algo']}: only "
+                                     "learned policies are judged (it is one of the bars)")
+            continue
+        cfg = ScenarioConfig.from_dict(meta["scenario"])
+        n_test = int(meta["preset"]["test_episodes"])
+        key = json.dumps([meta["scenario"], meta["seed"], n_test], sort_keys=True)
+        if key not in cache:
+            say(f"reference edges on {n_test} × {cfg.episode_slots} test slots of seed "
+                f"{meta['seed']}")
+            cache[key] = reference_rows(cfg, episode_seeds(meta["seed"], n_test, TEST_STREAM),
+                                        JUDGED_REFS)
+        refs = cache[key]
+        trials = st.get_trials(deepcopy=False, states=(TrialState.COMPLETE,))
+        best = _judged_trial(trials)
+        j = Judgement(name, str(meta["algo"]), len(trials),
+                      sum(is_feasible(t.constraints) for t in trials), best, refs,
+                      verdict(best, refs) if best is not None else ["no complete trial"])
+        if holdout_seed is not None:
+            say(f"{name}: the same choices on the test slots of seed {holdout_seed}")
+            j.holdout_seed = holdout_seed
+            _holdout(j, url, episode_seeds(holdout_seed, n_test, TEST_STREAM))
+        out.append(j)
+    if not out:
+        raise LinkadaptError(f"no learner study in {redact(url)} to judge")
+    return out
+
+
+# ---- rendering ----------------------------------------------------------------------------
+
+def _fmt(x: float | None, nd: int = 4) -> str:
+    return "–" if x is None else f"{x:.{nd}f}"
+
+
+def _rows(j: Judgement, summaries: dict[str, dict[str, Any]], best_label: str) -> list[str]:
+    fbl = summaries.get("fbl-la", {}).get("energy_fraction")
+    genie = summaries.get("genie", {}).get("energy_fraction")
+    lines = []
+    for label, s in summaries.items():
+        e = s["energy_fraction"]
+        param = j.refs[label].param if label in j.refs else ""
+        lines.append(f"| {best_label if label == 'best trial' else label} | {param or '–'} | "
+                     f"{_fmt(e)} | {_fmt(e / fbl if fbl else None, 2)} | "
+                     f"{_fmt(e / genie if genie else None, 1)} | {_fmt(s['f1'], 5)} | "
+                     f"{s['feasible_episode_fraction']:.3f} |")
+    return lines
+
+
+def judgement_markdown(js: Sequence[Judgement]) -> str:
+    """Each study: the judged trial beside the genie and the edges, the rules, the verdict."""
+    head = ["| policy | parameter | energy_fraction | × fbl-la | × genie | f1 | "
+            "feasible episodes |", "|---|---|---|---|---|---|---|"]
+    out: list[str] = []
+    for j in js:
+        out += [f"## {j.study} ({j.algo}): {j.trials} complete, {j.feasible} feasible", ""]
+        b = j.best
+        if b is None:
+            out += ["No complete trial: nothing to judge.", ""]
+            continue
+        what = "best feasible trial" if b["feasible_stored"] else "no feasible trial; closest"
+        label = f"{what} #{b['number']} (ω1 {b.get('w1', float('nan')):.3f})"
+        summaries = {"best trial": b, **{n: r.summary for n, r in j.refs.items()}}
+        out += [*head, *_rows(j, summaries, label), ""]
+        out.append(f"Its power moves {b.get('obs_dependence_db', 0.0):.1f} dB across the deciles "
+                   f"of what it observes (rule: > {DEPENDENCE_DB:g} dB).")
+        out += ["", "**Verdict: " + ("counts.**" if not j.verdict
+                                     else "does not count: " + "; ".join(j.verdict) + ".**"), ""]
+        if j.holdout:
+            out += [f"Out of sample (the test slots of seed {j.holdout_seed}; the trial and the "
+                    "edge parameters chosen above):", "", *head,
+                    *_rows(j, j.holdout, label), "",
+                    "**Out of sample: " + ("counts.**" if not j.holdout_verdict else
+                                           "does not count: " + "; ".join(j.holdout_verdict)
+                                           + ".**"), ""]
+    return "\n".join(out).rstrip() + "\n"
+
+
+_BEST_KEYS = ("number", "w1", "energy_fraction", "f1", "feasible_episode_fraction",
+              "feasible_stored", "obs_dependence_db", "constant_policy", "outage_farming",
+              "artifact_dir")
+
+
+def judgement_dict(j: Judgement) -> dict[str, Any]:
+    """A JSON-ready summary of ``j`` (the judged trial's figures, not all its attributes)."""
+    return {
+        "study": j.study, "algo": j.algo, "trials": j.trials, "feasible": j.feasible,
+        "counts": j.counts, "verdict": j.verdict,
+        "best": None if j.best is None else {k: j.best.get(k) for k in _BEST_KEYS},
+        "references": {n: {"param": r.params, "energy_fraction": r.summary["energy_fraction"],
+                           "f1": r.summary["f1"],
+                           "feasible_episode_fraction": r.summary["feasible_episode_fraction"]}
+                       for n, r in j.refs.items()},
+        "holdout_seed": j.holdout_seed,
+        "holdout": {n: {k: s[k] for k in ("energy_fraction", "f1", "feasible_episode_fraction",
+                                           "feasible")} for n, s in j.holdout.items()},
+        "holdout_verdict": j.holdout_verdict,
+        "holdout_counts": bool(j.holdout) and j.best is not None and not j.holdout_verdict,
+    }
