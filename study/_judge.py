@@ -23,6 +23,7 @@ from optuna.trial import TrialState
 from envs import TEST_STREAM, ScenarioConfig, episode_seeds, feasibility_edge, make_reference
 from envs import simulate as _simulate
 
+from ._algos import get_algo
 from ._errors import LinkadaptError
 from ._schema import META_KEY, is_feasible
 from ._storage import open_storage, redact, with_retries
@@ -162,7 +163,7 @@ def judge_studies(url: str, studies: Sequence[str] | None = None,
         meta = with_retries(lambda st=st: st.user_attrs).get(META_KEY)
         if not meta:
             raise LinkadaptError(f"study '{name}' is not a linkadapt study")
-        if meta.get("kind") == "reference":
+        if get_algo(str(meta["algo"])).kind == "reference":
             if studies:
                 raise LinkadaptError(f"study '{name}' runs the reference {meta['algo']}: only "
                                      "learned policies are judged (it is one of the bars)")
