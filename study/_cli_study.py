@@ -248,18 +248,24 @@ def cmd_compare(a: argparse.Namespace) -> int:
                  + (f", HV in box {c.ratio('hv_box'):.4f}×" if c.box is not None else ""))
     print(text)
     if a.out:
-        import platform
-        import time
-
-        from ._storage import redact
-
-        cmd = " ".join(["linkadapt compare", "--storage", redact(a.storage),
-                        *[x for s in a.studies for x in ("--study", s)], "--edge", a.edge])
-        Path(a.out).write_text(
-            f"<!-- written by `{cmd} --out {a.out}` on {time.strftime('%Y-%m-%d')}, "
-            f"{platform.machine()}; do not edit -->\n\n{text}\n")
-        print(f"written to {a.out}")
+        _write_generated(a.out, ["compare", "--storage", a.storage,
+                                 *[x for s in a.studies for x in ("--study", s)],
+                                 "--edge", a.edge], text)
     return 0
+
+
+def _write_generated(out: str, argv: list[str], text: str) -> None:
+    """``text`` to ``out``, under a comment naming the command that wrote it (password
+    redacted), the date and the machine."""
+    import platform
+    import time
+
+    from ._storage import redact
+
+    cmd = " ".join(["linkadapt", *(redact(x) for x in argv)])
+    Path(out).write_text(f"<!-- written by `{cmd} --out {out}` on {time.strftime('%Y-%m-%d')}, "
+                         f"{platform.machine()}; do not edit -->\n\n{text}\n")
+    print(f"written to {out}", file=sys.stderr)
 
 
 def cmd_judge(a: argparse.Namespace) -> int:
@@ -276,8 +282,14 @@ def cmd_judge(a: argparse.Namespace) -> int:
                        progress=None if a.json else say)
     if a.json:
         print(json.dumps(_finite([judgement_dict(j) for j in js]), allow_nan=False))
-    else:
-        print(judgement_markdown(js), end="")
+        return 0
+    text = judgement_markdown(js)
+    print(text, end="")
+    if a.out:
+        holdout = ["--no-holdout"] if a.no_holdout else ["--holdout-seed", str(a.holdout_seed)]
+        _write_generated(a.out, ["judge", "--storage", a.storage,
+                                 *[x for s in a.studies or () for x in ("--study", s)],
+                                 *holdout], text.rstrip())
     return 0
 
 
@@ -364,6 +376,7 @@ def _register_tool_commands(sub: argparse._SubParsersAction) -> None:
                     help="study seed of the second, unseen test set (default: %(default)s)")
     jd.add_argument("--no-holdout", action="store_true", help="skip the second test set")
     jd.add_argument("--json", action="store_true", help="machine-readable output")
+    jd.add_argument("--out", default=None, help="also write the Markdown to this file")
     jd.set_defaults(func=cmd_judge)
 
     db = sub.add_parser("dashboard", help="optuna-dashboard over the storage, feasible trials "

@@ -82,8 +82,13 @@ def test_judge_matches_brute_force(studies, cli_in) -> None:
 
 def test_judge_text_shows_the_bars_the_limit_and_the_verdict(studies, cli_in) -> None:
     root, db = studies
-    rc, out, err = cli_in(root, "judge", "--storage", db, "--study", "ql-quick", "--no-holdout")
+    rc, out, err = cli_in(root, "judge", "--storage", db, "--study", "ql-quick", "--no-holdout",
+                          "--out", str(root / "j.md"))
     assert rc == 0, err
+    written = (root / "j.md").read_text()
+    assert written.startswith(f"<!-- written by `linkadapt judge --storage {db} --study ql-quick "
+                              "--no-holdout --out ")
+    assert written.endswith(out)  # the same Markdown as printed
     assert out.startswith("## ql-quick (ql): 3 complete")
     for row in ("| genie |", "| fbl-la | margin_db=", "| const | power_db="):
         assert row in out
