@@ -275,8 +275,10 @@ def cmd_judge(a: argparse.Namespace) -> int:
 
     t0 = time.monotonic()
 
-    def say(line: str) -> None:
-        print(f"[{time.monotonic() - t0:5.0f} s] {line}", file=sys.stderr, flush=True)
+    def say(step: int, steps: int, what: str) -> None:
+        spent = time.monotonic() - t0
+        eta = f", ETA {spent / step * (steps - step):.0f} s" if step else ""
+        print(f"[{step + 1}/{steps}, {spent:.0f} s{eta}] {what}", file=sys.stderr, flush=True)
 
     js = judge_studies(a.storage, a.studies, None if a.no_holdout else a.holdout_seed,
                        progress=None if a.json else say)

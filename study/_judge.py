@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -126,37 +126,8 @@ def _judged_trial(trials: list[optuna.trial.FrozenTrial]) -> dict[str, Any] | No
     return max(rows, key=lambda r: r["feasible_episode_fraction"]) if rows else None
 
 
-def _holdout(j: Judgement, url: str, seeds: list[int]) -> None:
-    from ._models import load_trial_policy
-
-    refs = {n: dataclasses.replace(r, summary=r.run(seeds)) for n, r in j.refs.items()}
-    if j.best is None:
-        j.holdout = {n: r.summary for n, r in refs.items()}
-        return
-    policy, scen, _ = load_trial_policy(Path(j.best["artifact_dir"]), storage=url)
-    s = _simulate(policy, scen, seeds=seeds).summary
-    j.holdout = {"best trial": s, **{n: r.summary for n, r in refs.items()}}
-    j.holdout_verdict = verdict({**j.best, "feasible_stored": bool(s["feasible"]),
-                                 "energy_fraction": s["energy_fraction"]}, refs)
-
-
-def judge_studies(url: str, studies: Sequence[str] | None = None,
-                  holdout_seed: int | None = HOLDOUT_SEED,
-                  progress: Any = None) -> list[Judgement]:
-    """Judge every learner study of the storage ``url`` (or those named) by the four rules.
-
-    References are computed once per set of test slots. ``holdout_seed``: also run the judged
-    trial and the references at their edge parameters on that study seed's test slots (None:
-    skip). ``progress``: a callable given one line of text per step (None: quiet).
-    """
-    storage = open_storage(url, create=False)
-    names = [s.study_name for s in with_retries(lambda: optuna.get_all_study_summaries(storage))]
-    missing = [s for s in studies or () if s not in names]
-    if missing:
-        raise LinkadaptError(f"no study {', '.join(missing)} in {redact(url)}")
-    chosen = list(studies) if studies else names
-    say = progress or (lambda _line: None)
-    cache: dict[str, dict[str, RefRow]] = {}
+def _learner_studies(storage: Any, url: str, chosen: list[str],
+                     named: bool) -> list[tuple[optuna.Study, dict[str, Any]]]:
     out = []
     for name in chosen:
         st = optuna.load_study(study_name=name, storage=storage)
@@ -164,32 +135,88 @@ def judge_studies(url: str, studies: Sequence[str] | None = None,
         if not meta:
             raise LinkadaptError(f"study '{name}' is not a linkadapt study")
         if get_algo(str(meta["algo"])).kind == "reference":
-            if studies:
+            if named:
                 raise LinkadaptError(f"study '{name}' runs the reference {meta['algo']}: only "
                                      "learned policies are judged (it is one of the bars)")
             continue
-        cfg = ScenarioConfig.from_dict(meta["scenario"])
-        n_test = int(meta["preset"]["test_episodes"])
-        key = json.dumps([meta["scenario"], meta["seed"], n_test], sort_keys=True)
-        if key not in cache:
-            say(f"reference edges on {n_test} × {cfg.episode_slots} test slots of seed "
-                f"{meta['seed']}")
-            cache[key] = reference_rows(cfg, episode_seeds(meta["seed"], n_test, TEST_STREAM),
-                                        JUDGED_REFS)
-        refs = cache[key]
-        trials = st.get_trials(deepcopy=False, states=(TrialState.COMPLETE,))
-        best = _judged_trial(trials)
-        j = Judgement(name, str(meta["algo"]), len(trials),
-                      sum(is_feasible(t.constraints) for t in trials), best, refs,
-                      verdict(best, refs) if best is not None else ["no complete trial"])
-        if holdout_seed is not None:
-            say(f"{name}: the same choices on the test slots of seed {holdout_seed}")
-            j.holdout_seed = holdout_seed
-            _holdout(j, url, episode_seeds(holdout_seed, n_test, TEST_STREAM))
-        out.append(j)
+        out.append((st, meta))
     if not out:
         raise LinkadaptError(f"no learner study in {redact(url)} to judge")
     return out
+
+
+def _slots(meta: dict[str, Any], seed: int) -> tuple[str, ScenarioConfig, list[int]]:
+    """A key for the study's test slots with study seed ``seed``, its scenario and seeds."""
+    n = int(meta["preset"]["test_episodes"])
+    key = json.dumps([meta["scenario"], seed, n], sort_keys=True)
+    return key, ScenarioConfig.from_dict(meta["scenario"]), episode_seeds(seed, n, TEST_STREAM)
+
+
+def judge_studies(url: str, studies: Sequence[str] | None = None,
+                  holdout_seed: int | None = HOLDOUT_SEED,
+                  progress: Callable[[int, int, str], None] | None = None) -> list[Judgement]:
+    """Judge every learner study of the storage ``url`` (or those named) by the four rules.
+
+    References are computed once per set of test slots. ``holdout_seed``: also run the judged
+    trial and the references at their edge parameters on that study seed's test slots (None:
+    skip). ``progress(step, steps, what)`` is called before each step (None: quiet).
+    """
+    storage = open_storage(url, create=False)
+    names = [s.study_name for s in with_retries(lambda: optuna.get_all_study_summaries(storage))]
+    missing = [s for s in studies or () if s not in names]
+    if missing:
+        raise LinkadaptError(f"no study {', '.join(missing)} in {redact(url)}")
+    jobs = _learner_studies(storage, url, list(studies) if studies else names, bool(studies))
+    n_keys = len({_slots(m, m["seed"])[0] for _, m in jobs})
+    steps = n_keys + (n_keys + len(jobs) if holdout_seed is not None else 0)
+    step = 0
+
+    def say(what: str) -> None:
+        nonlocal step
+        if progress is not None:
+            progress(step, steps, what)
+        step += 1
+
+    edges: dict[str, dict[str, RefRow]] = {}
+    held: dict[str, dict[str, dict[str, Any]]] = {}
+    out = []
+    for st, meta in jobs:
+        key, cfg, seeds = _slots(meta, meta["seed"])
+        if key not in edges:
+            say(f"reference edges on {len(seeds)} × {cfg.episode_slots} test slots of seed "
+                f"{meta['seed']}")
+            edges[key] = reference_rows(cfg, seeds, JUDGED_REFS)
+        refs = edges[key]
+        trials = st.get_trials(deepcopy=False, states=(TrialState.COMPLETE,))
+        best = _judged_trial(trials)
+        j = Judgement(st.study_name, str(meta["algo"]), len(trials),
+                      sum(is_feasible(t.constraints) for t in trials), best, refs,
+                      verdict(best, refs) if best is not None else ["no complete trial"])
+        if holdout_seed is not None:
+            _, _, hseeds = _slots(meta, holdout_seed)
+            if key not in held:
+                say(f"the references at their edges on the test slots of seed {holdout_seed}")
+                held[key] = {n: r.run(hseeds) for n, r in refs.items()}
+            say(f"{st.study_name}: its trial on the test slots of seed {holdout_seed}")
+            j.holdout_seed = holdout_seed
+            _holdout(j, url, hseeds, held[key])
+        out.append(j)
+    return out
+
+
+def _holdout(j: Judgement, url: str, seeds: list[int],
+             ref_summaries: dict[str, dict[str, Any]]) -> None:
+    from ._models import load_trial_policy
+
+    refs = {n: dataclasses.replace(r, summary=ref_summaries[n]) for n, r in j.refs.items()}
+    j.holdout = dict(ref_summaries)
+    if j.best is None:
+        return
+    policy, scen, _ = load_trial_policy(Path(j.best["artifact_dir"]), storage=url)
+    s = _simulate(policy, scen, seeds=seeds).summary
+    j.holdout = {"best trial": s, **ref_summaries}
+    j.holdout_verdict = verdict({**j.best, "feasible_stored": bool(s["feasible"]),
+                                 "energy_fraction": s["energy_fraction"]}, refs)
 
 
 # ---- rendering ----------------------------------------------------------------------------

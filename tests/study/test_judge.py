@@ -93,7 +93,7 @@ def test_judge_text_shows_the_bars_the_limit_and_the_verdict(studies, cli_in) ->
     for row in ("| genie |", "| fbl-la | margin_db=", "| const | power_db="):
         assert row in out
     assert "**Verdict: " in out and "Out of sample" not in out
-    assert "reference edges on 30 × 100 test slots" in err  # progress on stderr
+    assert "[1/1, " in err and "reference edges on 30 × 100 test slots" in err  # progress
 
 
 @pytest.mark.parametrize(("args", "msg"), [
