@@ -112,6 +112,10 @@ class Judgement:
     def counts(self) -> bool:
         return self.best is not None and not self.verdict
 
+    @property
+    def holdout_counts(self) -> bool:
+        return bool(self.holdout) and self.best is not None and not self.holdout_verdict
+
 
 def _trial_row(t: optuna.trial.FrozenTrial) -> dict[str, Any]:
     return {**t.user_attrs, "number": t.number, "feasible_stored": is_feasible(t.constraints)}
@@ -221,7 +225,8 @@ def _holdout(j: Judgement, url: str, seeds: list[int],
 
 # ---- rendering ----------------------------------------------------------------------------
 
-def _fmt(x: float | None, nd: int = 4) -> str:
+def fmt(x: float | None, nd: int = 4) -> str:
+    """``x`` to ``nd`` decimals, "–" for a figure that does not exist."""
     return "–" if x is None else f"{x:.{nd}f}"
 
 
@@ -233,8 +238,8 @@ def _rows(j: Judgement, summaries: dict[str, dict[str, Any]], best_label: str) -
         e = s["energy_fraction"]
         param = j.refs[label].param if label in j.refs else ""
         lines.append(f"| {best_label if label == 'best trial' else label} | {param or '–'} | "
-                     f"{_fmt(e)} | {_fmt(e / fbl if fbl else None, 2)} | "
-                     f"{_fmt(e / genie if genie else None, 1)} | {_fmt(s['f1'], 5)} | "
+                     f"{fmt(e)} | {fmt(e / fbl if fbl else None, 2)} | "
+                     f"{fmt(e / genie if genie else None, 1)} | {fmt(s['f1'], 5)} | "
                      f"{s['feasible_episode_fraction']:.3f} |")
     return lines
 
@@ -287,5 +292,5 @@ def judgement_dict(j: Judgement) -> dict[str, Any]:
         "holdout": {n: {k: s[k] for k in ("energy_fraction", "f1", "feasible_episode_fraction",
                                            "feasible")} for n, s in j.holdout.items()},
         "holdout_verdict": j.holdout_verdict,
-        "holdout_counts": bool(j.holdout) and j.best is not None and not j.holdout_verdict,
+        "holdout_counts": j.holdout_counts,
     }

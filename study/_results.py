@@ -28,6 +28,7 @@ from envs import (
 
 from ._evidence import ABLATIONS, LEARNERS, SEED_W1, plan
 from ._judge import DEPENDENCE_DB, HOLDOUT_SEED, RefRow, reference_rows, verdict
+from ._judge import fmt as _f
 from ._runner import AVAILABILITY
 from ._storage import open_storage, with_retries
 
@@ -131,10 +132,6 @@ def holdout(info: ResultsInfo, seeds: list[int]) -> dict[str, dict[str, Any]]:
 
 
 # ---- rendering ----------------------------------------------------------------------------
-
-def _f(x: float | None, nd: int = 4) -> str:
-    return "–" if x is None else f"{x:.{nd}f}"
-
 
 def _ratio(x: float, ref: float | None, nd: int = 2) -> str:
     return f"{x / ref:.{nd}f}" if ref else "–"
