@@ -273,6 +273,10 @@ def cmd_judge(a: argparse.Namespace) -> int:
 
     from ._judge import judge_studies, judgement_dict, judgement_markdown
 
+    if a.out and a.json:
+        raise LinkadaptError("--out writes the Markdown; it cannot be combined with --json")
+    if a.out and not Path(a.out).resolve().parent.is_dir():
+        raise LinkadaptError(f"--out {a.out}: its folder does not exist")
     t0 = time.monotonic()
 
     def say(step: int, steps: int, what: str) -> None:

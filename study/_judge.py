@@ -20,7 +20,14 @@ from typing import Any
 import optuna
 from optuna.trial import TrialState
 
-from envs import TEST_STREAM, ScenarioConfig, episode_seeds, feasibility_edge, make_reference
+from envs import (
+    TEST_STREAM,
+    ScenarioConfig,
+    episode_seeds,
+    feasibility_edge,
+    make_reference,
+    policy_diagnostics,
+)
 from envs import simulate as _simulate
 
 from ._algos import get_algo
@@ -107,6 +114,8 @@ class Judgement:
     holdout_seed: int | None = None
     holdout: dict[str, dict[str, Any]] = field(default_factory=dict)  # label → summary
     holdout_verdict: list[str] = field(default_factory=list)
+    #: Rules that could not bite (a bar feasible nowhere in its range on these slots).
+    notes: list[str] = field(default_factory=list)
 
     @property
     def counts(self) -> bool:
@@ -114,7 +123,8 @@ class Judgement:
 
     @property
     def holdout_counts(self) -> bool:
-        return bool(self.holdout) and self.best is not None and not self.holdout_verdict
+        """It counts in sample *and* passes again on the unseen slots."""
+        return self.counts and bool(self.holdout) and not self.holdout_verdict
 
 
 def _trial_row(t: optuna.trial.FrozenTrial) -> dict[str, Any]:
@@ -170,7 +180,13 @@ def judge_studies(url: str, studies: Sequence[str] | None = None,
     missing = [s for s in studies or () if s not in names]
     if missing:
         raise LinkadaptError(f"no study {', '.join(missing)} in {redact(url)}")
-    jobs = _learner_studies(storage, url, list(studies) if studies else names, bool(studies))
+    chosen = list(dict.fromkeys(studies)) if studies else names
+    jobs = _learner_studies(storage, url, chosen, bool(studies))
+    same = [st.study_name for st, m in jobs
+            if holdout_seed is not None and m["seed"] == holdout_seed]
+    if same:
+        raise LinkadaptError(f"--holdout-seed {holdout_seed} is the study seed of "
+                             f"{', '.join(same)}: its test slots are not unseen (pick another)")
     n_keys = len({_slots(m, m["seed"])[0] for _, m in jobs})
     steps = n_keys + (n_keys + len(jobs) if holdout_seed is not None else 0)
     step = 0
@@ -195,8 +211,13 @@ def judge_studies(url: str, studies: Sequence[str] | None = None,
         best = _judged_trial(trials)
         j = Judgement(st.study_name, str(meta["algo"]), len(trials),
                       sum(is_feasible(t.constraints) for t in trials), best, refs,
-                      verdict(best, refs) if best is not None else ["no complete trial"])
-        if holdout_seed is not None:
+                      verdict(best, refs) if best is not None else ["no complete trial"],
+                      notes=[f"{n} is feasible nowhere in its range on these slots: the rule "
+                             f"to beat it cannot bite" for n in ("const", "fbl-la")
+                             if n not in refs])
+        if best is None:
+            j.holdout_verdict = list(j.verdict)
+        elif holdout_seed is not None:
             _, _, hseeds = _slots(meta, holdout_seed)
             if key not in held:
                 say(f"the references at their edges on the test slots of seed {holdout_seed}")
@@ -212,15 +233,21 @@ def _holdout(j: Judgement, url: str, seeds: list[int],
              ref_summaries: dict[str, dict[str, Any]]) -> None:
     from ._models import load_trial_policy
 
+    assert j.best is not None
     refs = {n: dataclasses.replace(r, summary=ref_summaries[n]) for n, r in j.refs.items()}
-    j.holdout = dict(ref_summaries)
-    if j.best is None:
-        return
-    policy, scen, _ = load_trial_policy(Path(j.best["artifact_dir"]), storage=url)
-    s = _simulate(policy, scen, seeds=seeds).summary
-    j.holdout = {"best trial": s, **ref_summaries}
-    j.holdout_verdict = verdict({**j.best, "feasible_stored": bool(s["feasible"]),
-                                 "energy_fraction": s["energy_fraction"]}, refs)
+    try:
+        policy, scen, _ = load_trial_policy(Path(j.best["artifact_dir"]), storage=url)
+    except LinkadaptError as e:
+        raise LinkadaptError(f"{j.study}: {str(e).split(' (')[0]} (judge --no-holdout skips "
+                             "the out-of-sample run)") from None
+    res = _simulate(policy, scen, seeds=seeds, record=True)
+    genie = ref_summaries.get("genie", {}).get("energy_fraction")
+    sl = res.slots
+    # Every rule again on these slots: feasibility, energy, and the diagnostics of this run.
+    diag = policy_diagnostics(sl.obs, sl.zeta, sl.blocklength, res.summary, genie)
+    j.holdout = {"best trial": {**res.summary, **diag}, **ref_summaries}
+    j.holdout_verdict = verdict({**diag, "feasible_stored": bool(res.summary["feasible"]),
+                                 "energy_fraction": res.summary["energy_fraction"]}, refs)
 
 
 # ---- rendering ----------------------------------------------------------------------------
@@ -263,13 +290,20 @@ def judgement_markdown(js: Sequence[Judgement]) -> str:
                    f"of what it observes (rule: > {DEPENDENCE_DB:g} dB).")
         out += ["", "**Verdict: " + ("counts.**" if not j.verdict
                                      else "does not count: " + "; ".join(j.verdict) + ".**"), ""]
+        out += [f"Note: {n}." for n in j.notes] + ([""] if j.notes else [])
         if j.holdout:
+            ho = j.holdout["best trial"]
+            if j.holdout_counts:
+                said = "counts.**"
+            elif not j.holdout_verdict:
+                said = "passes every rule there, but it did not count on the slots above.**"
+            else:
+                said = "does not count: " + "; ".join(j.holdout_verdict) + ".**"
             out += [f"Out of sample (the test slots of seed {j.holdout_seed}; the trial and the "
-                    "edge parameters chosen above):", "", *head,
-                    *_rows(j, j.holdout, label), "",
-                    "**Out of sample: " + ("counts.**" if not j.holdout_verdict else
-                                           "does not count: " + "; ".join(j.holdout_verdict)
-                                           + ".**"), ""]
+                    "edge parameters chosen above; every rule measured again there):", "",
+                    *head, *_rows(j, j.holdout, label), "",
+                    f"There its power moves {ho['obs_dependence_db']:.1f} dB across the deciles "
+                    "of what it observes.", "", "**Out of sample: " + said, ""]
     return "\n".join(out).rstrip() + "\n"
 
 
@@ -290,7 +324,10 @@ def judgement_dict(j: Judgement) -> dict[str, Any]:
                        for n, r in j.refs.items()},
         "holdout_seed": j.holdout_seed,
         "holdout": {n: {k: s[k] for k in ("energy_fraction", "f1", "feasible_episode_fraction",
-                                           "feasible")} for n, s in j.holdout.items()},
+                                           "feasible", "obs_dependence_db", "constant_policy",
+                                           "outage_farming") if k in s}
+                    for n, s in j.holdout.items()},
+        "notes": j.notes,
         "holdout_verdict": j.holdout_verdict,
         "holdout_counts": j.holdout_counts,
     }

@@ -2,6 +2,7 @@
 study, the genie beside it, the out-of-sample run equal to ``evaluate``, one-line refusals."""
 
 import json
+from pathlib import Path
 
 import optuna
 import pytest
@@ -65,6 +66,7 @@ def test_judge_matches_brute_force(studies, cli_in) -> None:
         (a["constant_policy"] or a["obs_dependence_db"] < 1.0, "action ignores the observation"),
         (a["outage_farming"], "farms outages")) if bad]
     assert j["verdict"] == expected and j["counts"] is (expected == [])
+    assert j["holdout_counts"] is (j["counts"] and j["holdout_verdict"] == [])
 
     # out of sample: the judged trial equals `evaluate --model` on seed 777's test slots
     rc, out, err = cli_in(root, "evaluate", "--model", a["artifact_dir"], "--seed", "777",
@@ -99,8 +101,31 @@ def test_judge_text_shows_the_bars_the_limit_and_the_verdict(studies, cli_in) ->
 @pytest.mark.parametrize(("args", "msg"), [
     (["--study", "fbl-la-quick"], "only learned policies are judged"),
     (["--study", "nope"], "no study nope"),
+    (["--holdout-seed", "0"], "is the study seed of ql-quick"),
+    (["--out", "no/such/folder/j.md"], "its folder does not exist"),
+    (["--out", "j.md", "--json"], "cannot be combined with --json"),
 ])
 def test_judge_refuses_in_one_line(studies, cli_in, args, msg) -> None:
     root, db = studies
     rc, out, err = cli_in(root, "judge", "--storage", db, *args)
     assert rc == 2 and out == "" and msg in err and len(err.strip().splitlines()) == 1, err
+
+
+def test_a_changed_model_stops_the_out_of_sample_run_in_one_line(studies, cli_in) -> None:
+    root, db = studies
+    st = optuna.load_study(study_name="ql-quick", storage=db)
+    folders = {t.user_attrs["artifact_dir"] for t in st.get_trials()}
+    models = [p for f in folders for p in Path(f).glob("model.*")]
+    saved = {p: p.read_bytes() for p in models}
+    try:
+        for p in models:
+            p.write_bytes(saved[p] + b"x")
+        rc, out, err = cli_in(root, "judge", "--storage", db)
+        assert rc == 2 and len(err.strip().splitlines()) >= 1, err
+        last = err.strip().splitlines()[-1]
+        assert "Traceback" not in err and "ql-quick" in last and "--no-holdout" in last, err
+        rc, out, err = cli_in(root, "judge", "--storage", db, "--no-holdout")
+        assert rc == 0, err  # the in-sample judgement reads only the storage
+    finally:
+        for p, data in saved.items():
+            p.write_bytes(data)
