@@ -286,6 +286,11 @@ del _name
 
 _SCHEMA_RACE = re.compile(r"already exists|duplicate key|UNIQUE constraint|unique constraint",
                           re.IGNORECASE)
+#: Errors of opening that no retry can mend (a mistyped database, role, password or host):
+#: reported at once instead of after seconds of back-off.
+_PERMANENT = re.compile(r"does not exist|password authentication failed|no password supplied|"
+                        r"could not translate host name|Name or service not known|invalid dsn",
+                        re.IGNORECASE)
 
 
 def _serialize_sqlite(engine: Any) -> None:
@@ -468,7 +473,9 @@ def _open_rdb(url: str, engine_kwargs: dict, heartbeat_interval: int,
         except Exception as e:  # sqlalchemy raises a zoo of types for bad/unreachable URLs
             # Workers started together race to create the schema: the losers see "table
             # exists" / "duplicate key"; the tables are there now, so opening again succeeds.
-            if attempt < attempts - 1 and (_SCHEMA_RACE.search(str(e)) or _is_transient(e)):
+            retry = _SCHEMA_RACE.search(str(e)) or (
+                _is_transient(e) and not _PERMANENT.search(str(e)))
+            if attempt < attempts - 1 and retry:
                 time.sleep(0.2 + random.random())
                 continue
             raise LinkadaptError(f"cannot open storage {redact(url)}: {_first_line(e)}") from None
