@@ -127,13 +127,14 @@ class Judgement:
         return self.counts and bool(self.holdout) and not self.holdout_verdict
 
 
-def _trial_row(t: optuna.trial.FrozenTrial) -> dict[str, Any]:
+def trial_row(t: optuna.trial.FrozenTrial) -> dict[str, Any]:
+    """A complete trial's attributes, its number and its stored feasibility."""
     return {**t.user_attrs, "number": t.number, "feasible_stored": is_feasible(t.constraints)}
 
 
-def _judged_trial(trials: list[optuna.trial.FrozenTrial]) -> dict[str, Any] | None:
-    """The best feasible trial (least energy); else the one nearest feasibility."""
-    rows = [_trial_row(t) for t in trials]
+def judged_trial(rows: list[dict[str, Any]]) -> dict[str, Any] | None:
+    """Of :func:`trial_row` rows: the best feasible (least energy); else the one nearest
+    feasibility (most feasible episodes); None for no rows."""
     feas = [r for r in rows if r["feasible_stored"]]
     if feas:
         return min(feas, key=lambda r: r["energy_fraction"])
@@ -208,7 +209,7 @@ def judge_studies(url: str, studies: Sequence[str] | None = None,
             edges[key] = reference_rows(cfg, seeds, JUDGED_REFS)
         refs = edges[key]
         trials = st.get_trials(deepcopy=False, states=(TrialState.COMPLETE,))
-        best = _judged_trial(trials)
+        best = judged_trial([trial_row(t) for t in trials])
         j = Judgement(st.study_name, str(meta["algo"]), len(trials),
                       sum(is_feasible(t.constraints) for t in trials), best, refs,
                       verdict(best, refs) if best is not None else ["no complete trial"],

@@ -27,9 +27,16 @@ from envs import (
 )
 
 from ._evidence import ABLATIONS, LEARNERS, SEED_W1, plan
-from ._judge import DEPENDENCE_DB, HOLDOUT_SEED, RefRow, reference_rows, verdict
+from ._judge import (
+    DEPENDENCE_DB,
+    HOLDOUT_SEED,
+    RefRow,
+    judged_trial,
+    reference_rows,
+    trial_row,
+    verdict,
+)
 from ._judge import fmt as _f
-from ._runner import AVAILABILITY
 from ._storage import open_storage, with_retries
 
 _HOLDOUT_REFS = ("genie", "fbl-la", "olla", "const")
@@ -67,20 +74,11 @@ class ResultsInfo:
     holdout_seed: int = HOLDOUT_SEED
 
 
-def _attrs(t: optuna.trial.FrozenTrial, study: str) -> dict[str, Any]:
-    a = dict(t.user_attrs)
-    a.update(study=study, number=t.number, feasible_stored=bool(
-        t.constraints and t.constraints.get(AVAILABILITY, 1.0) <= 0))
-    return a
-
-
 def _row(label: str, trials: list[dict[str, Any]]) -> LearnRow:
-    feas = [t for t in trials if t["feasible_stored"]]
-    best = min(feas, key=lambda t: t["energy_fraction"]) if feas else None
-    closest = None
-    if not feas and trials:
-        closest = max(trials, key=lambda t: t["feasible_episode_fraction"])
-    return LearnRow(label, best, closest, len(trials), len(feas))
+    pick = judged_trial(trials)  # the trial `linkadapt judge` would judge
+    ok = pick is not None and pick["feasible_stored"]
+    return LearnRow(label, pick if ok else None, None if ok else pick, len(trials),
+                    sum(t["feasible_stored"] for t in trials))
 
 
 def results_info(storage_url: str, results: str = "results/evidence") -> ResultsInfo:
@@ -94,8 +92,8 @@ def results_info(storage_url: str, results: str = "results/evidence") -> Results
         if name not in names:
             continue
         st = optuna.load_study(study_name=name, storage=storage)
-        rows = [_attrs(t, name) for t in st.get_trials(deepcopy=False,
-                                                       states=(TrialState.COMPLETE,))]
+        rows = [{**trial_row(t), "study": name}
+                for t in st.get_trials(deepcopy=False, states=(TrialState.COMPLETE,))]
         by_label.setdefault(p.label, []).extend(rows)
         per_study[name] = rows
         test_episodes = p.config.resolved_preset().test_episodes
