@@ -219,9 +219,13 @@ def _first_line(e: BaseException) -> str:
 
 
 def _is_transient(e: BaseException) -> bool:
-    """A database error worth retrying: locks, timeouts, dropped connections, deadlocks."""
+    """A database error worth retrying: locks, timeouts, dropped connections, deadlocks; not
+    one that no retry can mend (a mistyped database, role, password or host), which the
+    driver also raises as an OperationalError."""
     import sqlalchemy.exc as sa
 
+    if _PERMANENT.search(str(e)):
+        return False
     for err in (e, e.__cause__, e.__context__):
         if isinstance(err, (sa.OperationalError, sa.TimeoutError, sqlite3.OperationalError)):
             return True
@@ -286,8 +290,8 @@ del _name
 
 _SCHEMA_RACE = re.compile(r"already exists|duplicate key|UNIQUE constraint|unique constraint",
                           re.IGNORECASE)
-#: Errors of opening that no retry can mend (a mistyped database, role, password or host):
-#: reported at once instead of after seconds of back-off.
+#: Errors that no retry can mend (a mistyped database, role, password or host): reported at
+#: once instead of after seconds of back-off.
 _PERMANENT = re.compile(r"does not exist|password authentication failed|no password supplied|"
                         r"could not translate host name|Name or service not known|invalid dsn",
                         re.IGNORECASE)
@@ -473,9 +477,7 @@ def _open_rdb(url: str, engine_kwargs: dict, heartbeat_interval: int,
         except Exception as e:  # sqlalchemy raises a zoo of types for bad/unreachable URLs
             # Workers started together race to create the schema: the losers see "table
             # exists" / "duplicate key"; the tables are there now, so opening again succeeds.
-            retry = _SCHEMA_RACE.search(str(e)) or (
-                _is_transient(e) and not _PERMANENT.search(str(e)))
-            if attempt < attempts - 1 and retry:
+            if attempt < attempts - 1 and (_SCHEMA_RACE.search(str(e)) or _is_transient(e)):
                 time.sleep(0.2 + random.random())
                 continue
             raise LinkadaptError(f"cannot open storage {redact(url)}: {_first_line(e)}") from None
