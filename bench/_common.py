@@ -120,7 +120,6 @@ class QuietMeter:
         ours = _rusage_seconds(resource.RUSAGE_SELF) + \
             _rusage_seconds(resource.RUSAGE_CHILDREN) - self._r0
         busy, steal = (b - a for a, b in zip(self._m0, _machine_cpu(), strict=True))
-        self.seconds = wall
         self.cores_ours = round(ours / wall, 2)
         self.cores_others = round(max(busy - ours, 0.0) / wall, 2)
         self.cores_steal = round(steal / wall, 2)
@@ -138,8 +137,8 @@ def in_fresh_process(func: str, **kwargs: object) -> dict:
 
     Each configuration runs in a process of its own, as a study does, and its CPU use is
     measured from here (:class:`QuietMeter`), so no meter runs inside the measured process.
-    The result gains ``process``: wall seconds, cores used by the child and its workers, and
-    by everything else.
+    The result gains ``cores_study`` (cores the child and its workers used), ``cores_others``
+    (everything else), ``cores_steal`` and ``idle`` (others used ≤ ``IDLE_OTHERS`` cores).
     """
     import json
     import subprocess
@@ -161,6 +160,6 @@ def in_fresh_process(func: str, **kwargs: object) -> dict:
         raise RuntimeError(f"{func} failed ({p.returncode}): {p.stderr.strip()[-500:]}")
     out = json.loads(lines[-1][len("BENCH-RESULT "):])
     # The whole child's life (interpreter start-up included) and its workers, once reaped.
-    out["process"] = {"wall_seconds": round(meter.seconds, 2), "cores_ours": meter.cores_ours,
-                      "cores_others": meter.cores_others, "cores_steal": meter.cores_steal}
+    out.update(cores_study=meter.cores_ours, cores_others=meter.cores_others,
+               cores_steal=meter.cores_steal, idle=meter.cores_others <= IDLE_OTHERS)
     return out

@@ -20,7 +20,7 @@ import statistics
 import tempfile
 import time
 
-from ._common import CORES, IDLE_OTHERS, Timer, in_fresh_process, load
+from ._common import CORES, Timer, in_fresh_process, load
 
 #: The aligned preset: 100 episodes × 500 slots a trial; the shared agent trains 4× that.
 ALIGNED_TRIAL_STEPS, SHARED_FACTOR, TRIALS = 50_000, 4, 100
@@ -105,24 +105,16 @@ def _projection(ms: dict[str, float], trial_s: float, eval_s: float) -> dict:
             "per_trial_hours_2_cores": round(sum(per_trial.values()) / CORES, 2)}
 
 
-def _idle(r: dict) -> dict:
-    """Flatten the child's ``process`` figures; idle: others used ≤ IDLE_OTHERS cores."""
-    proc = r.pop("process")
-    r.update(cores_study=proc["cores_ours"], cores_others=proc["cores_others"],
-             idle=proc["cores_others"] <= IDLE_OTHERS)
-    return r
-
-
 def measure_conditioned(quick: bool = False) -> dict:
     t0, load0 = time.perf_counter(), load()
-    ms_runs = {a: _idle(in_fresh_process("bench.conditioned:step_ms", algo=a, quick=quick))
+    ms_runs = {a: in_fresh_process("bench.conditioned:step_ms", algo=a, quick=quick)
                for a in (*LEARNERS, "ql")}
     ms = {a: r["ms_per_step"] for a, r in ms_runs.items()}
     trials, train_episodes, test_episodes = (4, 1, 200) if quick else (10, 2, 1000)
     with tempfile.TemporaryDirectory(prefix="bench-conditioned-") as root:
-        fronts = {agent: _idle(in_fresh_process(
+        fronts = {agent: in_fresh_process(
             "bench.conditioned:run_front", root=root, agent=agent, trials=trials,
-            train_episodes=train_episodes, test_episodes=test_episodes))
+            train_episodes=train_episodes, test_episodes=test_episodes)
             for agent in ("per-trial", "conditioned")}
     # A conditioned trial is its test phase plus bookkeeping; scaled to 1000 test episodes.
     eval_s = fronts["conditioned"]["median_trial_seconds"] * 1000 / test_episodes

@@ -59,12 +59,8 @@ def run_config(root: str, jobs: int, trials: int, train_episodes: int) -> dict:
 
 def _run(root: str, jobs: int, trials: int, train_episodes: int) -> dict:
     """One configuration in a fresh interpreter (``_common.in_fresh_process``)."""
-    r = in_fresh_process("bench.parallel:run_config", root=root, jobs=jobs, trials=trials,
-                         train_episodes=train_episodes)
-    proc = r.pop("process")
-    r.update(cores_study=proc["cores_ours"], cores_others=proc["cores_others"],
-             cores_steal=proc["cores_steal"])
-    return r
+    return in_fresh_process("bench.parallel:run_config", root=root, jobs=jobs, trials=trials,
+                            train_episodes=train_episodes)
 
 
 def measure_parallel(quick: bool = False) -> dict:

@@ -188,7 +188,8 @@ def judge_studies(url: str, studies: Sequence[str] | None = None,
     if same:
         raise LinkadaptError(f"--holdout-seed {holdout_seed} is the study seed of "
                              f"{', '.join(same)}: its test slots are not unseen (pick another)")
-    n_keys = len({_slots(m, m["seed"])[0] for _, m in jobs})
+    plan = [(st, meta, *_slots(meta, meta["seed"])) for st, meta in jobs]
+    n_keys = len({key for _, _, key, _, _ in plan})
     steps = n_keys + (n_keys + len(jobs) if holdout_seed is not None else 0)
     step = 0
 
@@ -201,17 +202,17 @@ def judge_studies(url: str, studies: Sequence[str] | None = None,
     edges: dict[str, dict[str, RefRow]] = {}
     held: dict[str, dict[str, dict[str, Any]]] = {}
     out = []
-    for st, meta in jobs:
-        key, cfg, seeds = _slots(meta, meta["seed"])
+    for st, meta, key, cfg, seeds in plan:
         if key not in edges:
             say(f"reference edges on {len(seeds)} × {cfg.episode_slots} test slots of seed "
                 f"{meta['seed']}")
             edges[key] = reference_rows(cfg, seeds, JUDGED_REFS)
         refs = edges[key]
-        trials = st.get_trials(deepcopy=False, states=(TrialState.COMPLETE,))
-        best = judged_trial([trial_row(t) for t in trials])
-        j = Judgement(st.study_name, str(meta["algo"]), len(trials),
-                      sum(is_feasible(t.constraints) for t in trials), best, refs,
+        rows = [trial_row(t) for t in st.get_trials(deepcopy=False,
+                                                     states=(TrialState.COMPLETE,))]
+        best = judged_trial(rows)
+        j = Judgement(st.study_name, str(meta["algo"]), len(rows),
+                      sum(r["feasible_stored"] for r in rows), best, refs,
                       verdict(best, refs) if best is not None else ["no complete trial"],
                       notes=[f"{n} is feasible nowhere in its range on these slots: the rule "
                              f"to beat it cannot bite" for n in ("const", "fbl-la")
