@@ -23,9 +23,9 @@ from dataclasses import dataclass, field
 import numpy as np
 import pandas as pd
 
-from ._load import feasible_trials
 from ._pareto import hypervolume_2d, non_dominated
 from ._report_info import shared_scale
+from ._table import feasible_trials
 
 
 @dataclass(frozen=True)

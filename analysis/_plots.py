@@ -7,7 +7,7 @@ global state or GUI backend is touched. Sized for one journal column (3.5 in, 8 
 from __future__ import annotations
 
 import math
-from collections.abc import Iterator, Mapping, Sequence
+from collections.abc import Collection, Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from pathlib import Path
 
@@ -19,8 +19,6 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.ticker import MaxNLocator
-
-from ._load import LEARNERS
 
 COLUMN_WIDTH_IN = 3.5
 _RC = {
@@ -47,8 +45,8 @@ def algo_colors(algos: Sequence[str]) -> dict[str, str]:
     return {a: _PALETTE[i % len(_PALETTE)] for i, a in enumerate(algos)}
 
 
-def _style(algo: str) -> str:
-    return "-" if algo in LEARNERS else "--"
+def _style(algo: str, learners: Collection[str]) -> str:
+    return "-" if algo in learners else "--"
 
 
 #: One marker shape per algorithm (with its colour and line style), so every algorithm stays
@@ -59,11 +57,12 @@ _MARKERS = ("o", "s", "^", "v", "D", "P", "X", "<", ">", "h", "p", "d")
 _DASHES = ("-", "--", "-.", ":", (0, (5, 1, 1, 1)), (0, (3, 1, 1, 1, 1, 1)))
 
 
-def _curve_style(i: int, algo: str, colors: Mapping[str, str]) -> dict:
+def _curve_style(i: int, algo: str, colors: Mapping[str, str], learners: Collection[str]
+                 ) -> dict:
     """Colour, dash and marker of the i-th curve of a figure (markers every few points)."""
     return {"color": colors[algo], "ls": _DASHES[i % len(_DASHES)],
             "marker": _MARKERS[i % len(_MARKERS)], "ms": 3.5, "markevery": 0.1,
-            "mfc": "none" if algo not in LEARNERS else colors[algo], "label": algo}
+            "mfc": "none" if algo not in learners else colors[algo], "label": algo}
 
 
 @contextmanager
@@ -127,7 +126,8 @@ def algo_markers(algos: Sequence[str]) -> dict[str, str]:
     return {a: _MARKERS[i % len(_MARKERS)] for i, a in enumerate(algos)}
 
 
-def plot_pareto(fronts: pd.DataFrame, algos: Sequence[str], colors: Mapping[str, str]) -> Figure:
+def plot_pareto(fronts: pd.DataFrame, algos: Sequence[str], colors: Mapping[str, str],
+                learners: Collection[str] = ()) -> Figure:
     """All algorithms' feasible trials: dominated hollow, non-dominated filled (one marker shape
     per algorithm), lower hull as a line; the energy axis is logarithmic when it spans more
     than a decade. An algorithm without a feasible trial is named in the legend.
@@ -154,8 +154,9 @@ def plot_pareto(fronts: pd.DataFrame, algos: Sequence[str], colors: Mapping[str,
                        edgecolors="black", linewidths=0.4)  # fmt: skip
             hull = g[g["on_hull"].astype(bool)].drop_duplicates(["f1", "energy_fraction"])
             hull = hull.sort_values("f1")
-            ax.plot(hull["f1"], hull["energy_fraction"], _style(algo), color=c, zorder=2)
-            handles.append(Line2D([], [], color=c, ls=_style(algo), marker=mk, mec="black",
+            ax.plot(hull["f1"], hull["energy_fraction"], _style(algo, learners), color=c, zorder=2)
+            handles.append(Line2D([], [], color=c, ls=_style(algo, learners), marker=mk,
+                                  mec="black",
                                   mew=0.4, label=algo))
         if fronts.empty:
             _no_data(ax, "feasible trial")
@@ -197,6 +198,7 @@ def plot_cdf(
     vline: float | None = None,
     vline_label: str = "",
     hline: float | None = None,
+    learners: Collection[str] = (),
 ) -> Figure:
     """Empirical CDF per algorithm, with optional reference lines."""
     with _rc():
@@ -207,7 +209,7 @@ def plot_cdf(
             if x.size == 0:
                 continue
             ax.step(np.r_[x[0], x], np.r_[0.0, p], where="post",
-                    **_curve_style(drawn, algo, colors))  # fmt: skip
+                    **_curve_style(drawn, algo, colors, learners))  # fmt: skip
             drawn += 1
         if vline is not None:
             ax.axvline(vline, color="0.4", lw=0.8, ls=":", label=vline_label or None)
@@ -223,7 +225,8 @@ def plot_cdf(
     return fig
 
 
-def plot_burst_ccdf(histograms: Mapping[str, pd.DataFrame], colors: Mapping[str, str]) -> Figure:
+def plot_burst_ccdf(histograms: Mapping[str, pd.DataFrame], colors: Mapping[str, str],
+                    learners: Collection[str] = ()) -> Figure:
     """CCDF Pr{L ≥ l} of maximal outage-run lengths at every integer l, log probability axis.
 
     Each histogram has columns ``length`` and ``count`` (repeated lengths are summed).
@@ -238,7 +241,8 @@ def plot_burst_ccdf(histograms: Mapping[str, pd.DataFrame], colors: Mapping[str,
             lengths = h["length"].to_numpy(dtype=int)
             counts = np.bincount(lengths, weights=h["count"].to_numpy(dtype=float))[1:]
             ccdf = counts[::-1].cumsum()[::-1] / counts.sum()  # Pr{L >= l}, l = 1..max
-            ax.plot(np.arange(1, ccdf.size + 1), ccdf, **_curve_style(drawn, algo, colors))
+            ax.plot(np.arange(1, ccdf.size + 1), ccdf,
+                    **_curve_style(drawn, algo, colors, learners))
             drawn += 1
         if drawn:
             ax.set_yscale("log")
@@ -252,7 +256,8 @@ def plot_burst_ccdf(histograms: Mapping[str, pd.DataFrame], colors: Mapping[str,
     return fig
 
 
-def plot_train_reward(curves: Mapping[str, pd.DataFrame], colors: Mapping[str, str]) -> Figure:
+def plot_train_reward(curves: Mapping[str, pd.DataFrame], colors: Mapping[str, str],
+                      learners: Collection[str] = ()) -> Figure:
     """Mean training reward per episode (columns ``episode``, ``mean_reward``)."""
     with _rc():
         fig, ax = _figure()
@@ -261,7 +266,8 @@ def plot_train_reward(curves: Mapping[str, pd.DataFrame], colors: Mapping[str, s
             if curve.empty:
                 continue
             c = curve.sort_values("episode")
-            ax.plot(c["episode"], c["mean_reward"], lw=0.9, **_curve_style(drawn, algo, colors))
+            ax.plot(c["episode"], c["mean_reward"], lw=0.9,
+                    **_curve_style(drawn, algo, colors, learners))
             drawn += 1
         if not drawn:
             _no_data(ax, "training curve")

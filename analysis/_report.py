@@ -9,7 +9,6 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import optuna
 import pandas as pd
 
 from . import _plots
@@ -21,15 +20,15 @@ from ._report_info import (
     ReportInfo,
     build_report_info,
     compute_fronts,
-    find_missing_artifacts,
     shared_scale,
     train_time_table,
 )
 from ._report_md import diagnostics_lines, format_summary, markdown_table, render_markdown
 from ._stats import DEFAULT_ALPHA
+from ._table import ALGO_COLUMNS
 
 __all__ = ["FIGURES", "Fronts", "MissingArtifact", "ReportInfo", "ReportResult",
-           "build_report_info", "compute_fronts", "diagnostics_lines", "find_missing_artifacts",
+           "build_report_info", "compute_fronts", "diagnostics_lines",
            "format_summary", "markdown_table", "shared_scale", "train_time_table",
            "write_report"]
 
@@ -60,50 +59,59 @@ def _draw_figures(info: ReportInfo, out_dir: Path, formats: Sequence[str]
                   ) -> dict[str, list[Path]]:
     fronts, data = info.fronts, info.rep
     colors = _plots.algo_colors(fronts.algos)
+    learners = fronts.learners
     a_th, frac = info.availability_th, info.feasible_fraction
     figs = {
-        "pareto": _plots.plot_pareto(fronts.fronts, fronts.algos, colors),
+        "pareto": _plots.plot_pareto(fronts.fronts, fronts.algos, colors, learners),
         "cdf_unavailability": _plots.plot_cdf(
             {a: d["unavailability"].to_numpy(float) for a, d in data.episodes.items()},
             colors, "per-episode unavailability $1 - A$ (fraction of slots)",
             vline=1.0 - a_th, vline_label=f"$1 - A_{{th}}$ = {1.0 - a_th:g}", hline=frac,
+            learners=learners,
         ),
         "cdf_energy": _plots.plot_cdf(
             {a: d["energy_fraction"].to_numpy(float) for a, d in data.episodes.items()},
             colors, r"per-episode energy fraction $\overline{\zeta m}/(\zeta_{max} M_{max})$",
+            learners=learners,
         ),
-        "cdf_bursts": _plots.plot_burst_ccdf(data.bursts, colors),
-        "train_reward": _plots.plot_train_reward(data.curves, colors),
+        "cdf_bursts": _plots.plot_burst_ccdf(data.bursts, colors, learners),
+        "train_reward": _plots.plot_train_reward(data.curves, colors, learners),
     }  # fmt: skip
     return {name: _plots.save_figure(fig, out_dir, name, formats) for name, fig in figs.items()}
 
 
 def _trials_csv(trials: pd.DataFrame) -> pd.DataFrame:
     first = [c for c in TRIAL_CSV_FIRST if c in trials.columns]
-    return trials[first + [c for c in trials.columns if c not in first]]
+    rest = [c for c in trials.columns if c not in first and c not in ALGO_COLUMNS]
+    return trials[first + rest]
 
 
 def write_report(
-    storage: str | optuna.storages.BaseStorage,
-    studies: list[str] | None = None,
+    trials: pd.DataFrame,
     out_dir: str | Path = "results/report",
     formats: Sequence[str] = ("png",),
     ref: Sequence[float] = DEFAULT_REF,
     alpha: float = DEFAULT_ALPHA,
+    *,
+    storage_label: str = "a trials table",
+    missing: Sequence[MissingArtifact] = (),
+    importances: pd.DataFrame | None = None,
 ) -> ReportResult:
-    """Load the studies, compute the fronts once and write tables, figures and REPORT.md.
+    """Compute the fronts of a trials table once and write tables, figures and REPORT.md.
+
+    ``storage_label``, ``missing`` and ``importances`` as in :func:`build_report_info`.
 
     Writes into ``out_dir``: trials.csv, fronts.csv, summary.csv, train_time.csv,
     missing_artifacts.csv, one file per figure and format (pareto, cdf_unavailability,
     cdf_energy, cdf_bursts, train_reward) and REPORT.md.
 
     Raises:
-        ReportError: no study, unknown study, or no COMPLETE trial.
+        ReportError: no trial, or no COMPLETE trial.
     """
     formats = tuple(dict.fromkeys(f.lower().lstrip(".") for f in formats))
     if not formats or not set(formats) <= {"png", "pdf", "svg"}:
         raise ValueError(f"formats must be a non-empty subset of png, pdf, svg: {formats!r}")
-    info = build_report_info(storage, studies, ref, alpha)
+    info = build_report_info(trials, storage_label, missing, importances, ref, alpha)
     trials, fronts, train_time, missing = info.trials, info.fronts, info.train_time, info.missing
 
     out = Path(out_dir)

@@ -14,28 +14,17 @@ unless the caller passes another; it is written in summary.csv and REPORT.md.
 
 from __future__ import annotations
 
-import json
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import optuna
 import pandas as pd
 
-from study._trial import sha256_file
-
 from ._hull import lower_hull
-from ._load import (
-    LEARNERS,
-    ReportError,
-    algo_order,
-    feasible_trials,
-    load_trials,
-    param_importances,
-)
 from ._pareto import DEFAULT_REF, hypervolume_2d
 from ._stats import DEFAULT_ALPHA, add_intervals
+from ._table import ReportError, algo_order, feasible_trials, learner_algos
 
 FRONT_COLUMNS: tuple[str, ...] = (
     "study", "algo", "number", "w1", "param", "param_value", "f1", "energy_fraction",
@@ -58,12 +47,6 @@ FIGURES: tuple[str, ...] = (
 )  # fmt: skip
 
 
-ARTIFACT_FILES: tuple[str, ...] = ("episodes.csv", "bursts.csv", "metrics.json")
-
-
-LEARNER_ARTIFACT_FILES: tuple[str, ...] = ("train_curve.csv",)
-
-
 @dataclass(frozen=True)
 class Fronts:
     """Result of :func:`compute_fronts`, consumed unchanged by the CSVs and the figures.
@@ -81,6 +64,7 @@ class Fronts:
     ref: tuple[float, float]
     scale: tuple[float, float]
     algos: list[str]
+    learners: frozenset[str] = frozenset()  # the algorithms that learn (the rest: references)
 
 
 @dataclass(frozen=True)
@@ -172,7 +156,7 @@ def compute_fronts(
     """Per algorithm: feasible trials → non-dominated set → lower hull, HV and representative.
 
     Args:
-        df: a trials table from :func:`load_trials` (any states).
+        df: a trials table (:mod:`._table`; any states).
         ref: hypervolume reference point shared by all algorithms.
         scale: normalisation (s1, s2); default :func:`shared_scale` of all feasible trials.
     """
@@ -181,7 +165,7 @@ def compute_fronts(
     ref_t = (float(ref[0]), float(ref[1]))
     feas = feasible_trials(df)
     scale_t = shared_scale(feas) if scale is None else (float(scale[0]), float(scale[1]))
-    algos = algo_order(df["algo"]) if len(df) else []
+    algos = algo_order(df)
     parts, rows = [], []
     for algo in algos:
         g = feas[feas["algo"] == algo]
@@ -198,13 +182,13 @@ def compute_fronts(
     for col in ("non_dominated", "supported", "on_hull", "representative"):
         fronts[col] = fronts[col].astype(bool)
     summary = pd.DataFrame(rows, columns=list(SUMMARY_COLUMNS))
-    return Fronts(fronts, summary, ref_t, scale_t, algos)
+    return Fronts(fronts, summary, ref_t, scale_t, algos, frozenset(learner_algos(df)))
 
 
 def train_time_table(df: pd.DataFrame) -> pd.DataFrame:
     """Table III analogue: training time per step (ms) per algorithm over COMPLETE trials."""
     rows = []
-    for algo in algo_order(df["algo"]) if len(df) else []:
+    for algo in algo_order(df):
         g = df[(df["algo"] == algo) & (df["state"] == "COMPLETE")]
         ms = g["train_ms_per_step"].to_numpy(dtype=float)
         ms = ms[np.isfinite(ms)]
@@ -219,48 +203,6 @@ def train_time_table(df: pd.DataFrame) -> pd.DataFrame:
     return pd.DataFrame(
         rows, columns=["algo", "trials", "ms_per_step_mean", "ms_per_step_std", "train_steps_mean"]
     )
-
-
-def _expected_files(algo: str) -> tuple[str, ...]:
-    return ARTIFACT_FILES + (LEARNER_ARTIFACT_FILES if algo in LEARNERS else ())
-
-
-def _changed_files(adir: Path, stored: object) -> tuple[str, ...]:
-    """Artifacts whose SHA-256 is not the one their trial stored when it completed."""
-    if not isinstance(stored, str) or not stored:
-        return ()
-    try:
-        hashes = json.loads(stored)
-    except ValueError:
-        return ("stored hashes unreadable",)
-    out = []
-    for name, want in hashes.items():
-        path = adir / name
-        if path.is_file():
-            if sha256_file(path) != want:
-                out.append(f"{name} changed since its trial completed")
-    return tuple(out)
-
-
-def find_missing_artifacts(df: pd.DataFrame) -> list[MissingArtifact]:
-    """COMPLETE trials whose ``artifact_dir`` (or some expected file in it) is not present.
-
-    Relative directories are resolved against the current working directory.
-    """
-    missing = []
-    for row in df[df["state"] == "COMPLETE"].itertuples(index=False):
-        expected = _expected_files(row.algo)
-        adir = row.artifact_dir if isinstance(row.artifact_dir, str) and row.artifact_dir else None
-        if adir is None:
-            lost = ("artifact_dir not recorded",)
-        elif not Path(adir).is_dir():
-            lost = ("directory not found",)
-        else:
-            lost = tuple(f for f in expected if not (Path(adir) / f).is_file())
-            lost += _changed_files(Path(adir), getattr(row, "artifact_sha256", None))
-        if lost:
-            missing.append(MissingArtifact(row.study, row.algo, int(row.number), adir, lost))
-    return missing
 
 
 def _read_csv(adir: object, name: str, columns: Sequence[str]) -> pd.DataFrame | None:
@@ -302,7 +244,7 @@ def _representative_data(fronts: Fronts, untrusted: set[tuple[str, int]]) -> _Re
         bursts = _read_csv(adir, "bursts.csv", ("length", "count"))
         if bursts is not None:
             bu[algo] = bursts
-        if algo in LEARNERS:
+        if algo in fronts.learners:
             curve = _read_csv(adir, "train_curve.csv", ("episode", "mean_reward"))
             if curve is not None:
                 cu[algo] = curve
@@ -314,29 +256,13 @@ def _representative_data(fronts: Fronts, untrusted: set[tuple[str, int]]) -> _Re
 
 def _thresholds(trials: pd.DataFrame) -> tuple[float, float]:
     """(A_th, feasible fraction) of the stored scenarios (the defaults where none is stored)."""
-    from envs import ScenarioConfig
+    from linkadapt.envs import ScenarioConfig
 
     default = ScenarioConfig()
     a_th = pd.to_numeric(trials["availability_th"], errors="coerce").dropna()
     frac = pd.to_numeric(trials["feasible_fraction_th"], errors="coerce").dropna()
     return (float(a_th.iloc[0]) if len(a_th) else default.availability_th,
             float(frac.iloc[0]) if len(frac) else default.feasible_fraction)
-
-
-def _storage_label(storage: str | optuna.storages.BaseStorage) -> str:
-    """The storage as REPORT.md names it: its URL (password hidden) or journal file path."""
-    from study._storage import redact
-
-    if isinstance(storage, str):
-        return redact(storage)
-    url = getattr(storage, "url", None)  # an RDB storage keeps the URL it was opened with
-    if isinstance(url, str):
-        return redact(url)
-    backend = getattr(storage, "_backend", None)  # a journal: its file (Optuna 5.1 internals)
-    path = getattr(backend, "_file_path", None)
-    if isinstance(path, str):
-        return path
-    return type(storage).__name__
 
 
 # ---------------------------------------------------------------------------------- writing
@@ -359,25 +285,31 @@ class ReportInfo:
 
 
 def build_report_info(
-    storage: str | optuna.storages.BaseStorage,
-    studies: list[str] | None = None,
+    trials: pd.DataFrame,
+    storage_label: str,
+    missing: Sequence[MissingArtifact] = (),
+    importances: pd.DataFrame | None = None,
     ref: Sequence[float] = DEFAULT_REF,
     alpha: float = DEFAULT_ALPHA,
 ) -> ReportInfo:
-    """Load the studies and compute fronts, hulls, hypervolumes, representatives and checks.
+    """Compute fronts, hulls, hypervolumes, representatives and checks from a trials table.
+
+    ``storage_label`` names where the trials came from (REPORT.md shows it); ``missing`` lists
+    the trials whose artifacts are not on this machine or changed (their per-episode data is
+    not read); ``importances`` has columns study, param, importance.
 
     Raises:
-        ReportError: no study, unknown study, or no COMPLETE trial.
+        ReportError: no trial, or no COMPLETE trial.
     """
-    trials = load_trials(storage, studies)
     if trials.empty:
         raise ReportError("no trials to report: the storage holds no study or no trial")
     if not (trials["state"] == "COMPLETE").any():
         raise ReportError(f"no complete trial among the {len(trials)} trials in storage")
     trials = add_intervals(trials, alpha)
     fronts = compute_fronts(trials, ref)
-    missing = find_missing_artifacts(trials)
     a_th, frac = _thresholds(trials)
     rep = _representative_data(fronts, {(m.study, m.number) for m in missing})
-    return ReportInfo(_storage_label(storage), trials, fronts, train_time_table(trials),
-                      missing, rep, a_th, frac, param_importances(storage, studies))
+    if importances is None:
+        importances = pd.DataFrame(columns=["study", "param", "importance"])
+    return ReportInfo(storage_label, trials, fronts, train_time_table(trials), list(missing),
+                      rep, a_th, frac, importances)

@@ -8,8 +8,10 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from ._load import LEARNERS
+from ._format import fmt
+from ._judged import DEPENDENCE_DB, judged_trial
 from ._report_info import FIGURES, ReportInfo
+from ._table import learner_algos
 
 _SUMMARY_VIEW: tuple[tuple[str, str], ...] = (
     ("algo", "algo"),
@@ -31,17 +33,7 @@ _SUMMARY_VIEW: tuple[tuple[str, str], ...] = (
 
 
 def _fmt(value: object, digits: int = 4) -> str:
-    if value is None or (isinstance(value, float) and not np.isfinite(value)):
-        return "-"
-    if isinstance(value, bool | np.bool_):
-        return "yes" if value else "no"
-    if isinstance(value, int | np.integer):
-        return str(int(value))
-    if isinstance(value, float | np.floating):
-        if float(value).is_integer() and abs(value) < 1e9:
-            return str(int(value))
-        return f"{float(value):.{digits}g}"
-    return str(value)
+    return fmt(value, digits)
 
 
 def _cells(summary: pd.DataFrame) -> tuple[list[str], list[list[str]]]:
@@ -84,11 +76,11 @@ def diagnostics_lines(trials: pd.DataFrame) -> list[str]:
     if "constant_policy" not in trials.columns:
         return []
     out = []
-    done = trials[(trials["state"] == "COMPLETE") & trials["algo"].isin(LEARNERS)]
+    done = trials[(trials["state"] == "COMPLETE") & trials["algo"].isin(learner_algos(trials))]
     for algo, g in done.groupby("algo", sort=False):
-        feas = g[g["feasible"]]
-        pick = (feas if len(feas) else g).sort_values("energy_fraction").iloc[0]
-        which = "best feasible point" if len(feas) else "least-energy trial (none is feasible)"
+        pick = judged_trial(g)
+        which = "best feasible point" if pick["feasible"] else \
+            "trial nearest feasibility (none is feasible)"
         dep = pick.get("obs_dependence_db")
         dep_txt = f"{float(dep):.1f} dB" if dep is not None and pd.notna(dep) else "?"
         if bool(pick.get("constant_policy")) is True:
@@ -97,7 +89,7 @@ def diagnostics_lines(trials: pd.DataFrame) -> list[str]:
         elif bool(pick.get("outage_farming")) is True:
             out.append(f"- **{algo}**: its {which}, trial {int(pick['number'])}, farms outages: "
                        "infeasible while spending less than the genie.")
-        elif dep is not None and pd.notna(dep) and float(dep) >= 1.0:
+        elif dep is not None and pd.notna(dep) and float(dep) >= DEPENDENCE_DB:
             out.append(f"- **{algo}**: its {which}, trial {int(pick['number'])}, depends on its "
                        f"observation: its mean power moves by {dep_txt} across the deciles of "
                        "what it observes.")

@@ -30,12 +30,11 @@ TARGET_HOURS = 3.0
 
 def step_ms(algo: str, quick: bool) -> dict:
     """ms per training step of ``algo`` with its aligned settings, after learning starts."""
-    from envs import InXLinkEnv, OmegaConditioned, formulation
+    from linkadapt.envs import InXLinkEnv, OmegaConditioned, formulation
 
     cfg = formulation("aligned")
     if algo == "ql":
-        from study._algos import ALGORITHMS
-        from study._ql import QLearner
+        from linkadapt.study.agents import ALGORITHMS, QLearner
 
         steps = 5_000 if quick else 25_000
         agent = QLearner(grid=cfg.ql_bins, seed=0, action_dims=cfg.action_dim,
@@ -45,8 +44,7 @@ def step_ms(algo: str, quick: bool) -> dict:
         return {"ms_per_step": round(1e3 * t.seconds / steps, 4), "load": t.load}
     from stable_baselines3.common.monitor import Monitor
 
-    from study._algos import ALGORITHMS
-    from study._sb3 import build_model
+    from linkadapt.study.agents import ALGORITHMS, build_model
 
     env = Monitor(OmegaConditioned(InXLinkEnv(cfg), 1e-3, 1 - 1e-3))
     env.reset(seed=0)
@@ -70,8 +68,8 @@ def run_front(root: str, agent: str, trials: int, train_episodes: int,
     """One SAC study of the aligned formulation, ``--jobs 2``: its steps and wall time."""
     from optuna.trial import TrialState
 
-    from envs import formulation
-    from study import StudyConfig, open_study, run_study
+    from linkadapt.envs import formulation
+    from linkadapt.study import StudyConfig, open_study, run_study
 
     cfg = StudyConfig(algo="sac", study=f"front-{agent}", storage=f"sqlite:///{root}/s.db",
                       trials=trials, preset="aligned", space="aligned",

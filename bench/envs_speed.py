@@ -45,7 +45,7 @@ def measure_envs(quick: bool = False) -> dict:
     "env_step_us_wrapped": µs} for the default scenario (1000 × 500; 200 × 500 when quick)."""
     import gymnasium as gym
 
-    from envs import ENV_ID, InXLinkEnv, ScenarioConfig, make_reference, simulate
+    from linkadapt.envs import ENV_ID, InXLinkEnv, ScenarioConfig, make_reference, simulate
 
     cfg = ScenarioConfig()
     episodes = 200 if quick else 1000

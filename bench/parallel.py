@@ -29,7 +29,7 @@ def run_config(root: str, jobs: int, trials: int, train_episodes: int) -> dict:
     """One configuration, measured in the process it is called in (see ``_run``)."""
     from optuna.trial import TrialState
 
-    from study import StudyConfig, open_study, run_study
+    from linkadapt.study import StudyConfig, open_study, run_study
 
     cfg = StudyConfig(algo="ql", study=f"scaling-jobs{jobs}", storage=f"sqlite:///{root}/s.db",
                       trials=trials, train_episodes=train_episodes, test_episodes=200,

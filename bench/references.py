@@ -13,7 +13,7 @@ TARGET_SECONDS = 1.0
 
 
 def measure_references(quick: bool = False) -> dict:
-    from envs import ScenarioConfig, make_reference, simulate
+    from linkadapt.envs import ScenarioConfig, make_reference, simulate
 
     cfg = ScenarioConfig()
     repeats = 3 if quick else 5

@@ -21,9 +21,8 @@ def trained_sac(train_steps: int):
     """A SAC model with the paper's settings (nets 256×256, buffer 1e6) after a short training."""
     from stable_baselines3.common.monitor import Monitor
 
-    from envs import InXLinkEnv, ScenarioConfig
-    from study._algos import ALGORITHMS
-    from study._sb3 import build_model
+    from linkadapt.envs import InXLinkEnv, ScenarioConfig
+    from linkadapt.study.agents import ALGORITHMS, build_model
 
     env = Monitor(InXLinkEnv(ScenarioConfig()))
     env.reset(seed=0)
@@ -34,8 +33,8 @@ def trained_sac(train_steps: int):
 
 def equivalence(model, cfg) -> dict:
     """Largest |fast − predict| over the observations of a recorded run (and per-slot batches)."""
-    from envs import simulate
-    from study._sb3 import SB3Policy
+    from linkadapt.envs import simulate
+    from linkadapt.study.agents import SB3Policy
 
     fast = SB3Policy(model)
     rec = simulate(fast, cfg, episodes=40, seed=1, record=True)
@@ -53,8 +52,8 @@ def measure_test_phase(quick: bool = False) -> dict:
     from stable_baselines3.common.evaluation import evaluate_policy
     from stable_baselines3.common.monitor import Monitor
 
-    from envs import InXLinkEnv, ScenarioConfig, simulate
-    from study._sb3 import PredictPolicy, SB3Policy
+    from linkadapt.envs import InXLinkEnv, ScenarioConfig, simulate
+    from linkadapt.study.agents import PredictPolicy, SB3Policy
 
     threads = pin_threads()
     cfg = ScenarioConfig()

@@ -79,8 +79,7 @@ class NullEnv(gym.Env):
 def _model(algo: str, env: gym.Env):
     from stable_baselines3.common.monitor import Monitor
 
-    from study._algos import ALGORITHMS
-    from study._sb3 import build_model
+    from linkadapt.study.agents import ALGORITHMS, build_model
 
     menv = Monitor(env)
     menv.reset(seed=0)
@@ -97,8 +96,8 @@ def _chunk_seconds(model, steps: int) -> tuple[float, float, float]:
 
 def _test_seconds(model, quick: bool) -> float:
     """The batched 1000 × 500 test of this model (200 episodes scaled by 5 when quick)."""
-    from envs import ScenarioConfig, simulate
-    from study._sb3 import SB3Policy
+    from linkadapt.envs import ScenarioConfig, simulate
+    from linkadapt.study.agents import SB3Policy
 
     episodes = 200 if quick else PAPER_TEST_EPISODES
     with Timer() as t:
@@ -107,7 +106,7 @@ def _test_seconds(model, quick: bool) -> float:
 
 
 def measure_algo(algo: str, quick: bool) -> dict:
-    from envs import InXLinkEnv, ScenarioConfig
+    from linkadapt.envs import InXLinkEnv, ScenarioConfig
 
     cfg = ScenarioConfig()
     models = {"env": _model(algo, InXLinkEnv(cfg)), "null": _model(algo, NullEnv(InXLinkEnv(cfg)))}

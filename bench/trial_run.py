@@ -43,7 +43,7 @@ def _vm_hwm_kib() -> int | None:
 def child(config: dict) -> dict:
     from optuna.trial import TrialState
 
-    from study import StudyConfig, open_study, run_study
+    from linkadapt.study import StudyConfig, open_study, run_study
 
     with tempfile.TemporaryDirectory(prefix="bench-trial-") as root:
         cfg = StudyConfig(algo="sac", study="bench-sac-paper", preset="paper",

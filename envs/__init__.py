@@ -55,7 +55,7 @@ from ._policies import (
 
 ENV_ID = "linkadapt/InXLink-v0"
 if ENV_ID not in registry:
-    register(id=ENV_ID, entry_point="envs._env:InXLinkEnv")
+    register(id=ENV_ID, entry_point="linkadapt.envs._env:InXLinkEnv")
 
 __all__ = [
     "EDGE_TOL_DB",

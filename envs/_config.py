@@ -122,10 +122,6 @@ class ScenarioConfig:
         return self.zeta_max * self.m_max
 
     @property
-    def w2(self) -> float:
-        return 1.0 - self.w1
-
-    @property
     def action_dim(self) -> int:
         """2 (power, blocklength), or 1 (power) when ``blocklength='max'``."""
         return 1 if self.blocklength == "max" else 2

@@ -22,114 +22,34 @@ from typing import Any
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-# pytest puts this folder (tests/) on sys.path for this conftest; its sub-folders tests/envs,
-# tests/study and tests/analysis would then shadow the real packages as namespace packages.
-if str(ROOT) not in sys.path[:1]:
-    sys.path.insert(0, str(ROOT))
 PG_SERVER = os.environ.get("LINKADAPT_TEST_PG", "postgresql://postgres@127.0.0.1:5432/test")
 
 CliResult = tuple[int, str, str]
 
-#: ``python -c KILLER ARGS`` runs the real CLI in a process that SIGKILLs itself at the point
-#: named by ``KILL_AT``, on the ``KILL_NTH``-th time it gets there (default 2: the second
-#: trial). Precise kill points without any test hook in the product code.
-KILLER = r"""
-import os, signal, sys
-import study._worker as R
-import study._trial as T
-
-point, calls = os.environ["KILL_AT"], [0]
-nth = int(os.environ.get("KILL_NTH", "2"))
-
-def due():
-    calls[0] += 1
-    return calls[0] == nth  # the second trial of this process, by default
-
-def die():
-    os.kill(os.getpid(), signal.SIGKILL)
-
-if point == "test":  # the model is saved, the test phase has begun
-    real_sim = T.simulate
-    def simulate(*a, **k):
-        if due():
-            die()
-        return real_sim(*a, **k)
-    T.simulate = simulate
-elif point == "write":  # artifacts half-written: two files truncated mid-way
-    real_write = T.write_artifacts
-    def write_artifacts(folder, out, meta):
-        real_write(folder, out, meta)
-        if due():
-            for name in ("episodes.csv", "metrics.json"):
-                data = (folder / name).read_bytes()
-                (folder / name).write_bytes(data[: len(data) // 2])
-            die()
-    T.write_artifacts = write_artifacts
-elif point == "after-constraint":  # the constraint is stored, the trial not yet COMPLETE
-    import optuna
-    real_set = optuna.trial.Trial.set_constraint
-    def set_constraint(self, *a, **k):
-        real_set(self, *a, **k)
-        if due():
-            die()
-    optuna.trial.Trial.set_constraint = set_constraint
-elif point == "mid-train":  # QL killed after some of its training steps, whatever the speed
-    import study._ql as Q
-    real_learn = Q.QLearner.learn
-    def learn(self, env, total_steps, **kw):
-        if due():
-            real_learn(self, env, max(1, total_steps // 4))
-            die()
-        return real_learn(self, env, total_steps, **kw)
-    Q.QLearner.learn = learn
-elif point == "after-rename":  # artifacts in place, the trial not yet told COMPLETE
-    real_run = R.run_trial
-    def run_trial(*a, **k):
-        out = real_run(*a, **k)
-        if due():
-            die()
-        return out
-    R.run_trial = run_trial
-elif point == "shared-before-rename":  # hashed, marked and flushed, not yet in place
-    import study._shared as S
-    real_fsync = S._fsync_tree
-    def fsync_tree(folder):
-        real_fsync(folder)
-        if due():
-            die()
-    S._fsync_tree = fsync_tree
-elif point == "shared-after-publish":  # in place, complete; the builder dies before using it
-    import study._shared as S
-    real_publish = S._publish
-    def publish(tmp, final):
-        real_publish(tmp, final)
-        if due():
-            die()
-    S._publish = publish
-
-from study.cli import main
-sys.exit(main(sys.argv[1:]))
-"""
+#: ``python KILLER ARGS`` runs the real CLI in a process that SIGKILLs itself at the point named
+#: by ``KILL_AT`` (tests/hooks/killpoints.py): precise kill points, no test hook in the product.
+KILLER = str(ROOT / "tests" / "hooks" / "killpoints.py")
+#: The folder whose ``sitecustomize`` stalls every trial's training (the ``stall`` fixture).
+HOOKS = ROOT / "tests" / "hooks"
 
 
 
 def cli_env(extra: dict[str, str] | None = None) -> dict[str, str]:
-    """Environment of a CLI subprocess: this checkout first on the path, no debug tracebacks."""
+    """Environment of a CLI subprocess: no debug tracebacks, no host-name override."""
     env = dict(os.environ)
     env.pop("LINKADAPT_DEBUG", None)
     env.pop("LINKADAPT_HOSTNAME", None)
-    env["PYTHONPATH"] = os.pathsep.join([str(ROOT), env.get("PYTHONPATH", "")]).rstrip(os.pathsep)
     env.update(extra or {})
     return env
 
 
 def cli_command(*args: str) -> list[str]:
-    return [sys.executable, "-m", "study.cli", *map(str, args)]
+    return [sys.executable, "-m", "linkadapt", *map(str, args)]
 
 
 def run_cli_in(cwd: Path, *args: str, env: dict[str, str] | None = None,
                timeout: float = 180) -> CliResult:
-    """Run ``python -m study.cli ARGS`` in ``cwd``; return (exit code, stdout, stderr)."""
+    """Run ``python -m linkadapt ARGS`` in ``cwd``; return (exit code, stdout, stderr)."""
     p = subprocess.run(cli_command(*args), cwd=cwd, env=cli_env(env), capture_output=True,
                        text=True, timeout=timeout)
     return p.returncode, p.stdout, p.stderr
@@ -232,7 +152,7 @@ def pg_url(uid: str) -> str:
         else:
             import optuna
 
-            from study._storage import open_storage
+            from linkadapt.study.storage._open import open_storage
 
             storage = open_storage(url)
             for s in optuna.get_all_study_summaries(storage):
@@ -250,7 +170,7 @@ REF_FILES = ("episodes.csv", "bursts.csv", "metrics.json", "trial.json", "model.
 def _load_trials(url: str, name: str) -> list:
     import optuna
 
-    from study._storage import open_storage
+    from linkadapt.study.storage._open import open_storage
 
     study = optuna.load_study(study_name=name, storage=open_storage(url))
     return study.get_trials(deepcopy=False)
@@ -270,8 +190,8 @@ def _check_exact(trials: list[Any], n: int, folder: Path, test_episodes: int,
     import pandas as pd
     from optuna.trial import TrialState
 
-    from study._status import verify_trial
-    from study._trial import COMPLETE_MARKER, PARTIAL_GLOB
+    from linkadapt.study.artifacts._folder import COMPLETE_MARKER, PARTIAL_GLOB
+    from linkadapt.study.evidence._status import verify_trial
 
     complete = [t for t in trials if t.state == TrialState.COMPLETE]
     running = {t.number for t in trials if t.state == TrialState.RUNNING}
@@ -318,56 +238,21 @@ def check_exact() -> Callable[..., None]:
 
 # --- a training stall at a known point, for kill and interrupt tests ---------------------
 
-_STALL = r'''
-import os, time
-
-def _stall(kind):
-    d = os.environ["LINKADAPT_STALL_DIR"]
-    with open(os.path.join(d, f"train-{kind}-{os.getpid()}"), "w"):
-        pass
-    while True:  # until a signal ends this process (or interrupts the trial)
-        time.sleep(0.05)
-
-if os.environ.get("LINKADAPT_STALL_DIR"):
-    import study._ql as _Q
-    _real_learn = _Q.QLearner.learn
-    def _learn(self, env, total_steps, **kw):
-        _real_learn(self, env, max(1, total_steps // 10))
-        _stall("ql")
-    _Q.QLearner.learn = _learn
-
-    import study._sb3 as _S
-    from stable_baselines3.common.callbacks import BaseCallback as _CB
-    class _StallCallback(_CB):
-        def _on_step(self):
-            if self.num_timesteps >= 100:
-                _stall("sb3")
-            return True
-    _real_build = _S.build_model
-    def _build_model(*a, **k):
-        model = _real_build(*a, **k)
-        real = model.learn
-        model.learn = lambda *a2, **k2: real(*a2, **{**k2, "callback": _StallCallback()})
-        return model
-    _S.build_model = _build_model
-'''
 
 
 @pytest.fixture
 def stall(tmp_path: Path) -> Callable[[], tuple[dict[str, str], Callable[[int], None]]]:
     """``env, wait = stall()``: run the CLI with ``env`` and every trial's training stalls
-    (in every worker process, via a ``sitecustomize``) after a tenth of its QL steps or 100 SB3
+    (in every worker process, via tests/hooks/sitecustomize.py) after a tenth of its QL steps or
+    100 SB3
     steps, and never finishes; ``wait(n, proc)`` returns once n trials are stalled there. A
     kill or Ctrl-C then lands mid-training whatever the machine's speed."""
-    hooks = tmp_path / "_stall_hooks"
-    hooks.mkdir()
-    (hooks / "sitecustomize.py").write_text(_STALL)
     marks = tmp_path / "_stalled"
     marks.mkdir()
 
     def make() -> tuple[dict[str, str], Callable[..., None]]:
         env = {"LINKADAPT_STALL_DIR": str(marks),
-               "PYTHONPATH": os.pathsep.join([str(hooks), str(ROOT)])}
+               "PYTHONPATH": str(HOOKS)}
 
         def wait(n: int, proc: subprocess.Popen | None = None, timeout: float = 120) -> None:
             import time

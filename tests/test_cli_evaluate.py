@@ -12,7 +12,7 @@ KEYS = {
 
 def _cli(*args):
     return subprocess.run(
-        [sys.executable, "-m", "study.cli", *args], capture_output=True, text=True, timeout=120
+        [sys.executable, "-m", "linkadapt", *args], capture_output=True, text=True, timeout=120
     )
 
 
@@ -56,7 +56,7 @@ def test_bad_input_one_line_error():
     procs = []
     for args in BAD:
         extra = [] if "--episodes" in args else ["--episodes", "2", "--steps", "5"]
-        cmd = [sys.executable, "-m", "study.cli", "evaluate", *args, *extra]
+        cmd = [sys.executable, "-m", "linkadapt", "evaluate", *args, *extra]
         procs.append(subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                                       text=True))
     for args, proc in zip(BAD, procs, strict=True):

@@ -1,13 +1,16 @@
 """``import linkadapt``: the toolkit's main entry points under one name.
 
-The project's top level is fixed to ``envs/``, ``study/`` and ``analysis/`` (one package per
-job), so this facade lives here and pyproject maps the name ``linkadapt`` onto this folder
-(``[tool.setuptools] package-dir``); it only re-exports, and defines nothing of its own::
+The installed package ``linkadapt`` holds ``linkadapt.envs`` (the physics and the Gymnasium
+environment), ``linkadapt.analysis`` (fronts, figures, the report, from tables) and
+``linkadapt.study`` (running, storing and judging studies). The repository keeps them as its
+top-level folders ``envs/``, ``analysis/`` and ``study/``; pyproject maps them under the one
+name (``[tool.setuptools.package-dir]``), and this facade lives in ``study/_linkadapt``. It
+only re-exports, and defines nothing of its own::
 
     import linkadapt
     linkadapt.__version__
     linkadapt.run_study(linkadapt.StudyConfig(algo="sac", trials=20))
-    linkadapt.write_report("sqlite:///results/studies.db")
+    linkadapt.write_study_report("sqlite:///results/studies.db")
     env = linkadapt.InXLinkEnv(linkadapt.ScenarioConfig())
 
 Importing it changes no global state. ``main`` is the ``linkadapt`` command itself: it loads
@@ -19,8 +22,8 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
-from analysis import compare_fronts, load_trials, write_report
-from envs import (
+from linkadapt.analysis import compare_fronts, write_report
+from linkadapt.envs import (
     ENV_ID,
     ConditionedPolicy,
     InXLinkEnv,
@@ -30,7 +33,7 @@ from envs import (
     make_reference,
     simulate,
 )
-from study import (
+from linkadapt.study import (
     ALGORITHMS,
     PRESETS,
     EvalRequest,
@@ -42,15 +45,17 @@ from study import (
     get_algo,
     get_preset,
     judge_studies,
+    load_trials,
     open_study,
     run_study,
+    write_study_report,
 )
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the ``linkadapt`` command line with ``argv`` (default ``sys.argv[1:]``); returns the
     exit status. It changes this process as the command would (see the module docstring)."""
-    from study.cli import main as _main
+    from linkadapt.study.cli import main as _main
 
     return _main(argv)
 
@@ -81,4 +86,5 @@ __all__ = [
     "run_study",
     "simulate",
     "write_report",
+    "write_study_report",
 ]

@@ -8,7 +8,7 @@ import pandas as pd
 import pytest
 from test_analysis_pareto import brute_hypervolume
 
-from analysis import compare_fronts, comparison_markdown
+from linkadapt.analysis import compare_fronts, comparison_markdown
 
 
 def _rows(study: str, pts: np.ndarray, feasible: np.ndarray, steps: int,

@@ -7,7 +7,7 @@ from fractions import Fraction
 import numpy as np
 import pytest
 
-from analysis import lower_hull, non_dominated
+from linkadapt.analysis import lower_hull, non_dominated
 
 
 def brute_hull(pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

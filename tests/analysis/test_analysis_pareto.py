@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from analysis import hypervolume_2d, non_dominated
+from linkadapt.analysis import hypervolume_2d, non_dominated
 
 
 def brute_non_dominated(pts: np.ndarray) -> np.ndarray:

@@ -6,7 +6,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from analysis import add_intervals, f1_upper_bound, wilson_interval
+from linkadapt.analysis import add_intervals, f1_upper_bound, wilson_interval
 
 
 def test_wilson_hand_values() -> None:

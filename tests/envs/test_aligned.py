@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 
-from envs import (
+from linkadapt.envs import (
     InXLinkEnv,
     ScenarioConfig,
     dual_update,

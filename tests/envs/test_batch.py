@@ -3,10 +3,17 @@
 import numpy as np
 import pytest
 
-from envs import InXLinkEnv, ScenarioConfig, draw_episode, episode_seeds, make_reference, simulate
-from envs import metrics as mx
-from envs._batch import draw_gains, episode_rng
-from envs._channel import draw_episodes
+from linkadapt.envs import (
+    InXLinkEnv,
+    ScenarioConfig,
+    draw_episode,
+    episode_seeds,
+    make_reference,
+    simulate,
+)
+from linkadapt.envs import metrics as mx
+from linkadapt.envs._batch import draw_gains, episode_rng
+from linkadapt.envs._channel import draw_episodes
 
 SCENARIOS = [
     {},

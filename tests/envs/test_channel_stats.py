@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 from scipy.special import j0
 
-from envs import ScenarioConfig, ar1_fading, block_fading, interferer_power, mean_inrs
-from envs._batch import episode_rng
-from envs._channel import draw_episodes
+from linkadapt.envs import ScenarioConfig, ar1_fading, block_fading, interferer_power, mean_inrs
+from linkadapt.envs._batch import episode_rng
+from linkadapt.envs._channel import draw_episodes
 
 
 def _channels(n_episodes, **over):

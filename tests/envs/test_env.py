@@ -6,8 +6,8 @@ import pytest
 from gymnasium.utils import seeding
 from gymnasium.utils.env_checker import check_env
 
-from envs import ENV_ID, InXLinkEnv, ScenarioConfig, draw_episode
-from envs._batch import episode_rng
+from linkadapt.envs import ENV_ID, InXLinkEnv, ScenarioConfig, draw_episode
+from linkadapt.envs._batch import episode_rng
 
 
 @pytest.mark.parametrize(
@@ -127,11 +127,11 @@ def test_step_before_reset_and_bad_action():
 
 def test_gymnasium_make_in_a_fresh_interpreter() -> None:
     """Gymnasium 1.x has no plugin entry points any more (removed in 1.0); its ``module:id``
-    form imports the registering module, so no ``import envs`` is needed first."""
+    form imports the registering module, so no ``import linkadapt.envs`` is needed first."""
     import subprocess
     import sys
 
-    code = ("import gymnasium as gym; env = gym.make('envs:linkadapt/InXLink-v0'); "
+    code = ("import gymnasium as gym; env = gym.make('linkadapt.envs:linkadapt/InXLink-v0'); "
             "env.reset(seed=0); print(env.spec.id)")
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120,
                        cwd="/")

@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from envs import outage_probability, required_sinr, required_sinr_table
+from linkadapt.envs import outage_probability, required_sinr, required_sinr_table
 
 
 def _db(x):

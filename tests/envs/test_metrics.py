@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from envs import ScenarioConfig, summarize
-from envs import metrics as mx
+from linkadapt.envs import ScenarioConfig, summarize
+from linkadapt.envs import metrics as mx
 
 # Two episodes of 10 slots; 1 = outage.
 OUT = np.array(

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from envs import (
+from linkadapt.envs import (
     REFERENCE_POLICIES,
     ScenarioConfig,
     episode_seeds,
@@ -13,7 +13,7 @@ from envs import (
     outage_probability,
     simulate,
 )
-from envs._link import action_to_physical, physical_to_action
+from linkadapt.envs._link import action_to_physical, physical_to_action
 
 CFG = ScenarioConfig(episode_slots=200)
 SEEDS = episode_seeds(21, 60)

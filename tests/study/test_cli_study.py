@@ -13,7 +13,7 @@ ROOT = Path(__file__).resolve().parents[2]
 
 def _cli(args: list[str], cwd: Path) -> subprocess.CompletedProcess:
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    return subprocess.run([sys.executable, "-m", "study.cli", *args], cwd=cwd, env=env,
+    return subprocess.run([sys.executable, "-m", "linkadapt", *args], cwd=cwd, env=env,
                           capture_output=True, text=True, timeout=300)
 
 
@@ -50,7 +50,7 @@ def test_report_on_empty_storage_fails_cleanly(tmp_path: Path) -> None:
 
 
 def test_readme_scenario_table_is_generated_from_config() -> None:
-    from study.cli import scenario_markdown
+    from linkadapt.study.cli.__init__ import scenario_markdown
 
     assert scenario_markdown() in (ROOT / "README.md").read_text()
 
@@ -67,12 +67,13 @@ import warnings, optuna, scipy.special, scipy.stats, gymnasium, matplotlib, torc
 import pandas, stable_baselines3, matplotlib.figure, matplotlib.backends.backend_agg
 import stable_baselines3.common.base_class
 before, level = list(warnings.filters), optuna.logging.get_verbosity()
-import envs, study, analysis, linkadapt, study._runner, study._storage, study._sb3, study.cli
+import linkadapt, linkadapt.envs, linkadapt.analysis, linkadapt.study.run, linkadapt.study.storage
+import linkadapt.study.agents._sb3, linkadapt.study.cli
 assert warnings.filters == before, [f for f in warnings.filters if f not in before]
 assert optuna.logging.get_verbosity() == level
 """
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                       env={**os.environ, "PYTHONPATH": str(ROOT)}, timeout=120)
+                       timeout=120)
     assert r.returncode == 0, r.stderr
 
 
@@ -100,7 +101,7 @@ def test_tensorboard_without_the_package_is_one_clear_line(tmp_path: Path) -> No
 def test_every_option_of_every_command_has_help_text():
     import argparse
 
-    from study.cli import build_parser
+    from linkadapt.study.cli.__init__ import build_parser
 
     parser = build_parser()
     subs = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))

@@ -15,10 +15,11 @@ import optuna
 import pytest
 from conftest import KILLER, cli_env
 
-from study._schema import SHARED_AGENT_ATTR
-from study._shared import AGENT_FILE, SHARED_DIR
-from study._storage import open_storage
-from study._trial import COMPLETE_MARKER, sha256_file
+from linkadapt.study.agents._conditioned import AGENT_FILE, SHARED_DIR
+from linkadapt.study.artifacts._folder import COMPLETE_MARKER
+from linkadapt.study.artifacts._hashes import sha256_file
+from linkadapt.study.storage._open import open_storage
+from linkadapt.study.storage._schema import SHARED_AGENT_ATTR
 
 TEST_EPISODES = 10
 FILES = ("episodes.csv", "bursts.csv", "metrics.json", "trial.json", AGENT_FILE)
@@ -133,7 +134,7 @@ def test_kill_while_the_agent_is_written(tmp_path, study_name, run_cli, load_tri
     db, res = f"sqlite:///{tmp_path / 's.db'}", tmp_path / "res"
     folder = res / study_name
     env = {"KILL_AT": point, "KILL_NTH": "1"}
-    p = subprocess.run([sys.executable, "-c", KILLER, *_args(db, res, study_name, 2)],
+    p = subprocess.run([sys.executable, KILLER, *_args(db, res, study_name, 2)],
                        cwd=tmp_path, env=cli_env(env), capture_output=True, text=True,
                        timeout=180)
     assert p.returncode == -9, p.stderr

@@ -22,7 +22,7 @@ import pytest
 from conftest import KILLER
 from optuna.trial import TrialState
 
-from study._trial import PARTIAL_GLOB
+from linkadapt.study.artifacts._folder import PARTIAL_GLOB
 
 TEST_EPISODES = 5
 REF = ["--algo", "fbl-la", "--test-episodes", str(TEST_EPISODES), "--set", "episode_slots=20",
@@ -50,7 +50,7 @@ def test_sigkill_at_precise_point_then_resume(
             *REF]
     # A trial calls simulate twice (its test, then the genie for the diagnostics).
     nth = "3" if point == "test" else "2"
-    p = start_cli(argv=[sys.executable, "-c", KILLER, *args],
+    p = start_cli(argv=[sys.executable, KILLER, *args],
                   env={"KILL_AT": point, "KILL_NTH": nth})
     p.communicate(timeout=120)
     assert p.returncode == -signal.SIGKILL
@@ -175,7 +175,7 @@ def test_trial_orphaned_between_ask_and_tag_is_failed(
     of the study forever: it is failed ``--grace-period`` seconds after it started."""
     import optuna
 
-    from study._storage import open_storage
+    from linkadapt.study.storage._open import open_storage
 
     db = f"sqlite:///{tmp_path / 's.db'}"
     res = tmp_path / "res"

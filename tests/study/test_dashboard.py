@@ -11,7 +11,7 @@ from pathlib import Path
 import optuna
 import pytest
 
-from study._storage import open_storage
+from linkadapt.study.storage._open import open_storage
 
 pytest.importorskip("optuna_dashboard", reason="optuna-dashboard is a test extra")
 
@@ -44,7 +44,7 @@ def fbl_study(tmp_path_factory, cli_in):
 
 
 def test_dashboard_api_shows_constraints_and_feasible_best_trials(fbl_study):
-    from study._dashboard import dashboard_app
+    from linkadapt.study.evidence._dashboard import dashboard_app
 
     root, db, st = fbl_study
     app = dashboard_app(db, root / "res")

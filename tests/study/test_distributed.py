@@ -13,8 +13,9 @@ import optuna
 import pytest
 from optuna.trial import TrialState
 
-from study._storage import open_storage, retry_callback
-from study._trial import PARTIAL_GLOB
+from linkadapt.study.artifacts._folder import PARTIAL_GLOB
+from linkadapt.study.storage._open import open_storage
+from linkadapt.study.storage._trials import retry_callback
 
 TEST_EPISODES = 5
 REF = ["--algo", "fbl-la", "--test-episodes", str(TEST_EPISODES), "--set", "episode_slots=20",

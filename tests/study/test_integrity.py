@@ -16,7 +16,8 @@ import pytest
 from conftest import KILLER
 from optuna.trial import TrialState
 
-from study._storage import open_storage, redact
+from linkadapt.study.storage._open import open_storage
+from linkadapt.study.storage._url import redact
 
 FBL = ["--algo", "fbl-la", "--test-episodes", "5", "--set", "episode_slots=20", "--no-progress"]
 
@@ -31,7 +32,7 @@ def test_requeued_trial_gets_its_own_feasibility(
     args = ["run", "--storage", db, "--study", study_name, "--trials", "3", "--results",
             str(res), "--algo", "ra", "--set", "zeta_min_db=6", "--set", "m_min=550",
             "--set", "episode_slots=100", "--test-episodes", "100", "--no-progress"]
-    p = start_cli(argv=[sys.executable, "-c", KILLER, *args],
+    p = start_cli(argv=[sys.executable, KILLER, *args],
                   env={"KILL_AT": "after-constraint", "KILL_NTH": "1"})
     p.communicate(timeout=120)
     assert p.returncode == -signal.SIGKILL
@@ -44,7 +45,7 @@ def test_requeued_trial_gets_its_own_feasibility(
     rc, out, err = run_cli(*args)
     assert rc == 0, err
     trials = load_trials(db, study_name)
-    from study._status import verify_trial
+    from linkadapt.study.evidence._status import verify_trial
 
     complete = [t for t in trials if t.state == TrialState.COMPLETE]
     assert len(complete) == 3 and not [t for t in trials if t.state == TrialState.RUNNING]
@@ -140,14 +141,15 @@ def test_study_name_cannot_escape_results_or_forge_lines(tmp_path, run_cli, name
 
 
 def test_trial_folder_of_another_study_is_never_replaced(tmp_path):
-    from study._trial import TrialError, _check_owner
+    from linkadapt.study.agents._adapters import TrialError
+    from linkadapt.study.artifacts._folder import check_owner
 
     folder = tmp_path / "trial-0"
     folder.mkdir()
     (folder / "trial.json").write_text(json.dumps({"study": "victim", "number": 0}))
     with pytest.raises(TrialError, match="refusing to replace"):
-        _check_owner(folder, {"study": "other", "number": 0})
-    _check_owner(folder, {"study": "victim", "number": 0})
+        check_owner(folder, {"study": "other", "number": 0})
+    check_owner(folder, {"study": "victim", "number": 0})
 
 
 @pytest.mark.parametrize("args", [

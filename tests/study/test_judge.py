@@ -7,7 +7,7 @@ from pathlib import Path
 import optuna
 import pytest
 
-from envs import (
+from linkadapt.envs import (
     TEST_STREAM,
     ScenarioConfig,
     episode_seeds,
@@ -15,7 +15,7 @@ from envs import (
     make_reference,
     simulate,
 )
-from study._schema import META_KEY, is_feasible
+from linkadapt.study.storage._schema import META_KEY, is_feasible
 
 EPISODES = 30
 

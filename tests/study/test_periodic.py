@@ -6,10 +6,10 @@ import time
 import optuna
 import pytest
 
-from study._periodic import every
-from study._schema import HEARTBEAT_ATTR
-from study._storage import open_storage
-from study._worker import _journal_heartbeat
+from linkadapt.study.core._periodic import every
+from linkadapt.study.run._worker import _journal_heartbeat
+from linkadapt.study.storage._open import open_storage
+from linkadapt.study.storage._schema import HEARTBEAT_ATTR
 
 
 def _until(cond, deadline_s: float = 60.0) -> bool:

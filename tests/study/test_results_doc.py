@@ -6,16 +6,15 @@ from pathlib import Path
 
 import pytest
 
-from envs import ScenarioConfig, episode_seeds
-from study._results import (
+from linkadapt.envs import ScenarioConfig, episode_seeds
+from linkadapt.study.evidence._judge import reference_rows, verdict
+from linkadapt.study.evidence._results_doc import (
     KEEP_MARKER,
     LearnRow,
     ResultsInfo,
     SeedRow,
     kept_tail,
-    reference_rows,
     render_markdown,
-    verdict,
 )
 
 
@@ -25,7 +24,7 @@ def refs():
 
 
 def _trial(e: float, f1: float = 1e-3, feasible: bool = True, dep: float = 5.0, **kw):
-    return {"energy_fraction": e, "f1": f1, "feasible_stored": feasible,
+    return {"energy_fraction": e, "f1": f1, "feasible": feasible,
             "feasible_episode_fraction": 0.95 if feasible else 0.8, "obs_dependence_db": dep,
             "train_steps": 50_000, "artifact_dir": "x", **kw}
 

@@ -14,8 +14,8 @@ import pandas as pd
 import pytest
 from optuna.trial import TrialState
 
-from envs import ScenarioConfig
-from study import ALGORITHMS, StudyConfig, run_study
+from linkadapt.envs import ScenarioConfig
+from linkadapt.study import ALGORITHMS, StudyConfig, run_study
 
 ROOT = Path(__file__).resolve().parents[2]
 TINY = ScenarioConfig(episode_slots=50)
@@ -35,7 +35,7 @@ def _complete(cfg: StudyConfig) -> list[optuna.trial.FrozenTrial]:
 
 def _cli(args: list[str], cwd: Path, **kw) -> subprocess.CompletedProcess:
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    return subprocess.run([sys.executable, "-m", "study.cli", *args], cwd=cwd, env=env,
+    return subprocess.run([sys.executable, "-m", "linkadapt", *args], cwd=cwd, env=env,
                           capture_output=True, text=True, timeout=300, **kw)
 
 
@@ -149,7 +149,7 @@ def test_saved_model_reloads_to_same_metrics(tmp_path: Path) -> None:
 
 def test_failing_trial_is_stored_as_fail_and_study_goes_on(tmp_path: Path) -> None:
     # A learning rate of NaN makes the agent diverge: the trial fails with its reason.
-    from study._algos import ALGORITHMS as REG
+    from linkadapt.study.agents._registry import ALGORITHMS as REG
 
     spec = REG["ql"]
     bad = type(spec)(spec.name, spec.kind, {**spec.paper, "alpha": float("nan")}, spec.space)
@@ -174,7 +174,7 @@ def test_sigkill_mid_trial_then_resume(tmp_path: Path, stall) -> None:
             "--test-episodes", "10", "--set", "episode_slots=500", "--no-progress"]
     hook_env, wait = stall()
     env = {**os.environ, **hook_env}
-    p = subprocess.Popen([sys.executable, "-m", "study.cli", *args], cwd=tmp_path, env=env,
+    p = subprocess.Popen([sys.executable, "-m", "linkadapt", *args], cwd=tmp_path, env=env,
                          stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     storage = f"sqlite:///{tmp_path}/s.db"
     wait(1, p)
@@ -211,7 +211,7 @@ def test_ctrl_c_keeps_finished_trials_and_resume_completes(
         signal.signal(signal.SIGINT, signal.SIG_DFL)
         os.setpgrp()
 
-    p = subprocess.Popen([sys.executable, "-m", "study.cli", *args], cwd=tmp_path, env=env,
+    p = subprocess.Popen([sys.executable, "-m", "linkadapt", *args], cwd=tmp_path, env=env,
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                          preexec_fn=_restore_sigint)
     wait(jobs, p)  # every worker is mid-training
@@ -254,7 +254,7 @@ def test_tune_space_samples_and_stores_hyperparameters(tmp_path: Path, algo: str
 
 
 def test_report_gives_hyperparameter_importance_for_tune_studies(tmp_path: Path) -> None:
-    from analysis import write_report
+    from linkadapt.analysis import write_report
 
     easy = TINY.replace(zeta_min_db=12.0, m_min=900)  # every action succeeds: all feasible
     cfg = _cfg(tmp_path, "ql", space="tune", trials=6, scenario=easy)

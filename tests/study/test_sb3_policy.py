@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from envs import InXLinkEnv, ScenarioConfig, simulate
-from study._algos import ALGORITHMS
-from study._sb3 import PredictPolicy, SB3Policy, build_model
+from linkadapt.envs import InXLinkEnv, ScenarioConfig, simulate
+from linkadapt.study.agents._registry import ALGORITHMS
+from linkadapt.study.agents._sb3 import PredictPolicy, SB3Policy, build_model
 
 TINY = {"sac": [8, 8], "ddpg": [8, 6], "td3": [8, 6], "a2c": [8], "ppo": [8]}
 

@@ -5,7 +5,8 @@ import sqlite3
 import pytest
 import sqlalchemy as sa
 
-from study._storage import _driver_url, _is_transient
+from linkadapt.study.storage._retry import is_transient
+from linkadapt.study.storage._url import _driver_url
 
 
 def _error_of(url: str, sql: str = "select 1", **connect_args) -> BaseException:
@@ -29,11 +30,11 @@ def test_a_locked_sqlite_database_is_retried(tmp_path) -> None:
         e = _error_of(f"sqlite:///{db}", "select * from t", timeout=0)
     finally:
         holder.close()
-    assert "locked" in str(e) and _is_transient(e)
+    assert "locked" in str(e) and is_transient(e)
 
 
 @pytest.mark.postgres
 def test_a_missing_postgres_database_is_not_retried(pg_url) -> None:
     e = _error_of(pg_url.rsplit("/", 1)[0] + "/linkadapt_no_such_db")
     assert isinstance(e, sa.exc.OperationalError)  # the type alone would say "retry"
-    assert "does not exist" in str(e) and not _is_transient(e)
+    assert "does not exist" in str(e) and not is_transient(e)

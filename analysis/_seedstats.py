@@ -1,0 +1,627 @@
+"""Learners compared across training seeds, following rliable's definitions.
+
+Agarwal et al., "Deep RL at the edge of the statistical precipice" (NeurIPS 2021), and their
+``rliable`` package (``metrics.aggregate_iqm``, ``metrics.aggregate_mean``,
+``metrics.probability_of_improvement``, ``library.get_interval_estimates``). The resampling is
+``scipy.stats.bootstrap``; nothing here draws its own resamples.
+
+Scores are given per task (scenario) as a mapping ``task -> 1-D array of per-seed values``;
+tasks may hold different seed counts. Definitions:
+
+* **IQM** (:func:`iqm`): ``scipy.stats.trim_mean(x, 0.25)`` over every seed of every task
+  pooled, as rliable's ``aggregate_iqm`` (``axis=None``). ``trim_mean`` cuts
+  ``int(0.25 * n)`` values from each end (rounded *down*), so for n = 5 it drops one value at
+  each end and averages the middle three; for n = 1, 2, 3 it cuts nothing and equals the mean.
+* **mean**: the mean over tasks of each task's mean over seeds (rliable's ``aggregate_mean``).
+  It equals the pooled mean when every task has the same seed count; otherwise each task
+  weighs the same, whereas the IQM, being pooled, weighs tasks by their seed counts (as in
+  rliable, whose score matrix forces equal counts).
+* **Probability of improvement** (:func:`probability_of_improvement`): per task the
+  Mann–Whitney U statistic of X against Y divided by n·m, i.e. P(X > Y) + ½ P(X = Y) over all
+  pairs of a seed of X and a seed of Y, then averaged over tasks. With ``better="lower"``
+  (energy is minimised) X improves on Y when it is *smaller*: P(X < Y) + ½ P(X = Y).
+* **Stratified bootstrap**: each task's seeds are resampled with replacement, independently of
+  every other task's, keeping each task's seed count; the statistic is computed on the pooled
+  resample. This is ``scipy.stats.bootstrap`` with one sample per task (``paired=False``) and a
+  statistic that pools them — rliable's ``StratifiedBootstrap`` (and, for the probability of
+  improvement, ``StratifiedIndependentBootstrap``: X's and Y's seeds are resampled
+  independently, task by task). Tasks are taken in sorted order and each task's values
+  sorted, so a result depends on the values, not on the order they were listed in.
+* Defaults are rliable's: the percentile method, 95 %, 50 000 resamples (scipy's default is
+  BCa with 9 999). The Monte Carlo error of an endpoint falls like 1/sqrt(resamples): on 6
+  tasks × 5 seeds, re-seeding moves an IQM endpoint by a standard deviation of 0.7 % of the
+  interval's width at 9 999 resamples and 0.3 % at 50 000, so only a verdict whose intervals
+  nearly touch can flip with the seed. The cost, for 6 tasks × 10 seeds, is about 0.1 s
+  (mean), 0.4 s (IQM) and 1 s (probability of improvement); pass ``n_resamples`` lower for
+  quick looks.
+* scipy (≥ 1.17, the project's floor): the seed goes in as ``rng=`` (``random_state=`` is the
+  legacy spelling); all resamples are drawn in one batch, task after task, so a direct
+  ``scipy.stats.bootstrap`` call on the same sorted samples with ``default_rng(seed)`` gives
+  the same interval bit for bit; percentile endpoints are ``scipy.stats.quantile`` with linear
+  interpolation. scipy itself refuses a sample of fewer than 2 observations.
+
+Verdicts (the project rule, SPEC §6): two intervals that overlap — touching counts — are a
+**tie**, never a ranking. Against a fixed reference value (e.g. a deterministic reference
+policy's score on the same seeds) a learner is better only when its whole interval lies on the
+good side of the value, worse only when its whole interval lies on the bad side.
+
+Bad input raises ``ValueError`` with a one-line message: no task, an empty task, a NaN or
+infinite value, and — for any interval — a task with a single seed. A one-seed interval would
+be a point of zero width, which the tie rule would then happily rank; refusing it keeps a
+single run from ever reading as a significant result. (Point estimates accept one seed.)
+SPEC §6 asks for ≥ 5 training seeds per claim; that policy is the caller's, and every result
+here carries its seed counts so that a report can show them.
+"""
+
+from __future__ import annotations
+
+import warnings
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+import pandas as pd
+from numpy.typing import ArrayLike
+from scipy import stats
+
+from ._pareto import hypervolume_2d
+
+#: Scores of one learner: task (scenario) name -> per-seed values.
+Scores = Mapping[str, ArrayLike]
+#: Which direction of a metric is the good one.
+Better = Literal["higher", "lower"]
+Verdict = Literal["better", "worse", "tie"]
+#: A vectorised statistic in ``scipy.stats.bootstrap``'s form: one positional argument per
+#: task (sorted task order), keyword ``axis``, reducing along ``axis``.
+Statistic = Callable[..., np.ndarray | float]
+
+DEFAULT_N_RESAMPLES = 50_000  # rliable's get_interval_estimates(reps=50000)
+DEFAULT_CONFIDENCE = 0.95
+DEFAULT_METHOD = "percentile"  # rliable's default; scipy's own default is BCa
+_METHODS = {"percentile": "percentile", "basic": "basic", "bca": "BCa"}
+IQM_PROPORTION = 0.25
+
+
+@dataclass(frozen=True)
+class SeedInterval:
+    """A point estimate over seeds and its stratified-bootstrap interval.
+
+    ``n_seeds`` counts every seed of every task; ``n_tasks`` the tasks pooled.
+    """
+
+    statistic: str
+    point: float
+    low: float
+    high: float
+    n_seeds: int
+    n_tasks: int
+    method: str
+    confidence: float
+    n_resamples: int
+
+    def overlaps(self, other: SeedInterval) -> bool:
+        """Whether the two closed intervals share a point (touching counts)."""
+        return self.low <= other.high and other.low <= self.high
+
+
+@dataclass(frozen=True)
+class PoiInterval:
+    """Probability that X improves on Y (direction ``better``) and its bootstrap interval."""
+
+    point: float
+    low: float
+    high: float
+    better: Better
+    n_seeds_x: int
+    n_seeds_y: int
+    n_tasks: int
+    method: str
+    confidence: float
+    n_resamples: int
+
+
+@dataclass(frozen=True)
+class SeedComparison:
+    """X against Y: both intervals of one statistic, P(X improves on Y), and the verdict.
+
+    ``verdict`` is X's, from the two intervals alone (overlap → ``"tie"``); ``poi`` is reported
+    beside it and does not enter it.
+    """
+
+    x: SeedInterval
+    y: SeedInterval
+    poi: PoiInterval
+    better: Better
+    verdict: Verdict
+
+
+@dataclass(frozen=True)
+class HypervolumeSeeds:
+    """Per-seed 2-D hypervolumes (higher is better) and their IQM and mean intervals."""
+
+    ref: tuple[float, float]
+    per_seed: dict[str, tuple[float, ...]]
+    iqm: SeedInterval
+    mean: SeedInterval
+
+
+# --------------------------------------------------------------------------- validation
+
+
+def _values(x: ArrayLike, what: str) -> np.ndarray:
+    """``x`` as a finite 1-D float array with at least one value, else a one-line ValueError."""
+    arr = np.asarray(x, dtype=float)
+    if arr.ndim != 1:
+        arr = arr.ravel()
+    if arr.size == 0:
+        raise ValueError(f"{what} has no values")
+    if not np.isfinite(arr).all():
+        raise ValueError(f"{what} holds a NaN or infinite value")
+    return arr
+
+
+def _tasks(scores: Scores, what: str = "scores", min_seeds: int = 1) -> dict[str, np.ndarray]:
+    """Validated scores in sorted task order, each task's values sorted."""
+    if not isinstance(scores, Mapping):
+        raise ValueError(f"{what} must be a mapping task -> per-seed values")
+    if len(scores) == 0:
+        raise ValueError(f"{what} has no task")
+    out: dict[str, np.ndarray] = {}
+    for task in sorted(scores):
+        arr = np.sort(_values(scores[task], f"{what}[{task!r}]"))
+        if arr.size < min_seeds:
+            raise ValueError(
+                f"{what}[{task!r}] has {arr.size} seed(s); a bootstrap interval needs "
+                f">= {min_seeds} seeds per task"
+            )
+        out[task] = arr
+    return out
+
+
+def _check_better(better: str) -> None:
+    if better not in ("higher", "lower"):
+        raise ValueError(f"better must be 'higher' or 'lower', got {better!r}")
+
+
+def _method(method: str) -> str:
+    try:
+        return _METHODS[method.lower()]
+    except KeyError:
+        raise ValueError(f"method must be one of percentile, basic, BCa; got {method!r}") from None
+
+
+def _check_confidence(confidence: float) -> None:
+    if not 0.0 < confidence < 1.0:
+        raise ValueError(f"confidence must lie in (0, 1), got {confidence!r}")
+
+
+def _generator(rng: int | np.random.Generator) -> np.random.Generator:
+    """An int seeds a fresh Generator (so every call with it repeats); a Generator is used."""
+    if isinstance(rng, np.random.Generator):
+        return rng
+    if isinstance(rng, int | np.integer) and not isinstance(rng, bool):
+        return np.random.default_rng(int(rng))
+    raise ValueError(f"rng must be an int seed or a numpy Generator, got {type(rng).__name__}")
+
+
+# --------------------------------------------------------------------------- statistics
+
+
+def iqm(x: ArrayLike) -> float:
+    """Interquartile mean of all values of ``x`` (flattened): ``trim_mean(x, 0.25)``.
+
+    ``int(0.25 * n)`` values are cut from each end (rounded down): n = 5 → the middle 3,
+    n = 6 → the middle 4, n ≤ 3 → all of them (the mean).
+    """
+    return float(stats.trim_mean(_values(x, "x"), IQM_PROPORTION, axis=None))
+
+
+def _iqm_statistic(*samples: np.ndarray, axis: int = -1) -> np.ndarray:
+    """IQM of the tasks' samples pooled along ``axis`` (vectorised, for the bootstrap)."""
+    return stats.trim_mean(np.concatenate(samples, axis=axis), IQM_PROPORTION, axis=axis)
+
+
+def _mean_statistic(*samples: np.ndarray, axis: int = -1) -> np.ndarray:
+    """Mean over tasks of each task's mean along ``axis`` (vectorised, for the bootstrap)."""
+    return np.mean(np.stack([np.mean(s, axis=axis) for s in samples]), axis=0)
+
+
+_STATISTICS: dict[str, Statistic] = {"iqm": _iqm_statistic, "mean": _mean_statistic}
+
+
+def _statistic(statistic: str | Statistic) -> tuple[str, Statistic]:
+    if callable(statistic):
+        return getattr(statistic, "__name__", "custom"), statistic
+    try:
+        return statistic, _STATISTICS[statistic]
+    except KeyError:
+        raise ValueError(
+            f"statistic must be 'iqm', 'mean' or a callable, got {statistic!r}"
+        ) from None
+
+
+def aggregate_scores(scores: Scores, statistic: str | Statistic = "iqm") -> float:
+    """Point estimate of ``statistic`` (``"iqm"``, ``"mean"`` or a callable) over ``scores``.
+
+    For a deterministic reference policy with per-task values ``r[t]``, the reference value
+    comparable to a learner's (for :func:`reference_verdict`) is
+    ``aggregate_scores({t: np.full(n[t], r[t])}, statistic)`` with the learner's seed counts.
+    """
+    _, fn = _statistic(statistic)
+    return float(fn(*_tasks(scores).values(), axis=-1))
+
+
+def _bootstrap(
+    data: tuple[np.ndarray, ...],
+    fn: Statistic,
+    *,
+    rng: int | np.random.Generator,
+    n_resamples: int,
+    confidence: float,
+    method: str,
+) -> tuple[float, float]:
+    """(low, high) from ``scipy.stats.bootstrap``; a non-finite bound is a ValueError."""
+    _check_confidence(confidence)
+
+    def as_float(*samples: np.ndarray, axis: int = -1) -> np.ndarray:
+        return np.asarray(fn(*samples, axis=axis), dtype=float)  # scipy's quantile wants floats
+
+    with warnings.catch_warnings(), np.errstate(invalid="ignore", divide="ignore"):
+        warnings.simplefilter("ignore", stats.DegenerateDataWarning)
+        res = stats.bootstrap(
+            data,
+            as_float,
+            n_resamples=n_resamples,
+            vectorized=True,
+            paired=False,
+            axis=-1,
+            confidence_level=confidence,
+            method=method,
+            rng=_generator(rng),
+        )
+    low, high = float(res.confidence_interval.low), float(res.confidence_interval.high)
+    if not (np.isfinite(low) and np.isfinite(high)):
+        raise ValueError(
+            f"the {method} interval is undefined here (degenerate bootstrap distribution); "
+            "use method='percentile'"
+        )
+    return low, high
+
+
+def seed_interval(
+    scores: Scores,
+    statistic: str | Statistic = "iqm",
+    *,
+    rng: int | np.random.Generator,
+    n_resamples: int = DEFAULT_N_RESAMPLES,
+    confidence: float = DEFAULT_CONFIDENCE,
+    method: str = DEFAULT_METHOD,
+) -> SeedInterval:
+    """Point estimate and stratified-bootstrap interval of ``statistic`` over ``scores``.
+
+    ``statistic`` is ``"iqm"``, ``"mean"`` or a vectorised callable taking one sample per task
+    (sorted task order) and ``axis``. Each task needs ≥ 2 seeds. ``rng``: an int seed (the
+    same seed gives the same numbers) or a ``numpy.random.Generator`` (consumed).
+    """
+    name, fn = _statistic(statistic)
+    method = _method(method)
+    tasks = _tasks(scores, min_seeds=2)
+    data = tuple(tasks.values())
+    low, high = _bootstrap(
+        data, fn, rng=rng, n_resamples=n_resamples, confidence=confidence, method=method
+    )
+    return SeedInterval(
+        statistic=name,
+        point=float(fn(*data, axis=-1)),
+        low=low,
+        high=high,
+        n_seeds=int(sum(a.size for a in data)),
+        n_tasks=len(data),
+        method=method,
+        confidence=float(confidence),
+        n_resamples=int(n_resamples),
+    )
+
+
+# --------------------------------------------------------------------------- improvement
+
+
+def _u_fraction(x: np.ndarray, y: np.ndarray, axis: int = -1) -> np.ndarray:
+    """Mann–Whitney U of ``x`` against ``y`` over n·m: P(x > y) + ½ P(x = y).
+
+    U = R_x − n(n+1)/2 with R_x the sum of x's average ranks in the combined sample — the
+    statistic ``scipy.stats.mannwhitneyu`` reports for ``x``.
+    """
+    x, y = np.moveaxis(x, axis, -1), np.moveaxis(y, axis, -1)
+    n, m = x.shape[-1], y.shape[-1]
+    ranks = stats.rankdata(np.concatenate([x, y], axis=-1), axis=-1)
+    u = ranks[..., :n].sum(axis=-1) - n * (n + 1) / 2.0
+    return u / (n * m)
+
+
+def _poi_statistic(n_tasks: int) -> Statistic:
+    def poi(*samples: np.ndarray, axis: int = -1) -> np.ndarray:
+        per_task = [_u_fraction(samples[i], samples[n_tasks + i], axis) for i in range(n_tasks)]
+        return np.mean(np.stack(per_task), axis=0)
+
+    return poi
+
+
+def _oriented_pair(
+    x_scores: Scores, y_scores: Scores, better: Better, min_seeds: int
+) -> tuple[tuple[np.ndarray, ...], tuple[np.ndarray, ...]]:
+    """X's and Y's samples, task by task, negated when lower is better (so "greater" wins)."""
+    _check_better(better)
+    x = _tasks(x_scores, "x_scores", min_seeds)
+    y = _tasks(y_scores, "y_scores", min_seeds)
+    if list(x) != list(y):
+        raise ValueError(f"x and y cover different tasks: {sorted(x)} vs {sorted(y)}")
+    sign = 1.0 if better == "higher" else -1.0
+    return (
+        tuple(np.sort(sign * a) for a in x.values()),
+        tuple(np.sort(sign * a) for a in y.values()),
+    )
+
+
+def probability_of_improvement(x_scores: Scores, y_scores: Scores, *, better: Better) -> float:
+    """P(X improves on Y), averaged over tasks (rliable's definition, direction explicit).
+
+    Per task: P(X > Y) + ½ P(X = Y) over all seed pairs when ``better="higher"``,
+    P(X < Y) + ½ P(X = Y) when ``better="lower"``. Both must cover the same tasks.
+    """
+    x, y = _oriented_pair(x_scores, y_scores, better, 1)
+    return float(_poi_statistic(len(x))(*x, *y, axis=-1))
+
+
+def poi_interval(
+    x_scores: Scores,
+    y_scores: Scores,
+    *,
+    better: Better,
+    rng: int | np.random.Generator,
+    n_resamples: int = DEFAULT_N_RESAMPLES,
+    confidence: float = DEFAULT_CONFIDENCE,
+    method: str = DEFAULT_METHOD,
+) -> PoiInterval:
+    """:func:`probability_of_improvement` with its stratified-bootstrap interval.
+
+    X's and Y's seeds are resampled independently within each task (one scipy sample per task
+    and learner). Each task needs ≥ 2 seeds in both.
+    """
+    method = _method(method)
+    x, y = _oriented_pair(x_scores, y_scores, better, 2)
+    fn = _poi_statistic(len(x))
+    low, high = _bootstrap(
+        (*x, *y), fn, rng=rng, n_resamples=n_resamples, confidence=confidence, method=method
+    )
+    return PoiInterval(
+        point=float(fn(*x, *y, axis=-1)),
+        low=low,
+        high=high,
+        better=better,
+        n_seeds_x=int(sum(a.size for a in x)),
+        n_seeds_y=int(sum(a.size for a in y)),
+        n_tasks=len(x),
+        method=method,
+        confidence=float(confidence),
+        n_resamples=int(n_resamples),
+    )
+
+
+# --------------------------------------------------------------------------- verdicts
+
+
+def _check_finite(a: SeedInterval) -> None:
+    if not all(np.isfinite(v) for v in (a.point, a.low, a.high)):
+        raise ValueError(f"interval of {a.statistic} is not finite: {a}")
+
+
+def interval_verdict(a: SeedInterval, b: SeedInterval, *, better: Better) -> Verdict:
+    """``a``'s verdict against ``b``: ``"tie"`` whenever the intervals overlap (touching too).
+
+    Otherwise ``"better"`` when ``a`` lies wholly on the good side of ``b``, else ``"worse"``.
+    Both must be the same statistic at the same confidence.
+    """
+    _check_better(better)
+    _check_finite(a)
+    _check_finite(b)
+    if a.statistic != b.statistic or a.confidence != b.confidence:
+        raise ValueError(
+            f"cannot compare {a.statistic} at {a.confidence} with {b.statistic} at {b.confidence}"
+        )
+    if a.overlaps(b):
+        return "tie"
+    a_higher = a.low > b.high
+    return "better" if a_higher == (better == "higher") else "worse"
+
+
+def reference_verdict(a: SeedInterval, reference: float, *, better: Better) -> Verdict:
+    """``a``'s verdict against a fixed value: better only if its whole interval is on the good side.
+
+    ``"better"`` when ``a.high < reference`` (lower is better) or ``a.low > reference`` (higher
+    is better); ``"worse"`` when the whole interval is on the other side; ``"tie"`` when the
+    interval contains (or touches) the reference.
+    """
+    _check_better(better)
+    _check_finite(a)
+    ref = float(reference)
+    if not np.isfinite(ref):
+        raise ValueError(f"reference must be finite, got {reference!r}")
+    if a.low <= ref <= a.high:
+        return "tie"
+    a_higher = a.low > ref
+    return "better" if a_higher == (better == "higher") else "worse"
+
+
+def compare_seeds(
+    x_scores: Scores,
+    y_scores: Scores,
+    *,
+    better: Better,
+    rng: int | np.random.Generator,
+    statistic: str | Statistic = "iqm",
+    n_resamples: int = DEFAULT_N_RESAMPLES,
+    confidence: float = DEFAULT_CONFIDENCE,
+    method: str = DEFAULT_METHOD,
+) -> SeedComparison:
+    """X against Y on the same tasks: both intervals, P(X improves on Y), and X's verdict.
+
+    With an int ``rng`` each of the three bootstraps starts from that seed; a Generator is
+    drawn from in the order x, y, poi.
+    """
+    kw = dict(rng=rng, n_resamples=n_resamples, confidence=confidence, method=method)
+    _oriented_pair(x_scores, y_scores, better, 2)  # same tasks, valid direction, before work
+    x = seed_interval(x_scores, statistic, **kw)
+    y = seed_interval(y_scores, statistic, **kw)
+    poi = poi_interval(x_scores, y_scores, better=better, **kw)
+    v = interval_verdict(x, y, better=better)
+    return SeedComparison(x=x, y=y, poi=poi, better=better, verdict=v)
+
+
+# --------------------------------------------------------------------------- hypervolume
+
+
+def hypervolume_seeds(
+    fronts: Sequence[ArrayLike] | Mapping[str, Sequence[ArrayLike]],
+    ref: Sequence[float],
+    *,
+    rng: int | np.random.Generator,
+    n_resamples: int = DEFAULT_N_RESAMPLES,
+    confidence: float = DEFAULT_CONFIDENCE,
+    method: str = DEFAULT_METHOD,
+) -> HypervolumeSeeds:
+    """2-D hypervolume of each seed's front and its IQM and mean intervals over seeds.
+
+    ``fronts``: one front per seed, each an ``(n, 2)`` array of (f1, energy) points, both
+    minimised — or a mapping task -> such a list, for a stratified interval over tasks (a plain
+    list is the single task ``"all"``). ``ref`` is required: the hypervolume depends on it, so
+    it is declared, not inferred. Volumes are :func:`analysis._pareto.hypervolume_2d` (points
+    not strictly inside the reference box and NaN rows are ignored; an empty front has 0).
+    Higher is better. With an int ``rng`` both intervals use the same resamples.
+    """
+    r = np.asarray(ref, dtype=float)
+    if r.shape != (2,) or not np.isfinite(r).all():
+        raise ValueError(f"ref must be two finite numbers, got {ref!r}")
+    by_task = fronts if isinstance(fronts, Mapping) else {"all": fronts}
+    per_seed: dict[str, tuple[float, ...]] = {}
+    for task in sorted(by_task):
+        seeds = by_task[task]
+        if isinstance(seeds, np.ndarray) and seeds.ndim == 2:
+            raise ValueError(f"fronts[{task!r}] must be a list of per-seed fronts, not one front")
+        per_seed[task] = tuple(hypervolume_2d(f, (r[0], r[1])) for f in seeds)
+    kw = dict(rng=rng, n_resamples=n_resamples, confidence=confidence, method=method)
+    return HypervolumeSeeds(
+        ref=(float(r[0]), float(r[1])),
+        per_seed=per_seed,
+        iqm=seed_interval(per_seed, "iqm", **kw),
+        mean=seed_interval(per_seed, "mean", **kw),
+    )
+
+
+# --------------------------------------------------------------------------- tables
+
+_LONG_COLUMNS = ("algorithm", "task", "seed")
+
+
+def scores_by_algorithm(df: pd.DataFrame, value: str = "value") -> dict[str, dict[str, np.ndarray]]:
+    """A long table (algorithm, task, seed, ``value``) as algorithm -> task -> per-seed values.
+
+    Values within a task are in seed order. A repeated (algorithm, task, seed) row, a missing
+    column or a NaN value is a ValueError. Algorithms keep their first-appearance order.
+    """
+    missing = [c for c in (*_LONG_COLUMNS, value) if c not in df.columns]
+    if missing:
+        raise ValueError(f"table lacks column(s) {missing}")
+    if len(df) == 0:
+        raise ValueError("table has no rows")
+    dup = df.duplicated(list(_LONG_COLUMNS))
+    if dup.any():
+        row = df.loc[dup, list(_LONG_COLUMNS)].iloc[0].tolist()
+        raise ValueError(f"repeated (algorithm, task, seed) row: {row}")
+    vals = pd.to_numeric(df[value], errors="coerce")
+    if not np.isfinite(vals.to_numpy(dtype=float)).all():
+        bad = df.loc[~np.isfinite(vals.to_numpy(dtype=float)), list(_LONG_COLUMNS)].iloc[0]
+        raise ValueError(f"non-numeric, NaN or infinite {value!r} at {bad.tolist()}")
+    work = df.assign(_v=vals.astype(float)).sort_values(list(_LONG_COLUMNS), kind="stable")
+    out: dict[str, dict[str, np.ndarray]] = {}
+    for algorithm in pd.unique(df["algorithm"]):
+        g = work[work["algorithm"] == algorithm]
+        out[str(algorithm)] = {
+            str(task): t["_v"].to_numpy(dtype=float) for task, t in g.groupby("task", sort=True)
+        }
+    return out
+
+
+def seed_table(
+    df: pd.DataFrame,
+    *,
+    seed: int,
+    value: str = "value",
+    n_resamples: int = DEFAULT_N_RESAMPLES,
+    confidence: float = DEFAULT_CONFIDENCE,
+    method: str = DEFAULT_METHOD,
+) -> pd.DataFrame:
+    """Per-algorithm IQM and mean with intervals and seed counts, from a long table.
+
+    ``df`` has columns algorithm, task, seed and ``value``. Every algorithm must cover the
+    same tasks (a pooled statistic over different scenarios is not comparable). Each
+    algorithm's bootstrap starts from ``seed`` (an int, so that adding or removing an algorithm
+    leaves the other rows unchanged), and its IQM and mean use the same resamples.
+
+    Columns: algorithm, n_tasks, n_seeds, iqm, iqm_low, iqm_high, mean, mean_low, mean_high,
+    confidence, method, n_resamples, bootstrap_seed. Write it with ``to_csv`` or
+    :func:`seed_table_markdown`.
+    """
+    if not isinstance(seed, int | np.integer) or isinstance(seed, bool):
+        raise ValueError(f"seed must be an int, got {type(seed).__name__}")
+    by_alg = scores_by_algorithm(df, value)
+    task_sets = {alg: sorted(t) for alg, t in by_alg.items()}
+    first = next(iter(task_sets.values()))
+    for alg, tasks in task_sets.items():
+        if tasks != first:
+            raise ValueError(f"algorithm {alg!r} covers tasks {tasks}, others {first}")
+    rows = []
+    for alg, scores in by_alg.items():
+        kw = dict(rng=int(seed), n_resamples=n_resamples, confidence=confidence, method=method)
+        q = seed_interval(scores, "iqm", **kw)
+        m = seed_interval(scores, "mean", **kw)
+        rows.append({
+            "algorithm": alg, "n_tasks": q.n_tasks, "n_seeds": q.n_seeds,
+            "iqm": q.point, "iqm_low": q.low, "iqm_high": q.high,
+            "mean": m.point, "mean_low": m.low, "mean_high": m.high,
+            "confidence": q.confidence, "method": q.method, "n_resamples": q.n_resamples,
+            "bootstrap_seed": int(seed),
+        })
+    return pd.DataFrame(rows)
+
+
+def seed_table_markdown(table: pd.DataFrame, digits: int = 4) -> str:
+    """A Markdown table of :func:`seed_table`'s output, with a line saying how it was made."""
+    if len(table) == 0:
+        raise ValueError("seed table has no rows")
+
+    def fmt(v: float) -> str:
+        return f"{v:.{digits}g}"
+
+    conf = float(table["confidence"].iloc[0])
+    pct = f"{100 * conf:g} %"
+    lines = [
+        f"| algorithm | tasks | seeds | IQM [{pct} CI] | mean [{pct} CI] |",
+        "|---|---|---|---|---|",
+    ]
+    for r in table.itertuples(index=False):
+        lines.append(
+            f"| {r.algorithm} | {r.n_tasks} | {r.n_seeds} | "
+            f"{fmt(r.iqm)} [{fmt(r.iqm_low)}, {fmt(r.iqm_high)}] | "
+            f"{fmt(r.mean)} [{fmt(r.mean_low)}, {fmt(r.mean_high)}] |"
+        )
+    r0 = table.iloc[0]
+    lines.append("")
+    lines.append(
+        f"Stratified bootstrap over seeds within each task ({r0['method']}, "
+        f"{int(r0['n_resamples']):,} resamples, seed {int(r0['bootstrap_seed'])}); "
+        "IQM = 25 % trimmed mean over all seeds pooled, mean = mean of per-task means. "
+        "Overlapping intervals are a tie."
+    )
+    return "\n".join(lines)

@@ -1,0 +1,244 @@
+"""``--agent conditioned``: one ω1-conditioned agent per study, built once, shared by trials.
+
+The agent is trained once (``shared_episodes`` episodes, ω1 drawn per episode and observed,
+envs.OmegaConditioned); each trial then only evaluates it at its own ω1 on the study's test
+seeds. Safety across workers and hosts that share the results folder:
+
+- **Built once.** The builder holds ``RESULTS/STUDY/.shared-agent.lock``, created with
+  ``O_EXCL`` and touched every few seconds. Others wait; a lock whose process is dead (same
+  host) or untouched for ``grace_period`` s (any host) is taken over.
+- **Never half-written.** The model is written into a hidden partial folder; its SHA-256 goes
+  to the study's user attribute ``shared_agent``; the ``.complete`` marker is added; the folder
+  is fsynced and renamed into place as ``shared-agent/`` — so it appears complete in one step.
+  A trial loads the model only if the marker is there and the bytes it loads have the stored
+  SHA-256. A builder that lost its lock (taken over) never publishes.
+- **Not retrained on resume.** A complete agent is found and reused.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import os
+import shutil
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from functools import lru_cache
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import optuna
+
+from linkadapt.envs import TRAIN_STREAM, ConditionedPolicy
+from linkadapt.study.artifacts import (
+    COMPLETE_MARKER,
+    fsync_path,
+    fsync_tree,
+    partial_name,
+    set_aside,
+    sha256_bytes,
+    sha256_file,
+)
+from linkadapt.study.core import LinkadaptError, host_name
+from linkadapt.study.storage import SHARED_AGENT_ATTR, recorded_url
+
+from ._lock import Held, break_if_stale, builder_lock
+from ._registry import get_algo, hyperparameters
+
+SHARED_DIR = "shared-agent"
+#: The agent's description, in the shared folder and (as a pointer) in each trial's folder.
+AGENT_FILE = "agent.json"
+_LOCK = ".shared-agent.lock"
+#: Spawn key of the shared agent's training seed; trial n uses (TRAIN_STREAM, n), n < 2**31.
+_SHARED_KEY = 2**31
+
+
+def shared_train_seed(study_seed: int) -> int:
+    return int(np.random.SeedSequence(study_seed, spawn_key=(TRAIN_STREAM, _SHARED_KEY))
+               .generate_state(1)[0])
+
+
+@dataclass(frozen=True)
+class SharedAgent:
+    """A complete shared agent: where it is, its hash, its ω1 range and what it cost."""
+
+    folder: Path
+    algo: str
+    model_sha256: str
+    low: float
+    high: float
+    steps: int
+    seconds: float
+
+    @property
+    def model_file(self) -> Path:
+        from ._adapters import MODEL_FILES
+
+        return self.folder / MODEL_FILES["sb3"]
+
+    def pointer(self, w1: float) -> dict[str, Any]:
+        """What a trial's ``agent.json`` says: which agent it evaluated, at which ω1."""
+        return {"shared_agent": f"../{SHARED_DIR}", "model_sha256": self.model_sha256,
+                "w1_range": [self.low, self.high], "w1": w1, "steps": self.steps}
+
+    def policy(self, w1: float) -> ConditionedPolicy:
+        """The agent's batched policy at ``w1`` (the model is loaded once per process)."""
+        model = load_agent_model(self.algo, str(self.model_file), self.model_sha256)
+        return ConditionedPolicy(model,
+                                 w1, self.low, self.high)
+
+    def curve(self) -> list[float]:
+        path = self.folder / "train_curve.csv"
+        if not path.is_file():
+            return []
+        import pandas as pd
+
+        return pd.read_csv(path)["mean_reward"].tolist()
+
+
+@lru_cache(maxsize=4)
+def load_agent_model(algo: str, path: str, sha: str) -> Any:
+    """Load a model file, after checking it is the one whose hash was stored. The bytes are
+    read once: the ones hashed are the ones loaded."""
+    from ._sb3 import SB3Policy, load_model
+
+    data = Path(path).read_bytes()
+    if sha256_bytes(data) != sha:
+        raise LinkadaptError(f"refusing {path}: its SHA-256 is not the one the study stored")
+    try:
+        return SB3Policy(load_model(algo, io.BytesIO(data)))
+    except Exception as e:  # any decoding failure of a damaged file
+        msg = str(e).splitlines()[0] if str(e) else type(e).__name__
+        raise LinkadaptError(f"model file {path} is corrupt or truncated ({msg})") from None
+
+
+def read_agent(folder: Path, stored: dict[str, str] | None) -> SharedAgent:
+    """The agent in ``folder``, checked against the hashes ``stored`` with its study."""
+    try:
+        d = json.loads((folder / AGENT_FILE).read_text())
+        low, high = (float(x) for x in d["w1_range"])
+        algo, steps, seconds = str(d["algo"]), int(d["steps"]), float(d["seconds"])
+    except (OSError, ValueError, KeyError, TypeError) as e:
+        raise LinkadaptError(f"{folder / AGENT_FILE} is unreadable or incomplete ({e})") from None
+    agent = SharedAgent(folder, algo, "", low, high, steps, seconds)
+    sha = sha256_file(agent.model_file) if agent.model_file.is_file() else None
+    if not stored or sha is None or stored.get(agent.model_file.name) != sha \
+            or stored.get(AGENT_FILE) != sha256_file(folder / AGENT_FILE):
+        raise LinkadaptError(
+            f"refusing the shared agent in {folder}: its files are not the ones its study "
+            "stored (changed or half-written); delete the folder and run the study again")
+    return SharedAgent(folder, algo, sha, low, high, steps, seconds)
+
+
+def find_shared_agent(folder: Path, study: optuna.Study) -> SharedAgent | None:
+    """The complete shared agent of ``study`` in ``folder`` (RESULTS/STUDY), or None.
+
+    The agent appears in one step (renamed into place with its marker, after its hashes are
+    in the study), so a folder without the marker is never one to use: None (not ready).
+    """
+    path = folder / SHARED_DIR
+    if not (path / COMPLETE_MARKER).is_file():
+        return None
+    stored = study.user_attrs.get(SHARED_AGENT_ATTR)
+    return read_agent(path, stored)
+
+
+def _evaluated_hashes(study: optuna.Study) -> set[str]:
+    """SHA-256 of the shared agents that complete trials of ``study`` evaluated."""
+    from optuna.trial import TrialState
+
+    trials = (study.get_trials(deepcopy=False,
+                                                   states=(TrialState.COMPLETE,)))
+    return {str(t.user_attrs["shared_agent_sha256"]) for t in trials
+            if "shared_agent_sha256" in t.user_attrs}
+
+
+def ensure_shared_agent(cfg: Any, study: optuna.Study,
+                        progress: Callable[[int, int], None] | None = None,
+                        on_wait: Callable[[str], None] | None = None) -> SharedAgent:
+    """The study's shared agent: found, or trained here under the lock, or awaited.
+
+    Refused (one line) when complete trials evaluated an agent that is no longer there: a new
+    one would mix two agents in one study.
+    """
+    folder = Path(cfg.results) / cfg.study_name
+    folder.mkdir(parents=True, exist_ok=True)
+    told = False
+    while True:
+        agent = find_shared_agent(folder, study)
+        if agent is not None:
+            break_if_stale(folder / _LOCK, cfg.grace_period)  # a builder that died after
+            return agent
+        with builder_lock(folder / _LOCK, cfg.heartbeat_interval, cfg.grace_period) as held:
+            if held.mine:
+                agent = find_shared_agent(folder, study)  # built while we waited for it
+                if agent is not None:
+                    return agent
+                used = _evaluated_hashes(study)
+                if used:
+                    raise LinkadaptError(
+                        f"complete trials of study '{cfg.study_name}' evaluated a shared agent "
+                        f"that is missing or changed in {folder / SHARED_DIR}; restore it, or "
+                        "start a new --study (a second agent would mix two in one study)")
+                return _build(cfg, study, folder, progress, held)
+            if on_wait is not None and not told:
+                on_wait(held.owner)
+                told = True
+        time.sleep(1.0)
+
+
+def _build(cfg: Any, study: optuna.Study, folder: Path,
+           progress: Callable[[int, int], None] | None, held: Held) -> SharedAgent:
+    from linkadapt.study.artifacts import write_curve
+
+    from ._adapters import MODEL_FILES
+
+    spec = get_algo(cfg.algo)
+    scenario = cfg.scenario
+    steps = cfg.shared_train_episodes * scenario.episode_slots
+    hp = hyperparameters(spec, cfg.space, None)
+    low, high = spec.sweep.low, spec.sweep.high
+    seed = shared_train_seed(cfg.seed)
+    for p in folder.glob(f".{SHARED_DIR}.partial-*"):  # a dead builder's: we hold the lock
+        shutil.rmtree(p, ignore_errors=True)
+    final = folder / SHARED_DIR
+    if final.exists():  # no marker (find_shared_agent said so): not a finished agent
+        set_aside(final)
+    tmp = folder / partial_name(SHARED_DIR)
+    tmp.mkdir()
+    try:
+        report = (lambda n: progress(n, steps)) if progress is not None else None
+        t = spec.adapter.train(spec.name, scenario, steps, seed, hp, {}, tmp, report,
+                               condition=(low, high))
+        if progress is not None:
+            progress(t.steps, steps)
+        write_curve(tmp, t.curve)
+        (tmp / AGENT_FILE).write_text(json.dumps({
+            "algo": spec.name, "study": cfg.study_name, "storage": recorded_url(cfg.storage),
+            "w1_range": [low, high], "steps": t.steps, "seconds": t.seconds,
+            "train_seed": seed, "hyperparameters": hp, "scenario": scenario.to_dict(),
+            "built_by": f"{host_name()}:{os.getpid()}", "built_at": time.time()},
+            indent=1, default=str))
+        hashes = {n: sha256_file(tmp / n) for n in (AGENT_FILE, MODEL_FILES["sb3"])}
+        if not held.still_mine():  # taken over while we trained: the new holder publishes
+            raise LinkadaptError("lost the shared agent's lock while training it "
+                                 "(stopped for longer than --grace-period?); run again")
+        # Hashes first, then the marker, then one rename: the folder appears complete.
+        study.set_user_attr(SHARED_AGENT_ATTR, hashes)
+        (tmp / COMPLETE_MARKER).write_text("complete\n")
+        fsync_tree(tmp)
+        publish(tmp, final)
+        return read_agent(final, hashes)
+    finally:
+        if tmp.exists():
+            shutil.rmtree(tmp, ignore_errors=True)
+
+
+def publish(tmp: Path, final: Path) -> None:
+    """Rename the finished agent into place, durably."""
+    os.replace(tmp, final)
+    fsync_path(final.parent)
+
+

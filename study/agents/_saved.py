@@ -1,0 +1,171 @@
+"""Reload a trial's saved model as a batched policy (``linkadapt evaluate --model``)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+from linkadapt.envs import ConfigError, ScenarioConfig
+from linkadapt.study.artifacts import COMPLETE_MARKER
+from linkadapt.study.core import LinkadaptError
+
+from ._adapters import MODEL_FILES
+from ._conditioned import AGENT_FILE, SHARED_DIR
+from ._registry import get_algo
+
+
+def _trial_meta(folder: Path) -> dict[str, Any]:
+    meta_path = folder / "trial.json"
+    if not meta_path.is_file():
+        raise LinkadaptError(f"{folder} holds no trial.json: not a linkadapt trial folder")
+    try:
+        return json.loads(meta_path.read_text())
+    except (OSError, ValueError) as e:
+        raise LinkadaptError(f"{meta_path} is unreadable or corrupt ({e})") from None
+
+
+def verify_model(folder: Path, meta: dict[str, Any], model_file: Path,
+                 storage: str | None = None) -> None:
+    """Refuse a model file whose SHA-256 is not the one its trial stored when it completed.
+
+    SB3's ``.zip`` unpickles its contents, so loading a model runs code: a model must come
+    from the storage that trained it. The trial is looked up in ``storage`` (default: the one
+    its ``trial.json`` names).
+    """
+    import optuna
+
+    from linkadapt.study.artifacts import sha256_file
+    from linkadapt.study.storage import open_storage
+
+    url = storage or meta.get("storage")
+    hint = "give --storage URL of its study, or --trust-model if the file is from a trusted source"
+    if not url:
+        raise LinkadaptError(f"cannot verify {model_file}: its trial.json names no storage; "
+                             f"{hint}")
+    try:
+        st = optuna.load_study(study_name=str(meta["study"]),
+                               storage=open_storage(url, create=False))
+        trials = st.get_trials(deepcopy=False)
+    except (LinkadaptError, KeyError) as e:
+        raise LinkadaptError(f"cannot verify {model_file} ({e}); {hint}") from None
+    mine = [t for t in trials if t.number == meta.get("number")]
+    stored = mine[0].user_attrs.get("artifact_sha256", {}) if mine else {}
+    want = stored.get(model_file.name) if isinstance(stored, dict) else None
+    if want is None:
+        raise LinkadaptError(
+            f"cannot verify {model_file}: trial {meta.get('number')} of study "
+            f"'{meta.get('study')}' has no stored hash for it; {hint}")
+    if sha256_file(model_file) != want:
+        raise LinkadaptError(
+            f"refusing {model_file}: its SHA-256 differs from the one trial "
+            f"{meta.get('number')} stored (the file was changed; a model file is code); {hint}")
+
+
+def load_trial_policy(
+    path: Path, overrides: dict[str, Any] | None = None, storage: str | None = None,
+    trust: bool = False,
+) -> tuple[Any, ScenarioConfig, str]:
+    """Policy, scenario and label of the trial whose model is ``path`` (file or folder).
+
+    The trial's own scenario (with its ω1, its formulation and its observation) is used, and
+    every setting in ``overrides`` (the ``--set`` items given, parsed) replaces the trial's,
+    whether or not it equals the default.
+    """
+    if not path.exists():
+        raise LinkadaptError(f"model path {path} does not exist")
+    folder = path if path.is_dir() else path.parent
+    if folder.name == SHARED_DIR and not (folder / "trial.json").exists():
+        return _load_shared_folder(folder, overrides or {}, storage, trust)
+    meta = _trial_meta(folder)
+    if not (folder / COMPLETE_MARKER).is_file():
+        raise LinkadaptError(
+            f"{folder} is not the folder of a complete trial (no {COMPLETE_MARKER} marker: its "
+            "trial failed or never finished); run the study again to complete it"
+        )
+    try:
+        spec = get_algo(str(meta["algo"]))
+        scenario = ScenarioConfig.from_dict(meta["scenario"])
+    except (KeyError, ConfigError) as e:
+        raise LinkadaptError(f"{folder}/trial.json is incomplete or invalid ({e})") from None
+    if overrides:
+        try:
+            scenario = scenario.replace(**overrides)
+        except ConfigError as e:
+            raise LinkadaptError(str(e)) from None
+    label = f"{spec.name}:{folder.name}"
+    if (folder / AGENT_FILE).is_file():  # a trial of --agent conditioned: the study's agent
+        pointer = folder / AGENT_FILE
+        if not trust:
+            verify_model(folder, meta, pointer, storage)  # the pointer is the trial's artifact
+        return _conditioned(spec.name, pointer, scenario, label)
+    model_file = folder / MODEL_FILES[spec.kind]
+    if not model_file.is_file():
+        raise LinkadaptError(f"model file {model_file} is missing")
+    if not trust:
+        verify_model(folder, meta, model_file, storage)
+    try:
+        policy = spec.adapter.load(spec.name, model_file, scenario,
+                                   int(meta.get("train_seed", 0)))
+        return policy, scenario, label
+    except LinkadaptError:
+        raise
+    except Exception as e:  # any decoding failure of a damaged file
+        msg = str(e).splitlines()[0] if str(e) else type(e).__name__
+        raise LinkadaptError(f"model file {model_file} is corrupt or truncated ({msg})") from None
+
+
+def _conditioned(algo: str, pointer: Path, scenario: ScenarioConfig,
+                 label: str) -> tuple[Any, ScenarioConfig, str]:
+    """A conditioned trial's policy: the shared agent its ``agent.json`` names, checked
+    against the hash recorded there, at the scenario's ω1 (the trial's, or ``--set w1=``)."""
+    from linkadapt.envs import ConditionedPolicy
+
+    from ._conditioned import load_agent_model
+
+    try:
+        p = json.loads(pointer.read_text())
+        model_file = (pointer.parent / p["shared_agent"] / MODEL_FILES["sb3"]).resolve()
+        low, high = (float(x) for x in p["w1_range"])
+        want = str(p["model_sha256"])
+    except (OSError, ValueError, KeyError, TypeError) as e:
+        raise LinkadaptError(f"{pointer} is unreadable or incomplete ({e})") from None
+    if not model_file.is_file():
+        raise LinkadaptError(f"the shared agent {model_file} that {pointer} names is missing")
+    model = load_agent_model(algo, str(model_file), want)
+    policy = ConditionedPolicy(model, scenario.w1, low, high)
+    return policy, scenario, label
+
+
+def _load_shared_folder(folder: Path, overrides: dict[str, Any], storage: str | None,
+                        trust: bool) -> tuple[Any, ScenarioConfig, str]:
+    """``evaluate --model RESULTS/STUDY/shared-agent --set w1=X``: the agent at ω1 = X."""
+    import optuna
+
+    from linkadapt.study.artifacts import sha256_file
+    from linkadapt.study.storage import SHARED_AGENT_ATTR, open_storage
+
+    from ._conditioned import read_agent
+
+    if "w1" not in overrides:
+        raise LinkadaptError("a shared agent is evaluated at a given ω1: add --set w1=VALUE")
+    if not (folder / COMPLETE_MARKER).is_file():
+        raise LinkadaptError(f"{folder} is not a complete shared agent (no {COMPLETE_MARKER})")
+    try:
+        d = json.loads((folder / AGENT_FILE).read_text())
+        scenario = ScenarioConfig.from_dict(d["scenario"]).replace(**overrides)
+    except (OSError, ValueError, KeyError, TypeError, ConfigError) as e:
+        raise LinkadaptError(f"{folder / AGENT_FILE} is unreadable or invalid ({e})") from None
+    if trust:  # checked against itself: only the files' own consistency
+        stored = {p.name: sha256_file(p) for p in folder.iterdir() if p.is_file()}
+    else:
+        try:
+            st = optuna.load_study(study_name=str(d["study"]),
+                                   storage=open_storage(str(storage or d.get("storage")),
+                                                        create=False))
+            stored = st.user_attrs.get(SHARED_AGENT_ATTR)
+        except (LinkadaptError, KeyError) as e:
+            raise LinkadaptError(f"cannot verify {folder} ({e}); give --storage URL of its "
+                                 "study, or --trust-model") from None
+    agent = read_agent(folder, stored)
+    return agent.policy(scenario.w1), scenario, f"{agent.algo}:{folder.parent.name}/{folder.name}"

@@ -1,0 +1,45 @@
+"""linkadapt.study.artifacts — a trial's folder on disk: written aside and renamed into place
+atomically, sealed once its trial is COMPLETE, set aside otherwise, hashed, checked against the
+stored hashes, and registered with Optuna's artifact store."""
+
+from ._folder import (
+    COMPLETE_MARKER,
+    PARTIAL_GLOB,
+    check_owner,
+    fsync_path,
+    fsync_tree,
+    parse_partial,
+    partial_name,
+    place,
+    seal,
+    seal_complete,
+    set_aside,
+)
+from ._hashes import artifact_hashes, sha256_bytes, sha256_file
+from ._store import ARTIFACTS_DIR, artifact_store
+from ._verify import ARTIFACT_FILES, LEARNER_ARTIFACT_FILES, find_missing_artifacts
+from ._write import write_artifacts, write_curve
+
+__all__ = [
+    "ARTIFACTS_DIR",
+    "ARTIFACT_FILES",
+    "COMPLETE_MARKER",
+    "LEARNER_ARTIFACT_FILES",
+    "PARTIAL_GLOB",
+    "artifact_hashes",
+    "artifact_store",
+    "check_owner",
+    "find_missing_artifacts",
+    "fsync_path",
+    "fsync_tree",
+    "parse_partial",
+    "partial_name",
+    "place",
+    "seal",
+    "seal_complete",
+    "set_aside",
+    "sha256_bytes",
+    "sha256_file",
+    "write_artifacts",
+    "write_curve",
+]

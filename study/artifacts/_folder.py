@@ -1,0 +1,113 @@
+"""A trial folder's protocol on disk.
+
+Artifacts are written into a hidden temporary folder ``.trial-N.partial-PID-XXXXXXXX@HOST``
+next to their final place; every file in it is fsynced, then the folder is renamed into place
+with ``os.replace`` (atomic on one filesystem) and the parent directory is fsynced. A worker
+killed at any point therefore never leaves a half-written folder that looks finished: either
+``trial-N/`` holds every artifact, or it does not exist (the partial folder is removed by the
+next run on the same host, see :func:`parse_partial`). Once the storage holds the trial as
+COMPLETE the folder gets its ``.complete`` marker (:func:`seal`).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import uuid
+from pathlib import Path
+from typing import Any
+
+from ..core import TrialError, host_name
+
+PARTIAL_GLOB = ".trial-*.partial-*"
+
+
+#: Written into ``trial-N/`` once the storage holds the trial as COMPLETE. The folder is
+#: renamed into place before the ~20 storage writes that finish a trial, so a worker dying in
+#: between leaves a full-looking folder of a trial that never completed: without the marker,
+#: ``evaluate --model`` refuses it, and the next run sets it aside (``.trial-N.failed-…``).
+COMPLETE_MARKER = ".complete"
+
+
+
+
+def seal_complete(folder: Path) -> None:
+    """Mark ``folder`` as the artifacts of a COMPLETE trial (idempotent)."""
+    if folder.is_dir() and not (folder / COMPLETE_MARKER).exists():
+        (folder / COMPLETE_MARKER).write_text("complete\n")
+        fsync_path(folder)
+
+
+def set_aside(folder: Path) -> Path | None:
+    """Rename the folder of a trial that did not complete out of the way (kept for a look)."""
+    if not folder.is_dir():
+        return None
+    dest = folder.parent / f".{folder.name}.failed-{uuid.uuid4().hex[:8]}"
+    os.replace(folder, dest)
+    fsync_path(folder.parent)
+    return dest
+
+
+def partial_name(final_name: str) -> str:
+    """Hidden name of the temporary folder of ``final_name``, tagged with this PID and host."""
+    return f".{final_name}.partial-{os.getpid()}-{uuid.uuid4().hex[:8]}@{host_name()}"
+
+
+def parse_partial(name: str) -> tuple[str | None, int | None]:
+    """(host, pid) of a partial folder name; host is None for names without one (old runs)."""
+    tail = name.partition(".partial-")[2]
+    tail, _, host = tail.partition("@")
+    pid = tail.split("-")[0]
+    return (host or None), (int(pid) if pid.isdigit() else None)
+
+
+def fsync_path(path: Path) -> None:
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+def fsync_tree(folder: Path) -> None:
+    """Flush every file of ``folder`` (and the folder itself) to stable storage."""
+    for p in folder.rglob("*"):
+        if p.is_file():
+            fsync_path(p)
+    fsync_path(folder)
+
+
+def check_owner(folder: Path, meta: dict[str, Any]) -> None:
+    """Refuse to replace a trial folder that another study (or nobody) wrote."""
+    try:
+        old = json.loads((folder / "trial.json").read_text())
+    except (OSError, ValueError):
+        old = {}
+    if old.get("study") != meta.get("study") or old.get("number") != meta.get("number"):
+        raise TrialError(
+            f"refusing to replace {folder}: it holds trial {old.get('number')} of study "
+            f"{old.get('study')!r}, not trial {meta.get('number')} of {meta.get('study')!r}"
+        )
+
+
+def place(tmp: Path, final: Path, meta: dict[str, Any]) -> None:
+    """Move the finished folder ``tmp`` to ``final`` atomically and durably: its data is on
+    disk before the rename makes it visible, the rename itself survives a power cut, and a
+    folder already at ``final`` is replaced only if it is an earlier attempt of this very
+    trial (:func:`check_owner`)."""
+    fsync_tree(tmp)
+    if final.exists():  # left by an attempt killed between rename and tell
+        check_owner(final, meta)
+        shutil.rmtree(final)
+    os.replace(tmp, final)
+    fsync_path(final.parent)
+
+
+def seal(folder: Path, complete: bool) -> None:
+    """Bring a trial folder in line with its stored state: the marker for a COMPLETE trial,
+    set aside for one that failed."""
+    if complete:
+        seal_complete(folder)
+    else:
+        set_aside(folder)

@@ -1,0 +1,24 @@
+"""linkadapt.study.core — what every room of study/ needs: one-line user errors, the CLI's
+table text, the installed version, a periodic beat thread, and this process's identity
+(host name and PID liveness). It imports nothing else of study/."""
+
+from ._errors import LinkadaptError, TrialError, has_control, one_line
+from ._format import fmt_value, key_value_table, table
+from ._periodic import every
+from ._process import host_name, host_tag, pid_alive
+from ._version import __version__
+
+__all__ = [
+    "LinkadaptError",
+    "TrialError",
+    "__version__",
+    "every",
+    "fmt_value",
+    "has_control",
+    "host_name",
+    "host_tag",
+    "key_value_table",
+    "one_line",
+    "pid_alive",
+    "table",
+]

@@ -1,0 +1,90 @@
+"""Evaluate a reference policy or a saved model on the batched simulator (library API)."""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from linkadapt.envs import (
+    ConfigError,
+    ScenarioConfig,
+    SimResult,
+    formulation,
+    make_reference,
+    parse_overrides,
+    simulate,
+)
+from linkadapt.study.core import LinkadaptError
+
+
+@dataclass(frozen=True)
+class EvalRequest:
+    """One evaluation: a reference ``policy`` (with ``params``) or a saved ``model`` path."""
+
+    policy: str | None = None
+    params: dict[str, float] = field(default_factory=dict)
+    model: str | None = None
+    episodes: int = 1000
+    seed: int = 0
+    scenario: ScenarioConfig = field(default_factory=ScenarioConfig)
+    overrides: tuple[str, ...] = ()  # the ``--set`` items given, applied to a model's scenario
+    storage: str | None = None  # where a model's trial is looked up (default: its trial.json's)
+    trust_model: bool = False  # load a model whose hash cannot be checked (trusted source)
+
+
+def parse_params(items: list[str]) -> dict[str, float]:
+    """``--param key=value`` strings → floats, with a one-line error on a bad item."""
+    out: dict[str, float] = {}
+    for item in items:
+        key, sep, text = item.partition("=")
+        if not sep or not key.strip():
+            raise LinkadaptError(f"--param expects key=value, got '{item}'")
+        try:
+            value = float(text)
+        except ValueError:
+            raise LinkadaptError(f"--param {key.strip()}: '{text}' is not a number") from None
+        if not math.isfinite(value):
+            raise LinkadaptError(f"--param {key.strip()}: '{text}' is not a finite number")
+        out[key.strip()] = value
+    return out
+
+
+def evaluate(req: EvalRequest) -> tuple[SimResult, dict[str, Any]]:
+    """Run the request; return the simulation result and the JSON summary it prints."""
+    if req.episodes < 1:
+        raise LinkadaptError("--episodes must be >= 1")
+    t0 = time.perf_counter()
+    if req.model is not None:
+        from linkadapt.study.agents import load_trial_policy
+
+        try:
+            changes = parse_overrides(list(req.overrides))
+        except ConfigError as e:
+            raise LinkadaptError(str(e)) from None
+        policy, scenario, label = load_trial_policy(Path(req.model), changes, req.storage,
+                                                    req.trust_model)
+    elif req.policy is not None:
+        try:
+            policy = make_reference(req.policy, req.scenario, **req.params)
+        except (ValueError, TypeError) as e:
+            raise LinkadaptError(str(e)) from None
+        scenario, label = req.scenario, req.policy
+    else:
+        raise LinkadaptError("give --policy NAME or --model PATH")
+    res = simulate(policy, scenario, req.episodes, req.seed)
+    out = dict(res.summary)
+    out.update(policy=label, params=req.params, seconds=round(time.perf_counter() - t0, 4))
+    return res, out
+
+
+def scenario_from_cli(
+    sets: list[str], steps: int | None, name: str = "paper"
+) -> ScenarioConfig:
+    try:
+        cfg = formulation(name).with_overrides(sets)
+        return cfg.replace(episode_slots=steps) if steps is not None else cfg
+    except ConfigError as e:
+        raise LinkadaptError(str(e)) from None

@@ -1,0 +1,89 @@
+"""The evidence plan behind docs/results.md: which studies to train, in one resumable command.
+
+``linkadapt evidence --part K/N`` runs the K-th of N interleaved shares of the plan (start N
+processes to use N cores); every study resumes, so the command can be repeated after an
+interruption. All studies share the study seed 0, hence the same 1000 × 500 unseen test slots,
+on which ``linkadapt results`` then evaluates the references too (common random numbers).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+from linkadapt.envs import formulation
+from linkadapt.study.core import LinkadaptError
+from linkadapt.study.run import StudyConfig, run_study
+
+ALIGNED_W1 = (0.35, 0.45, 0.6)
+#: The ω1 at which SAC and TD3 are trained with 3 seeds (their best single-seed point in a
+#: first pass over ALIGNED_W1), and further points below it for the two of them.
+SEED_W1 = 0.35
+SEEDED = ("sac", "td3")
+EXTRA_W1 = (0.25, 0.3)
+PLANNED_LEARNERS = ("sac", "td3", "ddpg", "ppo", "a2c", "ql")
+#: Ablation of the aligned formulation on SAC at ω1 = SEED_W1: one ingredient undone each.
+ABLATIONS: dict[str, dict[str, object]] = {
+    "no-outage-charge": {"reward": "paper"},
+    "paper-energy": {"energy_reward": "paper"},
+    "linear-power": {"power_scale": "linear"},
+    "sinr-obs": {"obs_signal": "sinr"},
+    "2d-action": {"blocklength": "action"},
+}
+
+
+@dataclass(frozen=True)
+class PlannedStudy:
+    label: str  # the group it reports under in docs/results.md
+    config: StudyConfig
+
+
+def plan(storage: str, results: str) -> list[PlannedStudy]:
+    """Every study of the evidence, most important first."""
+    base = StudyConfig(storage=storage, results=results, progress=False, seed=0)
+    aligned = formulation("aligned")
+    out: list[PlannedStudy] = []
+    for algo in PLANNED_LEARNERS:
+        for w1 in ALIGNED_W1:
+            trials = 3 if (algo in SEEDED and w1 == SEED_W1) else 1
+            scen = aligned.replace(ql_bins=41) if algo == "ql" else aligned
+            out.append(PlannedStudy(f"{algo}/aligned", dataclasses.replace(
+                base, algo=algo, preset="aligned", space="aligned", w1=w1, trials=trials,
+                scenario=scen, study=f"{algo}-aligned-w1={w1:g}")))
+    for algo in SEEDED:
+        for w1 in EXTRA_W1:
+            out.append(PlannedStudy(f"{algo}/aligned", dataclasses.replace(
+                base, algo=algo, preset="aligned", space="aligned", w1=w1, trials=1,
+                scenario=aligned, study=f"{algo}-aligned-w1={w1:g}")))
+    for algo in PLANNED_LEARNERS:
+        out.append(PlannedStudy(f"{algo}/paper", dataclasses.replace(
+            base, algo=algo, preset="paper", space="paper", w1=0.3, trials=1,
+            study=f"{algo}-paper-w1=0.3")))
+    for name, change in ABLATIONS.items():
+        out.append(PlannedStudy(f"ablation/{name}", dataclasses.replace(
+            base, algo="sac", preset="aligned", space="aligned", w1=SEED_W1, trials=1,
+            scenario=aligned.replace(**change), study=f"sac-ablation-{name}-w1={SEED_W1:g}")))
+    return out
+
+
+def parse_part(text: str) -> tuple[int, int]:
+    k, sep, n = text.partition("/")
+    if not sep or not k.isdigit() or not n.isdigit() or not 1 <= int(k) <= int(n):
+        raise LinkadaptError(f"--part expects K/N with 1 <= K <= N, got '{text}'")
+    return int(k), int(n)
+
+
+def run_evidence(storage: str, results: str, part: str = "1/1") -> list[str]:
+    """Run (or resume) this process's share of the plan; return the studies it ran."""
+    k, n = parse_part(part)
+    share = [p for i, p in enumerate(plan(storage, results)) if i % n == k - 1]
+    done = []
+    for i, p in enumerate(share, 1):
+        res = run_study(p.config)
+        c = res.counts
+        print(f"[{i}/{len(share)}] {res.name}: {c['complete']}/{p.config.target} complete, "
+              f"{c['feasible']} feasible", flush=True)
+        if res.interrupted:
+            raise KeyboardInterrupt
+        done.append(res.name)
+    return done

@@ -1,0 +1,194 @@
+"""``StudyConfig``: one ``linkadapt run``, and the settings a resume must match."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from linkadapt.envs import ScenarioConfig
+from linkadapt.study.agents import SPACES, get_algo
+from linkadapt.study.core import LinkadaptError, has_control
+from linkadapt.study.storage import DEFAULT_STORAGE, StudyMeta, check_heartbeat
+
+from ._presets import Preset, get_preset
+from ._sampling import SAMPLERS
+
+#: ``--agent``: how a study's learners are trained.
+AGENTS = ("per-trial", "conditioned")
+
+
+def _opt(default: Any, doc: str, **kw: Any) -> Any:
+    return field(default=default, metadata={"doc": doc, **kw})
+
+
+@dataclass(frozen=True)
+class StudyConfig:
+    """One ``linkadapt run``: which algorithm, where its trials are stored, and their budget."""
+
+    algo: str = _opt("sac", "algorithm (learner or reference)")
+    study: str | None = _opt(None, "study name (default: ALGO-PRESET[-w1=X])")
+    storage: str = _opt(DEFAULT_STORAGE, "Optuna storage URL, or a path ending in .log")
+    trials: int | None = _opt(None, "total number of complete trials (default: the preset's)")
+    preset: str = _opt("quick", "budget preset: quick, paper or aligned")
+    train_episodes: int | None = _opt(None, "override the preset's training episodes "
+                                      "(default: the preset's)")
+    test_episodes: int | None = _opt(None, "override the preset's test episodes "
+                                     "(default: the preset's)")
+    jobs: int = _opt(1, "worker processes on this machine (joblib)")
+    sampler: str = _opt("random", "outer-loop sampler: " + ", ".join(SAMPLERS))
+    space: str = _opt(
+        "paper", "hyperparameters: paper (Table I), tune (sampled) or aligned (docs/model.md)"
+    )
+    seed: int = _opt(0, "study seed: ω1 sequence, training and test seeds derive from it")
+    w1: float | None = _opt(None, "fix ω1 for every trial (0 < w1 < 1) instead of sampling it "
+                                  "(default: sampled)")
+    results: str = _opt("results", "artifact root; trials go to RESULTS/STUDY/trial-N/")
+    heartbeat_interval: int = _opt(10, "seconds between a worker's heartbeats (RDB storages)")
+    grace_period: int = _opt(30, "seconds without heartbeat before a trial is failed")
+    max_failures: int = _opt(5, "consecutive failed trials after which a worker gives up")
+    agent: str = _opt(
+        "per-trial", "per-trial: every trial trains its own agent from scratch (the paper); "
+        "conditioned: one ω1-conditioned agent per study, trained once, that each trial "
+        "evaluates at its ω1 (SB3 learners; docs/model.md §6)")
+    shared_episodes: int | None = _opt(
+        None, "training episodes of the conditioned agent (default: 4 × the preset's "
+        "training episodes)")
+    scenario: ScenarioConfig = field(default_factory=ScenarioConfig, metadata={"doc": "scenario"})
+    tensorboard: str | None = _opt(
+        None, "folder for SB3's TensorBoard logs of every trial (optional: pip install "
+        "tensorboard; default: none)")
+    progress: bool = field(default=True, metadata={"doc": "show a progress bar"})
+
+    def resolved_preset(self) -> Preset:
+        return get_preset(self.preset).with_overrides(
+            train_episodes=self.train_episodes, test_episodes=self.test_episodes
+        )
+
+    @property
+    def target(self) -> int:
+        return self.trials if self.trials is not None else self.resolved_preset().trials
+
+    @property
+    def study_name(self) -> str:
+        if self.study:
+            return self.study
+        suffix = f"-w1={self.w1:g}" if self.w1 is not None else ""
+        return f"{self.algo}-{self.preset}{suffix}"
+
+    @property
+    def shared_train_episodes(self) -> int:
+        """Training episodes of the shared agent under ``agent='conditioned'``."""
+        if self.shared_episodes is not None:
+            return self.shared_episodes
+        return 4 * self.resolved_preset().train_episodes
+
+    def validate(self) -> None:
+        spec = get_algo(self.algo)
+        self.resolved_preset()
+        if self.sampler not in SAMPLERS:
+            raise LinkadaptError(
+                f"unknown sampler '{self.sampler}' (choose from {', '.join(SAMPLERS)})"
+            )
+        if self.space not in SPACES:
+            raise LinkadaptError(
+                f"unknown space '{self.space}' (choose from {', '.join(SPACES)})"
+            )
+        if self.w1 is not None:
+            if not 0.0 < self.w1 < 1.0:
+                raise LinkadaptError(f"--w1 must lie in (0, 1), got {self.w1:g}")
+            if spec.kind == "reference":
+                raise LinkadaptError(f"--w1 applies to learners; '{self.algo}' has no ω1")
+        if self.agent not in AGENTS:
+            raise LinkadaptError(
+                f"unknown agent mode '{self.agent}' (choose from {', '.join(AGENTS)})")
+        if self.agent == "conditioned":
+            if spec.kind != "sb3":
+                raise LinkadaptError(
+                    f"--agent conditioned needs an SB3 learner, not '{self.algo}' ({spec.kind})")
+            if self.space == "tune":
+                raise LinkadaptError("--agent conditioned shares one agent, so its "
+                                     "hyperparameters cannot be sampled: use --space paper "
+                                     "or aligned")
+            if self.w1 is not None:
+                raise LinkadaptError("--agent conditioned evaluates one agent at every "
+                                     "trial's sampled ω1: drop --w1")
+        if self.shared_episodes is not None and (
+                self.shared_episodes < 1 or self.agent != "conditioned"):
+            raise LinkadaptError("--shared-episodes must be >= 1, with --agent conditioned")
+        if self.trials is not None and self.trials < 1:
+            raise LinkadaptError("--trials must be >= 1")
+        if self.jobs < 1:
+            raise LinkadaptError("--jobs must be >= 1")
+        check_heartbeat(self.heartbeat_interval, self.grace_period)
+        check_study_name(self.study_name, self.results)
+        if self.tensorboard is not None:
+            import importlib.util
+
+            if importlib.util.find_spec("tensorboard") is None:
+                raise LinkadaptError(
+                    "--tensorboard needs the tensorboard package: pip install tensorboard"
+                )
+
+    def metadata(self) -> StudyMeta:
+        """What is stored with the study; resuming with a different value is refused."""
+        spec = get_algo(self.algo)
+        return {
+            "algo": self.algo,
+            "kind": spec.kind,
+            "preset": self.resolved_preset().to_dict(),
+            "space": self.space if spec.kind != "reference" else None,
+            "scenario": self.scenario.to_dict(),
+            "fixed_w1": self.w1,
+            "seed": self.seed,
+            "sweep_param": spec.sweep.name if spec.sweep else None,
+            "sampler": self.sampler,
+            "agent": self.agent,
+            "shared_episodes": self.shared_train_episodes if self.agent == "conditioned"
+            else None,
+        }
+
+
+def check_study_name(name: str, results: str) -> None:
+    """A study name maps to the folder RESULTS/NAME, which must stay inside RESULTS.
+
+    ``.``, ``..``, separators and control characters are refused (``--study ..`` would
+    otherwise write into, and replace trial folders of, another study).
+    """
+    if not name or name in (".", "..") or "/" in name or "\\" in name or has_control(name):
+        raise LinkadaptError(
+            f"invalid study name {name!r}: use letters, digits and -_.=, not '.', '..', "
+            "separators or control characters"
+        )
+    root = Path(results).resolve()
+    if (root / name).resolve().parent != root:
+        raise LinkadaptError(f"study name {name!r} leaves the results folder {root}")
+
+
+#: Keys whose change would mix incomparable trials in one study.
+#: The sampler is locked too: a resume with another sampler would silently change how the
+#: remaining trials are drawn, and ``random`` promises trial n's parameters from (seed, n).
+_LOCKED = ("algo", "preset", "space", "scenario", "fixed_w1", "seed", "sampler", "agent",
+           "shared_episodes")
+#: The value of a locked key in a study made before the key existed.
+_BEFORE = {"agent": "per-trial", "shared_episodes": None}
+
+
+def check_metadata(stored: dict[str, Any], wanted: dict[str, Any], name: str) -> None:
+    diffs = []
+    for key in _LOCKED:
+        if key == "sampler" and key not in stored:  # a study made before the sampler was locked
+            continue
+        a, b = stored.get(key, _BEFORE.get(key)), wanted.get(key)
+        if a == b:
+            continue
+        if isinstance(a, dict) and isinstance(b, dict):
+            sub = sorted(k for k in set(a) | set(b) if a.get(k) != b.get(k))
+            diffs.append(f"{key} ({', '.join(f'{k}: {a.get(k)} -> {b.get(k)}' for k in sub)})")
+        else:
+            diffs.append(f"{key} ({a} -> {b})")
+    if diffs:
+        raise LinkadaptError(
+            f"study '{name}' exists with a different {'; '.join(diffs)}; "
+            "resume with the original settings or choose another --study"
+        )

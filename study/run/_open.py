@@ -1,0 +1,67 @@
+"""Opening (or creating) a linkadapt study, with its metadata, and refusing a mismatch."""
+
+from __future__ import annotations
+
+import time
+import warnings
+from typing import Any
+
+import optuna
+
+from linkadapt.study.core import LinkadaptError
+from linkadapt.study.storage import META_KEY, METRIC_NAMES, open_storage, redact, with_retries
+
+from ._config import StudyConfig, check_metadata
+from ._sampling import make_sampler
+
+
+def open_study(cfg: StudyConfig, create: bool = True) -> optuna.Study:
+    storage = open_storage(cfg.storage, cfg.heartbeat_interval, cfg.grace_period)
+    name = cfg.study_name
+    wanted = cfg.metadata()
+    sampler = make_sampler(cfg.sampler, cfg.seed)
+    existing = {s.study_name for s in optuna.get_all_study_summaries(storage)}
+    if name in existing:
+        study = optuna.load_study(study_name=name, storage=storage, sampler=sampler)
+        stored = study.user_attrs.get(META_KEY)
+        deadline = time.monotonic() + 2
+        while stored is None and time.monotonic() < deadline:  # its creator may be mid-way
+            time.sleep(0.2)
+            stored = study.user_attrs.get(META_KEY)
+        if stored is None:
+            if study.get_trials(deepcopy=False):
+                raise LinkadaptError(
+                    f"study '{name}' in {redact(cfg.storage)} is not a linkadapt study; "
+                    f"choose another --study or remove it with `linkadapt delete --study {name}`"
+                )
+            # Half-made: created by a run killed before it wrote the metadata. Complete it.
+            _write_metadata(study, wanted)
+            stored = study.user_attrs.get(META_KEY)
+        check_metadata(stored, wanted, name)
+        return study
+    if not create:
+        raise LinkadaptError(f"no study '{name}' in {redact(cfg.storage)}")
+    study = with_retries(lambda: optuna.create_study(
+        study_name=name, storage=storage, sampler=sampler,
+        directions=["minimize", "minimize"], load_if_exists=True,
+    ))
+    if META_KEY not in study.user_attrs:
+        _write_metadata(study, wanted)
+    check_metadata(study.user_attrs[META_KEY], wanted, name)
+    return study
+
+
+#: Metadata keys also stored as plain study attributes, for filtering in other tools.
+_PLAIN_KEYS = ("algo", "seed", "space", "fixed_w1")
+
+
+def _write_metadata(study: optuna.Study, wanted: dict[str, Any]) -> None:
+    """Metric names and plain filter keys first, the ``linkadapt`` metadata last: a study
+    holding that key is complete, one without it and without trials is half-made."""
+    with warnings.catch_warnings():  # marked experimental in Optuna 5.1
+        warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
+        study.set_metric_names(METRIC_NAMES)
+    for key in _PLAIN_KEYS:
+        study.set_user_attr(key, wanted.get(key))
+    study.set_user_attr("preset", wanted["preset"]["name"])
+    study.set_user_attr(META_KEY, wanted)

@@ -1,0 +1,131 @@
+"""Progress of a study: the workers' training steps, and the bar (tqdm) the parent draws.
+
+A worker never prints. While it trains, it rewrites one small JSON file per trial,
+``RESULTS/STUDY/.progress/trial-N.json`` (steps done, steps in all), at most once a second and
+by an atomic rename; the bar sums the files of the trials the storage holds as RUNNING (on
+any host that shares the results folder) with the steps of the complete trials, so a study of
+long trials shows steps done and an ETA from the step rate, not ``0/100 [?]``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+import optuna
+from optuna.trial import TrialState
+
+from linkadapt.study.agents import get_algo
+from linkadapt.study.storage import count_states
+
+from ._config import StudyConfig
+
+PROGRESS_DIR = ".progress"
+
+
+class StepReporter:
+    """A trial's training progress, written for the parent's bar (cheap: ≤ 1 write a second)."""
+
+    def __init__(self, folder: Path, number: int, total: int, period: float = 1.0) -> None:
+        self.path = folder / PROGRESS_DIR / f"trial-{number}.json"
+        self.number, self.total, self.period = number, int(total), period
+        self._last = 0.0
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self.update(0, force=True)
+
+    def update(self, steps: int, force: bool = False) -> None:
+        now = time.monotonic()
+        if not force and now - self._last < self.period:
+            return
+        self._last = now
+        tmp = self.path.with_name(f".{self.path.name}.{os.getpid()}")
+        try:
+            tmp.write_text(json.dumps({"trial": self.number, "steps": int(steps),
+                                       "total": self.total}))
+            os.replace(tmp, self.path)
+        except OSError:  # progress is a courtesy: never fail a trial over it
+            pass
+
+    def close(self) -> None:
+        try:
+            self.path.unlink()
+        except OSError:
+            pass
+
+
+def steps_in_flight(folder: Path, running: set[int]) -> int:
+    """Training steps done so far by the trials in ``running``, from their progress files."""
+    done = 0
+    for p in (folder / PROGRESS_DIR).glob("trial-*.json"):
+        try:
+            d = json.loads(p.read_text())
+        except (OSError, ValueError):
+            continue
+        if d.get("trial") in running:
+            done += min(int(d.get("steps", 0)), int(d.get("total", 0)))
+    return done
+
+
+class ProgressBar:
+    """tqdm bar. Learners: training steps of the whole study (complete trials count in full),
+    with an ETA from the step rate; references (no training): trials. The postfix shows
+    complete/target trials, feasible so far, running and failed."""
+
+    def __init__(self, cfg: StudyConfig, study: optuna.Study) -> None:
+        from tqdm import tqdm
+
+        self.study, self.target = study, cfg.target
+        self.folder = Path(cfg.results) / cfg.study_name
+        preset = cfg.resolved_preset()
+        # Trials of references and of a shared (conditioned) agent train nothing: count trials.
+        trains = get_algo(cfg.algo).kind != "reference" and cfg.agent != "conditioned"
+        self.per_trial = preset.train_episodes * cfg.scenario.episode_slots if trains else 0
+        c = count_states(study)
+        total = self.target * (self.per_trial or 1)
+        self.bar = tqdm(total=total, initial=min(self._n(c), total), desc=cfg.study_name,
+                        unit="step" if self.per_trial else "trial",
+                        unit_scale=bool(self.per_trial),
+                        dynamic_ncols=True)
+        self._lock = threading.Lock()
+        self._show(c)
+
+    def _n(self, c: dict[str, int], in_flight: int = 0) -> int:
+        return min(c["complete"], self.target) * (self.per_trial or 1) + in_flight
+
+    def _show(self, c: dict[str, int]) -> None:
+        self.bar.set_postfix(trials=f"{min(c['complete'], self.target)}/{self.target}",
+                             feasible=c["feasible"], running=c["running"], failed=c["fail"])
+
+    def update(self, *_: Any) -> None:
+        with self._lock:
+            c = count_states(self.study)
+            in_flight = 0
+            if self.per_trial and c["running"]:
+                running = {t.number for t in (self.study.get_trials(
+                    deepcopy=False, states=(TrialState.RUNNING,)))}
+                in_flight = steps_in_flight(self.folder, running)
+            n = min(self._n(c, in_flight), self.bar.total)
+            if n != self.bar.n:
+                self.bar.update(n - self.bar.n)
+            self._show(c)
+
+    def start_ticker(self, period: float = 2.0) -> threading.Event:
+        """Refresh from a thread every ``period`` s (``--jobs 1`` trains in this process)."""
+        stop = threading.Event()
+
+        def tick() -> None:
+            while not stop.wait(period):
+                try:
+                    self.update()
+                except Exception:  # a storage hiccup must not kill the bar's thread
+                    continue
+
+        threading.Thread(target=tick, name="linkadapt-progress", daemon=True).start()
+        return stop
+
+    def close(self) -> None:
+        self.bar.close()

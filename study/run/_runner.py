@@ -1,0 +1,115 @@
+"""Algorithm 1 as a resumable Optuna study: ``run_study`` (library API of ``linkadapt run``).
+
+Exactly ``trials`` trials complete, whatever the number of workers and hosts: after ``ask`` a
+trial proceeds only if fewer than ``trials`` COMPLETE or RUNNING trials were created before it
+(trial ids grow monotonically in every Optuna storage); a surplus trial is FAIL at once
+(marked ``surplus``, never run), and its worker waits while the trials in flight finish, then
+asks again if one of them failed.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from linkadapt.study.core import LinkadaptError
+from linkadapt.study.storage import AVAILABILITY, count_states
+
+from ._config import StudyConfig, check_study_name
+from ._open import open_study
+from ._parallel import run_parallel
+from ._progress import ProgressBar
+from ._recovery import recover
+from ._worker import WorkerReport, run_worker
+
+__all__ = ["AVAILABILITY", "StudyConfig", "StudyResult", "check_study_name", "count_states",
+           "open_study", "run_study"]
+
+
+def _check_results_writable(root: Path) -> None:
+    try:
+        root.mkdir(parents=True, exist_ok=True)
+        probe = root / f".write-probe-{os.getpid()}"
+        probe.write_text("ok")
+        probe.unlink()
+    except OSError as e:
+        raise LinkadaptError(f"results folder {root} is not writable ({e.strerror})") from None
+
+
+@dataclass
+class StudyResult:
+    name: str
+    counts: dict[str, int]
+    interrupted: bool = False
+    reports: list[WorkerReport] = field(default_factory=list)
+
+
+def _shared_agent(cfg: StudyConfig, study: object) -> None:
+    """Build (or find, or wait for) the conditioned agent before any trial runs."""
+    import sys
+
+    import torch
+
+    from linkadapt.study.agents import ensure_shared_agent
+
+    bar = None
+
+    def progress(done: int, total: int) -> None:
+        nonlocal bar
+        if bar is None:
+            from tqdm import tqdm
+
+            bar = tqdm(total=total, desc=f"{cfg.study_name} shared agent", unit="step",
+                       unit_scale=True, dynamic_ncols=True)
+        bar.update(done - bar.n)
+
+    def waiting(owner: str) -> None:
+        print(f"waiting for the shared agent that {owner} is training", file=sys.stderr)
+
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)  # one torch thread per worker process, as the trials use
+    try:
+        ensure_shared_agent(cfg, study, progress if cfg.progress else None, waiting)
+    finally:
+        torch.set_num_threads(threads)
+        if bar is not None:
+            bar.close()
+
+
+def run_study(cfg: StudyConfig) -> StudyResult:
+    """Run (or resume) the study until ``cfg.target`` trials are complete."""
+    cfg.validate()
+    _check_results_writable(Path(cfg.results))
+    study = open_study(cfg)
+    folder = Path(cfg.results) / cfg.study_name
+    recover(study, folder, cfg.grace_period)
+    left = cfg.target - count_states(study)["complete"]
+    if cfg.agent == "conditioned" and left > 0:
+        _shared_agent(cfg, study)
+    bar = ProgressBar(cfg, study) if cfg.progress else None
+    reports: list[WorkerReport] = []
+    interrupted = False
+    # No more workers than trials left: an idle extra worker would only make surplus trials.
+    if left > 0 and cfg.jobs > left:
+        cfg = dataclasses.replace(cfg, jobs=left)
+    try:
+        if cfg.jobs == 1:
+            ticker = bar.start_ticker() if bar else None
+            try:
+                reports.append(run_worker(cfg, on_trial=bar.update if bar else None))
+            finally:
+                if ticker is not None:
+                    ticker.set()
+            interrupted = reports[-1].interrupted
+        else:
+            reports, interrupted = run_parallel(cfg, bar)
+    finally:
+        if bar:
+            bar.update()
+            bar.close()
+    # Trials reaped while this run went on (by heartbeat, or another host's) may have left
+    # partial folders, or a complete-looking folder of a trial that is FAIL in the storage.
+    recover(study, folder, cfg.grace_period)
+    return StudyResult(cfg.study_name, count_states(study), interrupted, reports)

@@ -1,0 +1,154 @@
+"""One trial of Algorithm 1: train from scratch, test on unseen seeds, write the artifacts.
+
+Artifacts are written into a hidden temporary folder ``.trial-N.partial-PID-XXXXXXXX@HOST``
+next to their final place; every file in it is fsynced, then the folder is renamed into place
+with ``os.replace`` (atomic on one filesystem) and the parent directory is fsynced. A worker
+killed at any point therefore never leaves a half-written folder that looks finished: either
+``trial-N/`` holds every artifact, or it does not exist (the partial folder is removed by the
+next run on the same host, see :func:`parse_partial`).
+"""
+
+from __future__ import annotations
+
+import functools
+import json
+import shutil
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from linkadapt.envs import ScenarioConfig, SimResult, make_reference, policy_diagnostics, simulate
+from linkadapt.study.agents import AlgoSpec
+from linkadapt.study.artifacts import artifact_hashes, partial_name, place, write_artifacts
+from linkadapt.study.core import TrialError
+
+
+@dataclass(frozen=True)
+class TrialSpec:
+    """Everything one trial needs; picklable, so it can go to a worker process."""
+
+    algo: AlgoSpec
+    scenario: ScenarioConfig  # with this trial's ω1
+    train_episodes: int
+    test_seeds: tuple[int, ...]
+    train_seed: int
+    hyperparameters: dict[str, Any] = field(default_factory=dict)
+    params: dict[str, float] = field(default_factory=dict)  # reference sweep parameter
+    tensorboard: str | None = None  # SB3's tensorboard_log folder (run name: trial-N)
+    shared: Any = None  # the study's SharedAgent under --agent conditioned: evaluated, not trained
+
+
+@dataclass
+class TrialOutcome:
+    result: SimResult
+    curve: list[float]
+    train_steps: int
+    train_seconds: float
+    test_seconds: float
+    write_seconds: float = 0.0
+    diagnostics: dict[str, Any] = field(default_factory=dict)
+    sha256: dict[str, str] = field(default_factory=dict)  # artifact file → its SHA-256
+
+    def user_attrs(self) -> dict[str, Any]:
+        s = self.result.summary
+        attrs = {k: v for k, v in s.items() if k not in ("seed", "episodes", "steps")}
+        attrs.update(self.diagnostics)
+        attrs.update(
+            test_episodes=s["episodes"],
+            test_slots_per_episode=s["steps"],
+            train_steps=self.train_steps,
+            train_seconds=self.train_seconds,
+            train_ms_per_step=1e3 * self.train_seconds / self.train_steps
+            if self.train_steps else None,
+            test_seconds=self.test_seconds,
+            write_seconds=self.write_seconds,
+        )
+        return attrs
+
+
+def _train(
+    spec: TrialSpec, tmp: Path, progress: Callable[[int], None] | None = None
+) -> tuple[Any, list[float], int, float]:
+    """Train the agent through its kind's adapter; save its model into ``tmp``; return
+    (policy, curve, steps, seconds). ``progress(steps_done)`` is called as training goes."""
+    cfg = spec.scenario
+    if spec.shared is not None:  # evaluate the study's conditioned agent at this trial's ω1
+        from linkadapt.study.agents import AGENT_FILE
+
+        (tmp / AGENT_FILE).write_text(json.dumps(spec.shared.pointer(cfg.w1), indent=1))
+        return spec.shared.policy(cfg.w1), spec.shared.curve(), 0, 0.0
+    hp = dict(spec.hyperparameters)
+    if spec.tensorboard and spec.algo.kind == "sb3":
+        hp["tensorboard_log"] = spec.tensorboard
+    t = spec.algo.adapter.train(spec.algo.name, cfg, spec.train_episodes * cfg.episode_slots,
+                                spec.train_seed, hp, spec.params, tmp, progress)
+    return t.policy, t.curve, t.steps, t.seconds
+
+
+def run_trial(spec: TrialSpec, artifact_dir: Path, meta: dict[str, Any]) -> TrialOutcome:
+    """Run one trial and place its artifacts atomically in ``artifact_dir``."""
+    artifact_dir.parent.mkdir(parents=True, exist_ok=True)
+    tmp = artifact_dir.parent / partial_name(artifact_dir.name)
+    tmp.mkdir()
+    reporter = None
+    if spec.algo.kind != "reference" and spec.shared is None:
+        from ._progress import StepReporter
+
+        reporter = StepReporter(artifact_dir.parent, int(meta.get("number", -1)),
+                                spec.train_episodes * spec.scenario.episode_slots)
+    try:
+        policy, curve, steps, train_s = _train(spec, tmp,
+                                               reporter.update if reporter else None)
+        t0 = time.perf_counter()
+        res = simulate(policy, spec.scenario, seeds=list(spec.test_seeds), record=True)
+        test_s = time.perf_counter() - t0
+        if not np.isfinite(res.summary["energy_fraction"]):
+            raise TrialError("test phase produced non-finite energy")
+        diag = trial_diagnostics(spec, res)
+        res = SimResult(res.summary, res.episodes, res.bursts)  # drop the slot arrays
+        out = TrialOutcome(res, curve, steps, train_s, test_s, diagnostics=diag)
+        t1 = time.perf_counter()
+        write_artifacts(tmp, out.result, out.curve, out.user_attrs(), meta)
+        out.sha256 = artifact_hashes(tmp)
+        place(tmp, artifact_dir, meta)
+        out.write_seconds = time.perf_counter() - t1
+        return out
+    finally:
+        if reporter is not None:
+            reporter.close()
+        if tmp.exists():
+            shutil.rmtree(tmp, ignore_errors=True)
+
+
+@functools.lru_cache(maxsize=8)
+def _genie_energy(scenario_json: str, seeds: tuple[int, ...]) -> float:
+    cfg = ScenarioConfig.from_dict(json.loads(scenario_json))
+    return simulate(make_reference("genie", cfg), cfg, seeds=list(seeds)).summary[
+        "energy_fraction"]
+
+
+def genie_energy(cfg: ScenarioConfig, seeds: tuple[int, ...]) -> float:
+    """The genie's energy fraction on ``seeds``: computed once per worker and scenario.
+
+    Every trial of a study shares its test seeds and physics; only ω1 (and the reward, which
+    the energy does not depend on) differs between them, so it is left out of the key.
+    """
+    return _genie_energy(cfg.replace(w1=0.5).to_json(), tuple(seeds))
+
+
+def trial_diagnostics(spec: TrialSpec, res: SimResult) -> dict[str, Any]:
+    """Action-dependence and fake-learning flags of a recorded test run (envs._diagnostics).
+
+    The genie runs on the same seeds (a quarter of a second for 1000 × 500 slots), so the
+    outage-farming flag compares with the limit of this very channel.
+    """
+    genie = None if spec.algo.name == "genie" else genie_energy(spec.scenario,
+                                                                   spec.test_seeds)
+    sl = res.slots
+    return policy_diagnostics(sl.obs, sl.zeta, sl.blocklength, res.summary, genie)
+
+

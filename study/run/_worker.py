@@ -1,0 +1,265 @@
+"""One worker: the objective (one trial of Algorithm 1) and the loop that runs trials until
+the study has its target of complete ones."""
+
+from __future__ import annotations
+
+import contextlib
+import errno
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import optuna
+from optuna.trial import TrialState
+
+from linkadapt.envs import TEST_STREAM, TRAIN_STREAM, episode_seeds
+from linkadapt.study.agents import get_algo, hyperparameters
+from linkadapt.study.artifacts import artifact_store, seal
+from linkadapt.study.core import LinkadaptError, every, host_tag
+from linkadapt.study.storage import (
+    FAIL_REASON_ATTR,
+    HEARTBEAT_ATTR,
+    SURPLUS_ATTR,
+    WORKER_ATTR,
+    availability_constraint,
+    count_states,
+    fail_trial,
+    is_journal,
+    live_trials,
+    record_result,
+    recorded_url,
+    retry_callback,
+)
+
+from ._config import StudyConfig
+from ._open import open_study
+from ._recovery import fail_stale, reap_dead_workers
+from ._trial import TrialOutcome, TrialSpec, run_trial
+
+#: Errors of the machine, not of the trial: the next trial would fail the same way.
+_FATAL_ERRNOS = (errno.ENOSPC, errno.EDQUOT, errno.EROFS)
+
+
+#: Why a surplus trial is FAIL: never PRUNED, which Optuna users (and TPE) read as a trial a
+#: pruner stopped early. FAIL is what no sampler, ``best_trials`` or dashboard takes for a
+#: result; ``status`` counts these apart as "surplus".
+SURPLUS_REASON = "surplus: never ran, the study already had its trials in flight"
+
+
+class SurplusTrial(Exception):
+    """Raised by the objective for a trial beyond the study's target (it runs nothing)."""
+
+
+class _Objective:
+    """The per-trial body of Algorithm 1, bound to one study and worker."""
+
+    def __init__(self, cfg: StudyConfig, study: optuna.Study) -> None:
+        self.cfg, self.study = cfg, study
+        self.spec = get_algo(cfg.algo)
+        self.preset = cfg.resolved_preset()
+        self.test_seeds = tuple(episode_seeds(cfg.seed, self.preset.test_episodes, TEST_STREAM))
+        self.folder = Path(cfg.results) / cfg.study_name
+        self.current: int | None = None  # number of the trial being run
+        self.store = artifact_store(cfg.results)
+        self.shared = None
+        if cfg.agent == "conditioned":  # run_study built it before any worker started
+            from linkadapt.study.agents import find_shared_agent
+
+            self.shared = find_shared_agent(self.folder, study)
+            if self.shared is None:
+                raise LinkadaptError(f"study '{cfg.study_name}' has no complete shared agent "
+                                     "in its results folder; run the study again to build it")
+
+    def _reserved(self, trial: optuna.Trial) -> bool:
+        # Trial numbers grow in creation order within a study, in every Optuna storage.
+        ahead = [t for t in live_trials(self.study) if t.number < trial.number]
+        return len(ahead) < self.cfg.target
+
+    def __call__(self, trial: optuna.Trial) -> tuple[float, float]:
+        t_start = time.perf_counter()
+        if not self._reserved(trial):
+            trial.set_user_attr(SURPLUS_ATTR, True)
+            trial.set_user_attr(FAIL_REASON_ATTR, SURPLUS_REASON)
+            raise SurplusTrial(SURPLUS_REASON)
+        self.current = trial.number
+        trial.set_user_attr(WORKER_ATTR, host_tag())
+        cfg, spec, scenario = self.cfg, self.spec, self.cfg.scenario
+        w1, params, hp, train_seed = self._sample(trial)
+        tspec = TrialSpec(spec, scenario.replace(w1=w1), self.preset.train_episodes,
+                          self.test_seeds, train_seed, hp, params, cfg.tensorboard,
+                          self.shared)
+        artifact_dir = self.folder / f"trial-{trial.number}"
+        meta = {"study": cfg.study_name, "number": trial.number, "algo": spec.name,
+                "kind": spec.kind, "scenario": tspec.scenario.to_dict(), "params": params,
+                "hyperparameters": hp, "train_seed": train_seed, "w1": w1,
+                "storage": recorded_url(cfg.storage)}
+        beat = _journal_heartbeat(trial, cfg.heartbeat_interval) \
+            if is_journal(cfg.storage) else contextlib.nullcontext()
+        try:
+            with beat:
+                out = run_trial(tspec, artifact_dir, meta)
+                self._record(trial, out, w1, train_seed, artifact_dir)
+        except KeyboardInterrupt:
+            trial.set_user_attr(FAIL_REASON_ATTR, "interrupted")
+            raise
+        except Exception as e:
+            msg = str(e).strip().splitlines()
+            trial.set_user_attr(FAIL_REASON_ATTR, f"{type(e).__name__}: {msg[0] if msg else ''}")
+            if isinstance(e, OSError) and e.errno in _FATAL_ERRNOS:
+                trial.set_user_attr("fatal", True)  # disk full etc.: stop, re-queue, resume
+            raise
+        # Last, so that it includes the storage writes above.
+        trial.set_user_attr("wall_seconds", time.perf_counter() - t_start)
+        s = out.result.summary
+        return s["f1"], s["energy_fraction"]
+
+    def _sample(self, trial: optuna.Trial) -> tuple[float, dict[str, float], dict, int]:
+        """The trial's ω1, sweep parameter, hyperparameters and training seed."""
+        cfg, spec = self.cfg, self.spec
+        params: dict[str, float] = {}
+        sw = spec.sweep
+        if spec.kind == "reference":
+            w1 = cfg.scenario.w1
+            if sw:
+                params[sw.name] = trial.suggest_float(sw.name, sw.low, sw.high, log=sw.log)
+        else:
+            w1 = cfg.w1 if cfg.w1 is not None else trial.suggest_float("w1", sw.low, sw.high)
+        hp = hyperparameters(spec, cfg.space, trial)
+        train_seed = int(np.random.SeedSequence(cfg.seed, spawn_key=(TRAIN_STREAM, trial.number))
+                         .generate_state(1)[0])
+        return w1, params, hp, train_seed
+
+    def _record(self, trial: optuna.Trial, out: TrialOutcome, w1: float, train_seed: int,
+                artifact_dir: Path) -> None:
+        """Store the finished trial: artifacts, attributes and its availability constraint."""
+        attrs = out.user_attrs()
+        attrs.update(w1=w1, seed=train_seed, artifact_dir=str(artifact_dir.absolute()),
+                     artifact_sha256=out.sha256)
+        if self.shared is not None:
+            attrs.update(shared_agent_steps=self.shared.steps,
+                         shared_agent_seconds=self.shared.seconds,
+                         shared_agent_sha256=self.shared.model_sha256)
+        constraint = availability_constraint(self.cfg.scenario.feasible_fraction,
+                                             out.result.summary["feasible_episode_fraction"])
+        record_result(trial, attrs, constraint, artifact_dir, self.store)
+
+
+def _journal_heartbeat(trial: optuna.Trial, interval: float) -> contextlib.AbstractContextManager:
+    """Heartbeats for journal storages, which have none of their own (RDB storages do).
+
+    While a trial runs, a thread stores the time every ``interval`` seconds as a user
+    attribute; any worker on any host fails a RUNNING trial whose last beat is older than the
+    grace period (``reap_dead_workers``), so a trial killed on another host is re-queued instead
+    of holding the study's last slot for ever. It relies on the hosts' clocks agreeing (NTP).
+    """
+
+    def beat() -> None:
+        with contextlib.suppress(optuna.exceptions.UpdateFinishedTrialError):
+            trial.set_user_attr(HEARTBEAT_ATTR, time.time())
+
+    beat()
+    return every(interval, beat, "linkadapt-heartbeat")
+
+
+@dataclass
+class WorkerReport:
+    completed: int = 0
+    failed: int = 0
+    interrupted: bool = False
+
+
+def _prepare_sb3() -> None:
+    """One torch thread per worker; import SB3 here so no trial pays for it."""
+    import torch
+
+    torch.set_num_threads(1)
+    from linkadapt.study.agents import SB3Policy  # noqa: F401  (loads SB3 and torch)
+
+
+def quiet_worker_process() -> None:
+    """In a worker process of ours (never at import): Optuna's per-trial INFO lines and its
+    experimental-feature warnings (heartbeats, the retry callback) would flood the terminal."""
+    import warnings
+
+    optuna.logging.set_verbosity(optuna.logging.ERROR)
+    warnings.filterwarnings("ignore", category=optuna.exceptions.ExperimentalWarning)
+
+
+def run_worker(cfg: StudyConfig, on_trial: Any = None) -> WorkerReport:
+    """One worker: run trials until the study has ``cfg.target`` complete ones."""
+    if get_algo(cfg.algo).kind == "sb3":
+        _prepare_sb3()
+    study = open_study(cfg)
+    report = WorkerReport()
+    if count_states(study)["complete"] >= cfg.target:  # nothing to do: build nothing either
+        return report
+    objective = _Objective(cfg, study)
+    consecutive_failures = 0
+    while True:
+        counts = [t.state for t in live_trials(study)]
+        complete = counts.count(TrialState.COMPLETE)
+        if complete >= cfg.target:
+            return report
+        if len(counts) >= cfg.target:  # all remaining slots are in flight elsewhere
+            fail_stale(study)
+            reap_dead_workers(study, orphan_after=cfg.grace_period)
+            time.sleep(0.2)
+            continue
+        finished: list[optuna.trial.FrozenTrial] = []
+        try:
+            study.optimize(objective, n_trials=1, catch=(Exception,), gc_after_trial=False,
+                           callbacks=[_Collect(finished)])
+        except KeyboardInterrupt:
+            _requeue_interrupted(study, objective.current)
+            report.interrupted = True
+            return report
+        if not finished:
+            continue
+        last = finished[-1]
+        if last.state in (TrialState.COMPLETE, TrialState.FAIL):
+            seal(objective.folder / f"trial-{last.number}", last.state == TrialState.COMPLETE)
+        if last.state == TrialState.COMPLETE:
+            report.completed += 1
+            consecutive_failures = 0
+        elif last.state == TrialState.FAIL and last.user_attrs.get(SURPLUS_ATTR):
+            pass  # never ran: the loop waits for the trials in flight
+        elif last.state == TrialState.FAIL:
+            report.failed += 1
+            consecutive_failures += 1
+            if last.user_attrs.get("fatal"):
+                retry_callback()(study, last)
+                raise LinkadaptError(
+                    f"trial {last.number} failed: {last.user_attrs.get(FAIL_REASON_ATTR)}; "
+                    "its configuration is re-queued: fix the cause and run the same command"
+                )
+            if consecutive_failures >= cfg.max_failures:
+                reason = last.user_attrs.get(FAIL_REASON_ATTR, "unknown")
+                raise LinkadaptError(
+                    f"{consecutive_failures} trials failed in a row, giving up (last: {reason})"
+                )
+        if on_trial is not None:
+            on_trial(last)
+
+
+class _Collect:
+    """Optuna callback keeping the trials a worker finished."""
+
+    def __init__(self, into: list[optuna.trial.FrozenTrial]) -> None:
+        self.into = into
+
+    def __call__(self, study: optuna.Study, trial: optuna.trial.FrozenTrial) -> None:
+        self.into.append(trial)
+
+
+def _requeue_interrupted(study: optuna.Study, number: int | None) -> None:
+    """Re-queue the configuration of the trial an interrupt cut short (once it is FAIL)."""
+    if number is None:
+        return
+    t = (next(x for x in study.get_trials(deepcopy=False)
+                                  if x.number == number))
+    if t.state == TrialState.RUNNING:  # interrupted outside Optuna's bookkeeping
+        t = fail_trial(study, t, "interrupted") or t
+    if t.state == TrialState.FAIL:
+        retry_callback()(study, t)

@@ -1,0 +1,51 @@
+"""The names a study stores (constraint, study and trial attributes) and the one definition
+of feasibility. The trials table that analysis reads is built from them in one place
+(``linkadapt.study.evidence._table``)."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any, TypedDict
+
+#: Name of the availability constraint (≤ 0: feasible), as stored by ``set_constraint``.
+AVAILABILITY = "availability"
+#: The objectives' names, as Optuna's dashboard and ``optuna.visualization`` show them.
+METRIC_NAMES = ["f1", "energy_fraction"]
+#: Study user attribute holding the :class:`StudyMeta`.
+META_KEY = "linkadapt"
+
+# Trial user attributes.
+WORKER_ATTR = "worker"  # HOST:PID of the process running it
+FAIL_REASON_ATTR = "fail_reason"
+RETRY_OF_ATTR = "retry_of"  # number of the failed trial whose configuration this one re-runs
+SURPLUS_ATTR = "surplus"
+#: Study user attribute: SHA-256 of the files of the ``--agent conditioned`` shared agent.
+SHARED_AGENT_ATTR = "shared_agent"
+#: A journal trial's heartbeat (seconds since the epoch, by its host's clock).
+HEARTBEAT_ATTR = "heartbeat"
+
+
+class StudyMeta(TypedDict):
+    """What is stored with a study (``study.user_attrs["linkadapt"]``)."""
+
+    algo: str
+    kind: str  # "sb3" | "ql" | "reference"
+    preset: dict[str, Any]
+    space: str | None
+    scenario: dict[str, Any]
+    fixed_w1: float | None
+    seed: int
+    sweep_param: str | None
+    sampler: str
+    agent: str  # "per-trial" | "conditioned" (absent in studies made before: per-trial)
+    shared_episodes: int | None  # training episodes of the conditioned agent
+
+
+def is_feasible(constraints: Mapping[str, float] | None) -> bool:
+    """Feasible: the trial stored its constraints, and every one is ≤ 0 (Optuna's rule)."""
+    return bool(constraints) and all(v <= 0 for v in constraints.values())
+
+
+def availability_constraint(feasible_fraction: float, feasible_episode_fraction: float) -> float:
+    """The stored constraint: feasible_fraction − feasible_episode_fraction (≤ 0: feasible)."""
+    return feasible_fraction - feasible_episode_fraction

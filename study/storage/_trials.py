@@ -1,0 +1,149 @@
+"""Queries and writes on trial states: counting them, the live trials, failing a dead worker's
+trial and re-queuing its configuration, and storing a finished trial's result.
+"""
+
+from __future__ import annotations
+
+import warnings
+from pathlib import Path
+from typing import Any
+
+import optuna
+from optuna.storages import RetryHeartbeatStaleTrialCallback as _Retry
+from optuna.trial import FrozenTrial, TrialState
+
+from ._schema import AVAILABILITY, SURPLUS_ATTR, is_feasible
+
+#: System attributes a re-queued configuration keeps (the rest is the dead attempt's state).
+_RETRY_KEYS = ("retry_history",)
+
+
+#: Re-queues per configuration at most.
+MAX_RETRY = 3
+
+
+class RequeueCallback(_Retry):
+    """Re-queue a dead worker's trial configuration (same params) as a WAITING trial.
+
+    Unlike Optuna's callback it does not copy the dead attempt's user attributes (worker tag,
+    fail reason, metrics): a worker that later picks the retry must not look dead to the reaper,
+    and a completed retry must not carry the failure of the attempt before it.
+    """
+
+    def __call__(self, study: optuna.Study, trial: FrozenTrial) -> None:
+        # Only the bookkeeping of retries carries over. Any ``constraints`` key (Optuna 4's
+        # ``constraints``, Optuna 5's ``constraints:NAME``) belongs to the dead attempt: copied,
+        # it would survive into the retry, whose own ``set_constraint`` Optuna then ignores.
+        system_attrs: dict[str, Any] = {
+            "failed_trial": trial.number,
+            **{k: v for k, v in trial.system_attrs.items() if k in _RETRY_KEYS},
+        }
+        history = [*trial.system_attrs.get("retry_history", []), trial.number]
+        system_attrs["retry_history"] = history
+        if len(history) > MAX_RETRY:
+            return
+        # A trial failed by two paths (heartbeat and reaper) is still re-queued once.
+        if any(t.user_attrs.get("retry_of") == trial.number
+               for t in study.get_trials(deepcopy=False)):
+            return
+        study.add_trial(optuna.create_trial(  # Optuna retries trial creation itself
+            state=TrialState.WAITING,
+            params=trial.params,
+            distributions=trial.distributions,
+            user_attrs={"retry_of": trial.number},
+            system_attrs=system_attrs,
+        ))
+
+
+def retry_callback() -> RequeueCallback:
+    """Re-queue a dead worker's trial configuration, at most :data:`MAX_RETRY` times."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
+        return RequeueCallback(max_retry=MAX_RETRY)
+
+
+def fail_trial(
+    study: optuna.Study, trial: optuna.trial.FrozenTrial, reason: str
+) -> optuna.trial.FrozenTrial | None:
+    """Fail a RUNNING trial that another (dead) process owns, with its reason; return the
+    trial if this call failed it, None if it had already finished.
+
+    Optuna has no public API to record a reason on, or atomically fail, a trial one does not
+    hold (``study.tell`` cannot tell us whether it was this call that finished it). The
+    storage calls are kept to this one function; checked against Optuna 5.1.
+    """
+    storage, trial_id = study._storage, trial._trial_id
+    try:
+        storage.set_trial_user_attr(trial_id, "fail_reason", reason)
+        if storage.set_trial_state_values(trial_id, state=TrialState.FAIL):
+            return storage.get_trial(trial_id)
+    except optuna.exceptions.UpdateFinishedTrialError:
+        pass
+    return None
+
+
+#: Optuna's legacy system attribute for constraints (a list), which optuna-dashboard 0.21 reads.
+LEGACY_CONSTRAINTS_KEY = "constraints"
+
+
+def store_legacy_constraints(trial: optuna.Trial, values: list[float]) -> None:
+    """Store ``values`` also under the legacy list attribute ``constraints``.
+
+    ``Trial.set_constraint(name, v)`` (Optuna 5) stores ``constraints:NAME``; optuna-dashboard
+    0.21 reads only the list, so without it the dashboard shows no constraint and colours
+    infeasible trials as feasible. Optuna reads both forms (``FrozenTrial.constraints`` then
+    holds ``{"0": v, "availability": v}``: the same feasibility). Public storage calls only:
+    the trial's id comes from its study's name and its number.
+    """
+    st = trial.storage
+    study_id = st.get_study_id_from_name(trial.study.study_name)
+    trial_id = st.get_trial_id_from_study_id_trial_number(study_id, trial.number)
+    st.set_trial_system_attr(trial_id, LEGACY_CONSTRAINTS_KEY, [float(v) for v in values])
+
+
+def live_trials(study: optuna.Study) -> list[optuna.trial.FrozenTrial]:
+    return study.get_trials(deepcopy=False, states=(TrialState.COMPLETE, TrialState.RUNNING))
+
+
+def count_states(study: optuna.Study) -> dict[str, int]:
+    trials = study.get_trials(deepcopy=False)
+    out = {s.name.lower(): 0 for s in TrialState}
+    feasible = 0
+    surplus = 0
+    for t in trials:
+        if t.state == TrialState.FAIL and t.user_attrs.get(SURPLUS_ATTR):
+            surplus += 1  # never ran: not a failure of anything
+            continue
+        out[t.state.name.lower()] += 1
+        if t.state == TrialState.COMPLETE and is_feasible(t.constraints):
+            feasible += 1
+    out["feasible"] = feasible
+    out["surplus"] = surplus
+    return out
+
+
+def _register_artifacts(trial: optuna.Trial, folder: Path, store: Any) -> None:
+    """Register a trial's artifact files with Optuna's artifact API (the dashboard's Artifacts
+    tab; ``optuna.artifacts.get_all_artifact_meta``). The store holds copies; the report and
+    ``evaluate --model`` keep reading ``trial-N/``."""
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
+        for path in sorted(folder.iterdir()):
+            if path.is_file() and not path.name.startswith("."):
+                optuna.artifacts.upload_artifact(artifact_store=store, file_path=str(path),
+                                                 study_or_trial=trial)
+
+
+def record_result(trial: optuna.Trial, attrs: dict[str, Any], constraint: float,
+                  folder: Path, store: Any) -> None:
+    """Every storage write of a finished trial, in one place and in this order: its artifact
+    files (Optuna's artifact API), its attributes, its availability constraint (Optuna 5's
+    ``set_constraint``), and the legacy constraint list optuna-dashboard reads. Optuna then
+    marks it COMPLETE when the objective returns."""
+    _register_artifacts(trial, folder, store)
+    for k, v in attrs.items():
+        trial.set_user_attr(k, v)
+    trial.set_constraint(AVAILABILITY, constraint)
+    store_legacy_constraints(trial, [constraint])

@@ -1,0 +1,51 @@
+"""Loaded by every Python process whose PYTHONPATH starts with this folder (the ``stall``
+fixture): with ``LINKADAPT_STALL_DIR`` set, every trial's training stalls after a tenth of its
+QL steps or 100 SB3 steps and never finishes, leaving a mark file per stalled process."""
+
+from __future__ import annotations
+
+import os
+import time
+from typing import Any
+
+
+def _stall(kind: str) -> None:
+    d = os.environ["LINKADAPT_STALL_DIR"]
+    with open(os.path.join(d, f"train-{kind}-{os.getpid()}"), "w"):
+        pass
+    while True:  # until a signal ends this process (or interrupts the trial)
+        time.sleep(0.05)
+
+
+def _install() -> None:
+    from _patch import patch
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    from linkadapt.study.agents import _ql, _sb3
+
+    class StallCallback(BaseCallback):
+        def _on_step(self) -> bool:
+            if self.num_timesteps >= 100:
+                _stall("sb3")
+            return True
+
+    def ql_learn(real: Any) -> Any:
+        def learn(self: Any, env: Any, total_steps: int, **kw: Any) -> Any:
+            real(self, env, max(1, total_steps // 10))
+            _stall("ql")
+        return learn
+
+    def build(real: Any) -> Any:
+        def build_model(*a: Any, **k: Any) -> Any:
+            model = real(*a, **k)
+            learn = model.learn
+            model.learn = lambda *a2, **k2: learn(*a2, **{**k2, "callback": StallCallback()})
+            return model
+        return build_model
+
+    patch(_ql.QLearner, "learn", ql_learn)
+    patch(_sb3, "build_model", build)
+
+
+if os.environ.get("LINKADAPT_STALL_DIR"):
+    _install()
