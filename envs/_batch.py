@@ -3,9 +3,10 @@
 Episode i is drawn from :func:`episode_rng` ``(seeds[i])`` — the very generator
 ``gymnasium.utils.seeding.np_random(seeds[i])`` builds — exactly as
 ``InXLinkEnv.reset(seed=seeds[i])`` draws it, and every slot goes through the same
-``link_step``/``observe`` kernels, so stepping the env E times gives the same numbers. Because
-the channel does not depend on the actions, all policies tested on the same seeds face the same
-channel realisations (common random numbers): their comparison is paired.
+``link_step``/``observe_history`` kernels (the history window included), so stepping the env E
+times gives the same numbers. Because the channel does not depend on the actions, all policies
+tested on the same seeds face the same channel realisations (common random numbers): their
+comparison is paired.
 """
 
 from __future__ import annotations
@@ -18,7 +19,7 @@ import numpy as np
 from . import _metrics as mx
 from ._channel import draw_episodes
 from ._config import ScenarioConfig
-from ._link import PILOT_ACTION, link_constants, link_step, observe
+from ._link import PILOT_ACTION, link_constants, link_step, observe_history
 from ._policies import Policy
 
 #: Spawn keys that keep seed streams apart: test episodes never reuse a training seed.
@@ -141,7 +142,7 @@ def simulate(
     rec: dict[str, list[np.ndarray]] = {}
     g0 = gain_t[0]
     prev = np.broadcast_to(PILOT_ACTION, (n, 2))
-    obs = observe(k, k.zeta_max * g0, g0, prev, run)
+    obs, window = observe_history(k, k.zeta_max * g0, g0, prev, run, None)
     policy.reset(n)
     oracle = bool(getattr(policy, "oracle", False))
     w1, price = cfg.w1, cfg.outage_price  # the test reward prices outages at the start λ
@@ -157,7 +158,7 @@ def simulate(
             for name, val in (("action", a), ("obs", obs), ("zeta", s.zeta),
                               ("blocklength", s.m), ("sinr", s.sinr), ("eps", s.eps)):
                 rec.setdefault(name, []).append(val)
-        obs = observe(k, s.sinr, g, a, run)
+        obs, window = observe_history(k, s.sinr, g, a, run, window)
     res = summarize(cfg, outage.T, runs.T, energy.T, reward.T, seeds)
     res.summary["seed"] = seed
     if not record:

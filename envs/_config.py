@@ -77,6 +77,20 @@ class ScenarioConfig:
     obs_low_db: float = _f(-30.0, "observation clip, low end [dB]")
     obs_high_db: float = _f(50.0, "observation clip, high end [dB]")
     run_length_cap: int = _f(10, "run length at which the observed run length saturates")
+    # ---- observation history (docs/model.md §1); off by default. ``sparse``: stored only
+    # when set, so every scenario made before these fields existed keeps its stored form ----
+    obs_history: int = _f(
+        0,
+        "k: append the observed signal of the k slots before the last one (dB, clipped, scaled)",
+        sparse=True,
+    )
+    obs_history_actions: bool = _f(
+        False, "append the actions of those k slots (needs obs_prev_action)", sparse=True
+    )
+    obs_history_outages: bool = _f(
+        False, "append the outage flags (0/1) of those k slots (needs obs_run_length)",
+        sparse=True,
+    )
     ql_bins: int = _f(10, "action grid points per dimension for discrete agents (QL)")
     # ---- the aligned formulation (docs/model.md §5); the defaults are the paper's ----------
     reward: Literal["paper", "aligned"] = _f(
@@ -131,8 +145,16 @@ class ScenarioConfig:
         return 1 if self.blocklength == "max" else 2
 
     @property
+    def history_width(self) -> int:
+        """Values stored per past slot: the signal, its action (A) and its outage flag."""
+        return (1 + self.action_dim * int(self.obs_history_actions)
+                + int(self.obs_history_outages))
+
+    @property
     def obs_dim(self) -> int:
-        return 1 + self.action_dim * int(self.obs_prev_action) + int(self.obs_run_length)
+        """Present columns (signal, previous action, run length), then k × history_width."""
+        present = 1 + self.action_dim * int(self.obs_prev_action) + int(self.obs_run_length)
+        return present + self.obs_history * self.history_width
 
     @property
     def outage_budget(self) -> float:
@@ -141,7 +163,18 @@ class ScenarioConfig:
 
     # ---- (de)serialisation ----------------------------------------------------------------
     def to_dict(self) -> dict[str, Any]:
-        return dataclasses.asdict(self)
+        """Every field, except a ``sparse`` one at its default.
+
+        Studies store this dict and refuse a resume whose dict differs, so a field added later
+        (``sparse`` in its metadata) appears only when set: a scenario that does not use it
+        serialises exactly as it did before the field existed. ``from_dict`` restores the
+        default of a missing field.
+        """
+        d = dataclasses.asdict(self)
+        for f in dataclasses.fields(self):
+            if f.metadata.get("sparse") and d[f.name] == f.default:
+                del d[f.name]
+        return d
 
     def to_json(self) -> str:
         return json.dumps(self.to_dict(), sort_keys=True)
@@ -290,8 +323,27 @@ def _validate(c: ScenarioConfig) -> None:
     need(0.0 <= c.w1 <= 1.0, f"w1 must lie in [0, 1], got {c.w1}")
     need(c.obs_low_db < c.obs_high_db, "obs_low_db must be < obs_high_db")
     need(c.run_length_cap >= 1, "run_length_cap must be >= 1")
+    _validate_history(c)
     need(c.ql_bins >= 2, "ql_bins must be >= 2")
     need(0.0 <= c.outage_price <= 1e6, f"outage_price must lie in [0, 1e6], got {c.outage_price}")
     need(0.0 <= c.dual_lr <= 1e6, f"dual_lr must lie in [0, 1e6], got {c.dual_lr}")
     need(0.0 < c.outage_budget_share <= 1.0,
          f"outage_budget_share must lie in (0, 1], got {c.outage_budget_share}")
+
+
+def _validate_history(c: ScenarioConfig) -> None:
+    """The history extends the present columns back in time, so it needs them."""
+    if not 0 <= c.obs_history <= c.episode_slots:
+        # Past the episode start every column only repeats the pre-episode pilot.
+        raise ConfigError(
+            f"obs_history must lie in [0, episode_slots = {c.episode_slots}], got {c.obs_history}"
+        )
+    for flag, needs in (("obs_history_actions", "obs_prev_action"),
+                        ("obs_history_outages", "obs_run_length")):
+        if getattr(c, flag) and c.obs_history < 1:
+            raise ConfigError(f"{flag} needs obs_history >= 1")
+        if getattr(c, flag) and not getattr(c, needs):
+            raise ConfigError(
+                f"{flag} needs {needs}: the last slot's value lives in that column, the "
+                "history holds the k slots before it"
+            )

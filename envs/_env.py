@@ -11,10 +11,12 @@ from ._channel import EpisodeChannel, draw_episode
 from ._config import ScenarioConfig
 from ._link import (
     PILOT_ACTION,
+    advance_history,
     dual_update,
     link_constants,
     observation_features,
     slot_kernel,
+    stack_observation,
 )
 from ._ops import SCALAR
 
@@ -22,11 +24,21 @@ from ._ops import SCALAR
 class InXLinkEnv(gym.Env):
     """Power and blocklength control of one link under fading and bursty interference.
 
-    - **Observation space**: ``Box(-1, 1, (obs_dim,), float32)``. Column 0 is the SINR measured
-      on the previous slot (with the power used there), in dB, clipped to
-      [``obs_low_db``, ``obs_high_db``] and scaled to [−1, 1]; at reset, what a pilot at ζ_max
-      saw in the slot before the episode. Options append the previous action (2 columns) and
-      the outage-run length (1 column), or observe g instead of ρ (``obs_signal='gain'``).
+    - **Observation space**: ``Box(-1, 1, (obs_dim,), float32)``, acted on in slot t. Columns,
+      in order (A = ``action_dim``, k = ``obs_history``; bracketed blocks only when set):
+
+      1. the signal of slot t−1: the SINR measured there (with the power used there), or g
+         under ``obs_signal='gain'``, in dB, clipped to [``obs_low_db``, ``obs_high_db``] and
+         scaled to [−1, 1]; at reset, what a pilot at ζ_max saw in the slot before the episode;
+      2. [``obs_prev_action``] the action of slot t−1, clipped (A columns);
+      3. [``obs_run_length``] the outage-run length C_{t−1}, min(C, cap)/cap scaled to [−1, 1];
+      4. [k ≥ 1] the signal of slots t−2, …, t−1−k, each scaled as column 1 (k columns);
+      5. [``obs_history_actions``] the power action of slots t−2, …, t−1−k (k columns), then,
+         for a 2-D action, their blocklength action (k columns), clipped;
+      6. [``obs_history_outages``] the outage flags 0/1 of slots t−2, …, t−1−k (k columns).
+
+      A past slot before the episode is the pre-episode pilot: its signal, the action
+      (1, 1) (ζ_max, M_max) and no outage (docs/model.md §1).
     - **Action space**: ``Box(-1, 1, (2,), float32)``: [transmit SNR, blocklength], mapped
       linearly onto [ζ_min, ζ_max] (or linearly in dB) and onto the integers [m_min, M_max];
       ``Box(-1, 1, (1,), float32)`` (power only, m = M_max) under ``blocklength='max'``.
@@ -63,6 +75,7 @@ class InXLinkEnv(gym.Env):
         self._gain: list[float] = []
         self._t = 0
         self._run = 0
+        self._window: np.ndarray | None = None  # history (1, R, k + 1); None without history
 
     @property
     def w1(self) -> float:
@@ -93,8 +106,16 @@ class InXLinkEnv(gym.Env):
         self._outages = 0
         g0 = self._gain[0]
         p0, p1 = PILOT_ACTION.tolist()
-        obs = observation_features(self._k, self._k.zeta_max * g0, g0, p0, p1, 0, SCALAR)
-        return np.array(obs, dtype=np.float32), {"gain": g0}
+        cols = observation_features(self._k, self._k.zeta_max * g0, g0, p0, p1, 0, SCALAR)
+        self._window = None
+        return self._observation(cols, p0, p1, 0), {"gain": g0}
+
+    def _observation(self, cols: list, a0: float, a1: float, run: int) -> np.ndarray:
+        """The (obs_dim,) float32 observation of present ``cols``; advances the history."""
+        if not self._k.history:
+            return np.array(cols, dtype=np.float32)  # the plain path: no array round trip
+        self._window = advance_history(self._k, self._window, cols[0], a0, a1, run)
+        return stack_observation(self._k, cols, self._window)[0]
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         if self._channel is None:
@@ -119,7 +140,8 @@ class InXLinkEnv(gym.Env):
             self.outage_price = dual_update(
                 price, self._outages / self._slots, self._budget, self._dual_lr
             )
-        obs = np.array(observation_features(k, s.sinr, g, a0, a1, run, SCALAR), dtype=np.float32)
+        cols = observation_features(k, s.sinr, g, a0, a1, run, SCALAR)
+        obs = self._observation(cols, a0, a1, run)
         info = {
             "eps": float(s.eps),
             "outage": bool(s.outage),

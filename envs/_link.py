@@ -49,6 +49,9 @@ class LinkConstants(NamedTuple):
     obs_high_db: float = 50.0
     obs_span_db: float = 80.0
     run_cap: int = 10
+    history: int = 0  # k, obs_history: past slots in the observation
+    hist_actions: bool = False  # obs_history_actions
+    hist_outages: bool = False  # obs_history_outages
     energy_req: np.ndarray | None = None  # ρ_req(m)·m, the least ζ·m·g per blocklength
     # Sparse table, row l: argmin of energy_req on [i, i + 2^l); None when energy_req falls
     # strictly with m (fbl='normal'), where the argmin of any range is its last index.
@@ -105,6 +108,9 @@ def link_constants(cfg: ScenarioConfig) -> LinkConstants:
         obs_high_db=float(cfg.obs_high_db),
         obs_span_db=float(cfg.obs_high_db - cfg.obs_low_db),
         run_cap=int(cfg.run_length_cap),
+        history=int(cfg.obs_history),
+        hist_actions=bool(cfg.obs_history_actions),
+        hist_outages=bool(cfg.obs_history_outages),
         energy_req=energy_req,
         energy_argmin=None if decreasing else _argmin_table(energy_req),
         energy_level=level,
@@ -245,6 +251,89 @@ def observation_features(
     return cols
 
 
+# ---- observation history (docs/model.md §1) -------------------------------------------------
+# The history is a window (B, R, k + 1) of per-slot rows, newest first: lag 0 is the slot just
+# observed (its values are the present columns already), lags 1..k the k slots before it. A row
+# holds R = history_width values: the signal feature (column 0's value), the clipped action
+# components, the outage flag. Written once over arrays; the env passes a batch of one.
+
+
+def history_row(k: LinkConstants, sig, a0, a1, run) -> np.ndarray:
+    """One slot's history row, shape (B, R) float64, from scalars or (B,) arrays (not mixed).
+
+    ``sig`` is the slot's signal feature (column 0 of its observation, in [−1, 1]), ``a0`` and
+    ``a1`` its action components (clipped to [−1, 1] here, ``a1`` dropped for a 1-D action), and
+    the outage flag is 1{C_t > 0}: the slot failed exactly when the run ending at it is not empty.
+    """
+    parts = [sig]
+    if k.hist_actions:
+        parts += [a0] if k.fixed_m else [a0, a1]
+    if k.hist_outages:
+        parts.append(run > 0)
+    row = np.array(parts, dtype=float)  # (R,) for scalars, (R, B) for arrays
+    row = row.T.reshape(-1, len(parts))
+    if k.hist_actions:
+        na = len(parts) - 1 - int(k.hist_outages)
+        row[:, 1 : 1 + na] = np.minimum(np.maximum(row[:, 1 : 1 + na], -1.0), 1.0)
+    return row
+
+
+def push_history(k: LinkConstants, window: np.ndarray | None, row: np.ndarray) -> np.ndarray:
+    """The window (B, R, k + 1) with ``row`` (B, R) as its new lag 0.
+
+    With ``window=None`` (reset) every lag holds ``row``: the slots before the episode are
+    taken to be the pre-episode pilot at ζ_max (and M_max) in the same gain, without outage —
+    the reset rule of column 0 (SPEC §1), applied to each past slot.
+    """
+    if window is None:
+        return np.repeat(row[:, :, None], k.history + 1, axis=2)
+    return np.concatenate([row[:, :, None], window[:, :, :-1]], axis=2)
+
+
+def advance_history(
+    k: LinkConstants, window: np.ndarray | None, sig, a0, a1, run
+) -> np.ndarray | None:
+    """Push the row of the slot just observed (see :func:`history_row`); None without history."""
+    if not k.history:
+        return None
+    return push_history(k, window, history_row(k, sig, a0, a1, run))
+
+
+def stack_observation(k: LinkConstants, cols: list, window: np.ndarray | None) -> np.ndarray:
+    """Observation (B, obs_dim) float32: the present ``cols``, then lags 1..k of the window.
+
+    History layout, after the present columns: the signal of lags 1..k (slots t−2 … t−1−k for
+    the observation acted on in slot t), then per action component its lags 1..k, then the
+    outage flags of lags 1..k: ``window[:, :, 1:]`` flattened quantity-major.
+    """
+    b = np.shape(cols[0])[0] if window is None else window.shape[0]
+    obs = np.empty((b, k.cfg.obs_dim), dtype=np.float32)
+    for j, col in enumerate(cols):
+        obs[:, j] = col  # float64 → float32, rounded to nearest (as astype)
+    if window is not None:
+        obs[:, len(cols) :] = window[:, :, 1:].reshape(b, -1)
+    return obs
+
+
+def observe_history(
+    k: LinkConstants,
+    sinr: np.ndarray,
+    gain: np.ndarray,
+    prev_action: np.ndarray,
+    run: np.ndarray,
+    window: np.ndarray | None,
+) -> tuple[np.ndarray, np.ndarray | None]:
+    """(observation (B, obs_dim) float32, updated history window or None) after a slot.
+
+    ``sinr``, ``gain``, ``run`` (B,) and ``prev_action`` (B, A) are the slot's; ``window`` is
+    the history before it (None at reset: the pre-episode pilot fills it).
+    """
+    p0, p1 = _columns(prev_action)
+    cols = observation_features(k, sinr, gain, p0, p1, run)
+    window = advance_history(k, window, cols[0], p0, p1, run)
+    return stack_observation(k, cols, window), window
+
+
 def observe(
     k: LinkConstants,
     sinr: np.ndarray,
@@ -255,18 +344,18 @@ def observe(
     """Observation (B, obs_dim) float32: last slot's SINR (or g) in dB, clipped, scaled to [−1, 1].
 
     Optional extras (docs/model.md §1): the previous action (2 columns) and the run length scaled by
-    ``run_length_cap``.
+    ``run_length_cap``. With ``obs_history`` the history columns hold this slot in every lag (the
+    reset rule); a run over an episode keeps its window with :func:`observe_history`.
     """
-    p0, p1 = _columns(prev_action)
-    cols = observation_features(k, sinr, gain, p0, p1, run)
-    obs = np.empty((np.shape(cols[0])[0], len(cols)), dtype=np.float32)
-    for j, col in enumerate(cols):
-        obs[:, j] = col  # float64 → float32, rounded to nearest (as astype)
-    return obs
+    return observe_history(k, sinr, gain, prev_action, run, None)[0]
 
 
 def decode_signal(k: LinkConstants, obs: np.ndarray) -> np.ndarray:
-    """Invert :func:`observe`'s first column to the observed SINR or gain (linear), shape (B,)."""
+    """Invert :func:`observe`'s first column to the observed SINR or gain (linear), shape (B,).
+
+    Reads column 0 alone, so it works whatever columns follow (previous action, run length,
+    history, an appended ω1).
+    """
     c = k.cfg
     db = c.obs_low_db + 0.5 * (obs[:, 0].astype(float) + 1.0) * (c.obs_high_db - c.obs_low_db)
     return 10.0 ** (db / 10.0)
