@@ -27,8 +27,8 @@ def omega_feature(w1: float, low: float, high: float) -> float:
 class OmegaConditioned(gym.Wrapper):
     """``InXLinkEnv`` whose ω1 is drawn per episode and observed.
 
-    - **Observation space**: ``Box(-1, 1, (obs_dim + 1,), float32)``: the link's observation,
-      then :func:`omega_feature` of the episode's ω1.
+    - **Observation space**: ``Box(-1, 1, (obs_dim + 1,), float32)``: the link's observation
+      (history columns included), then :func:`omega_feature` of the episode's ω1, always last.
     - **Action space**: the link's.
     - **Reward**: the link's, at the episode's ω1 (eq. 11, or the aligned reward).
     - **Reset**: ω1 ~ U[``low``, ``high``] from ``self.np_random`` after the channel is drawn
