@@ -11,12 +11,11 @@ from ._channel import EpisodeChannel, draw_episode
 from ._config import ScenarioConfig
 from ._link import (
     PILOT_ACTION,
-    advance_history,
     dual_update,
     link_constants,
     observation_features,
+    observation_step,
     slot_kernel,
-    stack_observation,
 )
 from ._ops import SCALAR
 
@@ -75,7 +74,7 @@ class InXLinkEnv(gym.Env):
         self._gain: list[float] = []
         self._t = 0
         self._run = 0
-        self._window: np.ndarray | None = None  # history (1, R, k + 1); None without history
+        self._window: list | None = None  # history: R·k floats of the slots before
 
     @property
     def w1(self) -> float:
@@ -111,11 +110,15 @@ class InXLinkEnv(gym.Env):
         return self._observation(cols, p0, p1, 0), {"gain": g0}
 
     def _observation(self, cols: list, a0: float, a1: float, run: int) -> np.ndarray:
-        """The (obs_dim,) float32 observation of present ``cols``; advances the history."""
-        if not self._k.history:
-            return np.array(cols, dtype=np.float32)  # the plain path: no array round trip
-        self._window = advance_history(self._k, self._window, cols[0], a0, a1, run)
-        return stack_observation(self._k, cols, self._window)[0]
+        """The (obs_dim,) float32 observation of present ``cols``; advances the history.
+
+        ``_link.observation_step`` on Python scalars, as ``simulate`` runs it on (E,) arrays.
+        """
+        if self._k.history:
+            cols, self._window = observation_step(
+                self._k, cols, a0, a1, run, self._window, SCALAR
+            )
+        return np.array(cols, dtype=np.float32)
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         if self._channel is None:

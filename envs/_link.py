@@ -252,66 +252,75 @@ def observation_features(
 
 
 # ---- observation history (docs/model.md §1) -------------------------------------------------
-# The history is a window (B, R, k + 1) of per-slot rows, newest first: lag 0 is the slot just
-# observed (its values are the present columns already), lags 1..k the k slots before it. A row
-# holds R = history_width values: the signal feature (column 0's value), the clipped action
-# components, the outage flag. Written once over arrays; the env passes a batch of one.
+# The history window is a list of R·k columns, like ``observation_features``' list: R quantities
+# (the signal feature, each clipped action component, the outage flag), each with its k lags
+# newest first, quantity-major. A column is a (B,) array in the batched simulator and a Python
+# scalar in the env; a push only moves references (no column is ever written in place), so the
+# same code is cheap for both.
 
 
-def history_row(k: LinkConstants, sig, a0, a1, run) -> np.ndarray:
-    """One slot's history row, shape (B, R) float64, from scalars or (B,) arrays (not mixed).
+def history_values(k: LinkConstants, sig, a0, a1, run, ops: Ops = ARRAY) -> list:
+    """The R values one slot adds to the history (scalars or (B,) arrays).
 
-    ``sig`` is the slot's signal feature (column 0 of its observation, in [−1, 1]), ``a0`` and
-    ``a1`` its action components (clipped to [−1, 1] here, ``a1`` dropped for a 1-D action), and
-    the outage flag is 1{C_t > 0}: the slot failed exactly when the run ending at it is not empty.
+    ``sig`` is the slot's signal feature (column 0's value, in [−1, 1]); ``a0``, ``a1`` its
+    action components, clipped (``a1`` dropped for a 1-D action); the outage flag is
+    1{C_t > 0}: slot t failed exactly when the outage run ending at it is not empty.
     """
-    parts = [sig]
+    vals = [sig]
     if k.hist_actions:
-        parts += [a0] if k.fixed_m else [a0, a1]
+        vals.append(_clip1(a0, ops))
+        if not k.fixed_m:
+            vals.append(_clip1(a1, ops))
     if k.hist_outages:
-        parts.append(run > 0)
-    row = np.array(parts, dtype=float)  # (R,) for scalars, (R, B) for arrays
-    row = row.T.reshape(-1, len(parts))
-    if k.hist_actions:
-        na = len(parts) - 1 - int(k.hist_outages)
-        row[:, 1 : 1 + na] = np.minimum(np.maximum(row[:, 1 : 1 + na], -1.0), 1.0)
-    return row
+        vals.append(1.0 * (run > 0))
+    return vals
 
 
-def push_history(k: LinkConstants, window: np.ndarray | None, row: np.ndarray) -> np.ndarray:
-    """The window (B, R, k + 1) with ``row`` (B, R) as its new lag 0.
+def start_history(k: LinkConstants, vals: list) -> list:
+    """The window (R·k columns) at reset: every lag holds the pre-episode slot's ``vals``.
 
-    With ``window=None`` (reset) every lag holds ``row``: the slots before the episode are
-    taken to be the pre-episode pilot at ζ_max (and M_max) in the same gain, without outage —
-    the reset rule of column 0 (SPEC §1), applied to each past slot.
+    The slots before the episode are taken to be the pre-episode pilot at ζ_max (and M_max) in
+    the same gain, without outage: column 0's reset rule (SPEC §1) applied to each past slot.
     """
-    if window is None:
-        return np.repeat(row[:, :, None], k.history + 1, axis=2)
-    return np.concatenate([row[:, :, None], window[:, :, :-1]], axis=2)
+    return [v for v in vals for _ in range(k.history)]
 
 
-def advance_history(
-    k: LinkConstants, window: np.ndarray | None, sig, a0, a1, run
-) -> np.ndarray | None:
-    """Push the row of the slot just observed (see :func:`history_row`); None without history."""
+def push_history(k: LinkConstants, window: list, vals: list) -> list:
+    """The window one slot later: ``vals`` become lag 1, each quantity's oldest lag drops out."""
+    h = k.history
+    out: list = []
+    for r, v in enumerate(vals):
+        out.append(v)
+        out.extend(window[r * h : r * h + h - 1])
+    return out
+
+
+def observation_step(
+    k: LinkConstants, cols: list, a0, a1, run, window: list | None, ops: Ops = ARRAY
+) -> tuple[list, list | None]:
+    """(every observation column, the window for the next slot) of one slot.
+
+    ``cols`` are the slot's present columns (:func:`observation_features`), ``a0``, ``a1`` its
+    action components and ``run`` C_t, all scalars (``ops=SCALAR``) or (B,) arrays. The history
+    columns follow the present ones: the signal of slots t−2 … t−1−k (for the observation acted
+    on in slot t), then per action component the same k slots, then their outage flags.
+    ``window`` holds the slots before this one; None at reset, where the pre-episode pilot
+    fills it (the pilot is also the slot before the pilot, so the next window is the same).
+    """
     if not k.history:
-        return None
-    return push_history(k, window, history_row(k, sig, a0, a1, run))
+        return cols, None
+    vals = history_values(k, cols[0], a0, a1, run, ops)
+    if window is None:
+        window = start_history(k, vals)
+        return cols + window, window
+    return cols + window, push_history(k, window, vals)
 
 
-def stack_observation(k: LinkConstants, cols: list, window: np.ndarray | None) -> np.ndarray:
-    """Observation (B, obs_dim) float32: the present ``cols``, then lags 1..k of the window.
-
-    History layout, after the present columns: the signal of lags 1..k (slots t−2 … t−1−k for
-    the observation acted on in slot t), then per action component its lags 1..k, then the
-    outage flags of lags 1..k: ``window[:, :, 1:]`` flattened quantity-major.
-    """
-    b = np.shape(cols[0])[0] if window is None else window.shape[0]
-    obs = np.empty((b, k.cfg.obs_dim), dtype=np.float32)
+def stack_columns(cols: list) -> np.ndarray:
+    """Observation (B, len(cols)) float32 from a list of (B,) float64 columns."""
+    obs = np.empty((np.shape(cols[0])[0], len(cols)), dtype=np.float32)
     for j, col in enumerate(cols):
         obs[:, j] = col  # float64 → float32, rounded to nearest (as astype)
-    if window is not None:
-        obs[:, len(cols) :] = window[:, :, 1:].reshape(b, -1)
     return obs
 
 
@@ -321,17 +330,18 @@ def observe_history(
     gain: np.ndarray,
     prev_action: np.ndarray,
     run: np.ndarray,
-    window: np.ndarray | None,
-) -> tuple[np.ndarray, np.ndarray | None]:
-    """(observation (B, obs_dim) float32, updated history window or None) after a slot.
+    window: list | None,
+) -> tuple[np.ndarray, list | None]:
+    """(observation (B, obs_dim) float32, the window for the next slot) after a slot.
 
-    ``sinr``, ``gain``, ``run`` (B,) and ``prev_action`` (B, A) are the slot's; ``window`` is
-    the history before it (None at reset: the pre-episode pilot fills it).
+    ``sinr``, ``gain``, ``run`` (B,) and ``prev_action`` (B, A) are the slot's; ``window``
+    (R·k columns of shape (B,)) holds the slots before it, None at reset and always None
+    without history.
     """
     p0, p1 = _columns(prev_action)
     cols = observation_features(k, sinr, gain, p0, p1, run)
-    window = advance_history(k, window, cols[0], p0, p1, run)
-    return stack_observation(k, cols, window), window
+    cols, window = observation_step(k, cols, p0, p1, run, window)
+    return stack_columns(cols), window
 
 
 def observe(
