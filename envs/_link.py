@@ -49,6 +49,9 @@ class LinkConstants(NamedTuple):
     obs_high_db: float = 50.0
     obs_span_db: float = 80.0
     run_cap: int = 10
+    history: int = 0  # k, obs_history: past slots in the observation
+    hist_actions: bool = False  # obs_history_actions
+    hist_outages: bool = False  # obs_history_outages
     energy_req: np.ndarray | None = None  # ρ_req(m)·m, the least ζ·m·g per blocklength
     # Sparse table, row l: argmin of energy_req on [i, i + 2^l); None when energy_req falls
     # strictly with m (fbl='normal'), where the argmin of any range is its last index.
@@ -105,6 +108,9 @@ def link_constants(cfg: ScenarioConfig) -> LinkConstants:
         obs_high_db=float(cfg.obs_high_db),
         obs_span_db=float(cfg.obs_high_db - cfg.obs_low_db),
         run_cap=int(cfg.run_length_cap),
+        history=int(cfg.obs_history),
+        hist_actions=bool(cfg.obs_history_actions),
+        hist_outages=bool(cfg.obs_history_outages),
         energy_req=energy_req,
         energy_argmin=None if decreasing else _argmin_table(energy_req),
         energy_level=level,
@@ -245,6 +251,99 @@ def observation_features(
     return cols
 
 
+# ---- observation history (docs/model.md §1) -------------------------------------------------
+# The history window is a list of R·k columns, like ``observation_features``' list: R quantities
+# (the signal feature, each clipped action component, the outage flag), each with its k lags
+# newest first, quantity-major. A column is a (B,) array in the batched simulator and a Python
+# scalar in the env; a push only moves references (no column is ever written in place), so the
+# same code is cheap for both.
+
+
+def history_values(k: LinkConstants, sig, a0, a1, run, ops: Ops = ARRAY) -> list:
+    """The R values one slot adds to the history (scalars or (B,) arrays).
+
+    ``sig`` is the slot's signal feature (column 0's value, in [−1, 1]); ``a0``, ``a1`` its
+    action components, clipped (``a1`` dropped for a 1-D action); the outage flag is
+    1{C_t > 0}: slot t failed exactly when the outage run ending at it is not empty.
+    """
+    vals = [sig]
+    if k.hist_actions:
+        vals.append(_clip1(a0, ops))
+        if not k.fixed_m:
+            vals.append(_clip1(a1, ops))
+    if k.hist_outages:
+        vals.append(1.0 * (run > 0))
+    return vals
+
+
+def start_history(k: LinkConstants, vals: list) -> list:
+    """The window (R·k columns) at reset: every lag holds the pre-episode slot's ``vals``.
+
+    The slots before the episode are taken to be the pre-episode pilot at ζ_max (and M_max) in
+    the same gain, without outage: column 0's reset rule (SPEC §1) applied to each past slot.
+    """
+    return [v for v in vals for _ in range(k.history)]
+
+
+def push_history(k: LinkConstants, window: list, vals: list) -> list:
+    """The window one slot later: ``vals`` become lag 1, each quantity's oldest lag drops out."""
+    h = k.history
+    out: list = []
+    for r, v in enumerate(vals):
+        out.append(v)
+        out.extend(window[r * h : r * h + h - 1])
+    return out
+
+
+def observation_step(
+    k: LinkConstants, cols: list, a0, a1, run, window: list | None, ops: Ops = ARRAY
+) -> tuple[list, list | None]:
+    """(every observation column, the window for the next slot) of one slot.
+
+    ``cols`` are the slot's present columns (:func:`observation_features`), ``a0``, ``a1`` its
+    action components and ``run`` C_t, all scalars (``ops=SCALAR``) or (B,) arrays. The history
+    columns follow the present ones: the signal of slots t−2 … t−1−k (for the observation acted
+    on in slot t), then per action component the same k slots, then their outage flags.
+    ``window`` holds the slots before this one; None at reset, where the pre-episode pilot
+    fills it (the pilot is also the slot before the pilot, so the next window is the same).
+    """
+    if not k.history:
+        return cols, None
+    vals = history_values(k, cols[0], a0, a1, run, ops)
+    if window is None:
+        window = start_history(k, vals)
+        return cols + window, window
+    return cols + window, push_history(k, window, vals)
+
+
+def stack_columns(cols: list) -> np.ndarray:
+    """Observation (B, len(cols)) float32 from a list of (B,) float64 columns."""
+    obs = np.empty((np.shape(cols[0])[0], len(cols)), dtype=np.float32)
+    for j, col in enumerate(cols):
+        obs[:, j] = col  # float64 → float32, rounded to nearest (as astype)
+    return obs
+
+
+def observe_history(
+    k: LinkConstants,
+    sinr: np.ndarray,
+    gain: np.ndarray,
+    prev_action: np.ndarray,
+    run: np.ndarray,
+    window: list | None,
+) -> tuple[np.ndarray, list | None]:
+    """(observation (B, obs_dim) float32, the window for the next slot) after a slot.
+
+    ``sinr``, ``gain``, ``run`` (B,) and ``prev_action`` (B, A) are the slot's; ``window``
+    (R·k columns of shape (B,)) holds the slots before it, None at reset and always None
+    without history.
+    """
+    p0, p1 = _columns(prev_action)
+    cols = observation_features(k, sinr, gain, p0, p1, run)
+    cols, window = observation_step(k, cols, p0, p1, run, window)
+    return stack_columns(cols), window
+
+
 def observe(
     k: LinkConstants,
     sinr: np.ndarray,
@@ -255,18 +354,18 @@ def observe(
     """Observation (B, obs_dim) float32: last slot's SINR (or g) in dB, clipped, scaled to [−1, 1].
 
     Optional extras (docs/model.md §1): the previous action (2 columns) and the run length scaled by
-    ``run_length_cap``.
+    ``run_length_cap``. With ``obs_history`` the history columns hold this slot in every lag (the
+    reset rule); a run over an episode keeps its window with :func:`observe_history`.
     """
-    p0, p1 = _columns(prev_action)
-    cols = observation_features(k, sinr, gain, p0, p1, run)
-    obs = np.empty((np.shape(cols[0])[0], len(cols)), dtype=np.float32)
-    for j, col in enumerate(cols):
-        obs[:, j] = col  # float64 → float32, rounded to nearest (as astype)
-    return obs
+    return observe_history(k, sinr, gain, prev_action, run, None)[0]
 
 
 def decode_signal(k: LinkConstants, obs: np.ndarray) -> np.ndarray:
-    """Invert :func:`observe`'s first column to the observed SINR or gain (linear), shape (B,)."""
+    """Invert :func:`observe`'s first column to the observed SINR or gain (linear), shape (B,).
+
+    Reads column 0 alone, so it works whatever columns follow (previous action, run length,
+    history, an appended ω1).
+    """
     c = k.cfg
     db = c.obs_low_db + 0.5 * (obs[:, 0].astype(float) + 1.0) * (c.obs_high_db - c.obs_low_db)
     return 10.0 ** (db / 10.0)
