@@ -22,7 +22,7 @@ from collections.abc import Callable  # noqa: E402
 
 import numpy as np  # noqa: E402
 
-from envs import InXLinkEnv, ScenarioConfig, formulation, make_reference, simulate  # noqa: E402
+from linkadapt.envs import InXLinkEnv, ScenarioConfig, formulation, make_reference, simulate  # noqa: E402
 
 VARIANTS: dict[str, dict] = {
     "k=0": {},

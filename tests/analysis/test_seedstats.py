@@ -9,8 +9,8 @@ import pandas as pd
 import pytest
 from scipy import stats
 
-from analysis._pareto import hypervolume_2d
-from analysis._seedstats import (
+from linkadapt.analysis._pareto import hypervolume_2d
+from linkadapt.analysis._seedstats import (
     SeedInterval,
     aggregate_scores,
     compare_seeds,

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 
-from envs import (
+from linkadapt.envs import (
     REFERENCE_POLICIES,
     ConditionedPolicy,
     ConfigError,
@@ -25,7 +25,7 @@ from envs import (
     omega_feature,
     simulate,
 )
-from envs._link import observe_history
+from linkadapt.envs._link import observe_history
 
 NEW = ("obs_history", "obs_history_actions", "obs_history_outages")
 FULL = {"obs_prev_action": True, "obs_run_length": True, "obs_history_actions": True,
