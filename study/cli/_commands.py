@@ -148,13 +148,15 @@ def cmd_status(a: argparse.Namespace) -> int:
 
 
 def cmd_report(a: argparse.Namespace) -> int:
-    from linkadapt.analysis import ReportError, format_summary, write_report
+    from linkadapt.analysis import ReportError, format_summary
+    from linkadapt.study.evidence import write_study_report
     from linkadapt.study.storage import open_storage
 
     storage = open_storage(a.storage, create=False)
     formats = tuple(x.strip() for x in a.format.split(",") if x.strip())
     try:
-        res = write_report(storage, studies=a.studies or None, out_dir=a.out, formats=formats)
+        res = write_study_report(storage, studies=a.studies or None, out_dir=a.out,
+                                 formats=formats)
     except ReportError as e:
         raise LinkadaptError(str(e)) from None
     print(format_summary(res.fronts.summary))

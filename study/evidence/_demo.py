@@ -17,7 +17,7 @@ DEMO_PLAN: tuple[tuple[str, int], ...] = (
 def run_demo(storage: str = DEFAULT_STORAGE, results: str = "results", jobs: int = 2,
              out: str = "results/report", progress: bool = True) -> Any:
     """Run (or resume) every study of :data:`DEMO_PLAN`, then write the report (returned)."""
-    from linkadapt.analysis import write_report
+    from ._report import write_study_report
 
     base = StudyConfig(storage=storage, results=results, jobs=jobs, preset="quick",
                        progress=progress)
@@ -31,4 +31,4 @@ def run_demo(storage: str = DEFAULT_STORAGE, results: str = "results", jobs: int
     from linkadapt.study.storage import open_storage
 
     names = [f"{algo}-quick" for algo, _ in DEMO_PLAN]
-    return write_report(open_storage(storage), studies=names, out_dir=out)
+    return write_study_report(open_storage(storage), studies=names, out_dir=out)
