@@ -31,23 +31,25 @@ from ._report import (
     train_time_table,
     write_report,
 )
-from ._seedstats import (
+from ._seedcompare import (
     HypervolumeSeeds,
-    PoiInterval,
     SeedComparison,
-    SeedInterval,
-    aggregate_scores,
     compare_seeds,
     hypervolume_seeds,
     interval_verdict,
+    reference_verdict,
+    scores_by_algorithm,
+    seed_table,
+    seed_table_markdown,
+)
+from ._seedstats import (
+    PoiInterval,
+    SeedInterval,
+    aggregate_scores,
     iqm,
     poi_interval,
     probability_of_improvement,
-    reference_verdict,
-    scores_by_algorithm,
     seed_interval,
-    seed_table,
-    seed_table_markdown,
 )
 from ._stats import DEFAULT_ALPHA, add_intervals, f1_upper_bound, wilson_interval
 from ._table import (

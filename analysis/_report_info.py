@@ -302,7 +302,8 @@ def build_report_info(
         ReportError: no trial, or no COMPLETE trial.
     """
     if trials.empty:
-        raise ReportError("no trials to report: the storage holds no study or no trial")
+        raise ReportError("no trials to report: the storage holds no linkadapt study, or its "
+                          "studies have no trial")
     if not (trials["state"] == "COMPLETE").any():
         raise ReportError(f"no complete trial among the {len(trials)} trials in storage")
     trials = add_intervals(trials, alpha)

@@ -9,8 +9,7 @@ import pandas as pd
 import pytest
 from scipy import stats
 
-from linkadapt.analysis._pareto import hypervolume_2d
-from linkadapt.analysis._seedstats import (
+from linkadapt.analysis import (
     SeedInterval,
     aggregate_scores,
     compare_seeds,
@@ -25,6 +24,7 @@ from linkadapt.analysis._seedstats import (
     seed_table,
     seed_table_markdown,
 )
+from linkadapt.analysis._pareto import hypervolume_2d
 
 N = 2000  # resamples in tests: fast; the defaults are exercised by test_defaults_are_rliables
 

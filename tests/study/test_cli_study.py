@@ -50,7 +50,7 @@ def test_report_on_empty_storage_fails_cleanly(tmp_path: Path) -> None:
 
 
 def test_readme_scenario_table_is_generated_from_config() -> None:
-    from linkadapt.study.cli.__init__ import scenario_markdown
+    from linkadapt.study.cli._tools import scenario_markdown
 
     assert scenario_markdown() in (ROOT / "README.md").read_text()
 
@@ -101,7 +101,7 @@ def test_tensorboard_without_the_package_is_one_clear_line(tmp_path: Path) -> No
 def test_every_option_of_every_command_has_help_text():
     import argparse
 
-    from linkadapt.study.cli.__init__ import build_parser
+    from linkadapt.study.cli import build_parser
 
     parser = build_parser()
     subs = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
@@ -128,4 +128,4 @@ def test_compare_two_studies_and_refuse_different_test_slots(tmp_path, run_cli):
     assert rc == 2 and "not on the same test slots" in err and len(err.splitlines()) == 1
     rc, out, err = run_cli("compare", "--storage", db, "--study", "fbl-la-quick", "--study",
                            "nope")
-    assert rc == 2 and "no study nope" in err
+    assert rc == 2 and "no study 'nope'" in err

@@ -46,8 +46,11 @@ def test_judge_matches_brute_force(studies, cli_in) -> None:
     seeds = episode_seeds(meta["seed"], EPISODES, TEST_STREAM)
     done = st.get_trials(states=(optuna.trial.TrialState.COMPLETE,))
     feas = [t for t in done if is_feasible(t.constraints)]
-    best = min(feas, key=lambda t: t.values[1]) if feas else max(
-        done, key=lambda t: t.user_attrs["feasible_episode_fraction"])
+    # the documented rule: least energy of the feasible; else the most feasible episodes,
+    # then the least energy, then the smaller number
+    best = min(feas, key=lambda t: (t.values[1], t.values[0], t.number)) if feas else max(
+        done, key=lambda t: (t.user_attrs["feasible_episode_fraction"], -t.values[1],
+                             -t.number))
     assert (j["trials"], j["feasible"]) == (3, len(feas))
     assert j["best"]["number"] == best.number
     assert j["best"]["energy_fraction"] == best.values[1]
@@ -100,7 +103,7 @@ def test_judge_text_shows_the_bars_the_limit_and_the_verdict(studies, cli_in) ->
 
 @pytest.mark.parametrize(("args", "msg"), [
     (["--study", "fbl-la-quick"], "only learned policies are judged"),
-    (["--study", "nope"], "no study nope"),
+    (["--study", "nope"], "no study 'nope'"),
     (["--holdout-seed", "0"], "is the study seed of ql-quick"),
     (["--out", "no/such/folder/j.md"], "its folder does not exist"),
     (["--out", "j.md", "--json"], "cannot be combined with --json"),

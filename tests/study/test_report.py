@@ -249,6 +249,9 @@ def test_report_errors(tmp_path: Path) -> None:
     failed = f"sqlite:///{tmp_path / 'failed.db'}"
     study = optuna.create_study(storage=failed, directions=["minimize", "minimize"])
     study.tell(study.ask(), state=optuna.trial.TrialState.FAIL)
+    with pytest.raises(ReportError, match="no linkadapt study"):  # not one of ours: left out
+        write_report(failed, out_dir=tmp_path / "r")
+    study.set_user_attr("linkadapt", {"algo": "mr", "kind": "reference"})
     with pytest.raises(ReportError, match="no complete trial"):
         write_report(failed, out_dir=tmp_path / "r")
     assert not (tmp_path / "r").exists()
@@ -259,22 +262,28 @@ def test_report_says_in_words_when_a_best_point_is_constant_or_farms() -> None:
 
     rows = [
         # sac: the feasible least-energy trial is constant (the first release's finding)
-        dict(algo="sac", number=0, state="COMPLETE", feasible=True, energy_fraction=0.26,
+        dict(algo="sac", kind="sb3", number=0, state="COMPLETE", feasible=True,
+             energy_fraction=0.26,
              constant_policy=True, outage_farming=False, obs_dependence_db=0.0),
-        dict(algo="sac", number=1, state="COMPLETE", feasible=False, energy_fraction=0.01,
+        dict(algo="sac", kind="sb3", number=1, state="COMPLETE", feasible=False,
+             energy_fraction=0.01,
              constant_policy=False, outage_farming=True, obs_dependence_db=3.0),
         # ddpg: nothing feasible, its cheapest trial farms outages
-        dict(algo="ddpg", number=0, state="COMPLETE", feasible=False, energy_fraction=5e-6,
+        dict(algo="ddpg", kind="sb3", number=0, state="COMPLETE", feasible=False,
+             energy_fraction=5e-6,
              constant_policy=True, outage_farming=True, obs_dependence_db=0.0),
-        dict(algo="td3", number=4, state="COMPLETE", feasible=True, energy_fraction=0.03,
+        dict(algo="td3", kind="sb3", number=4, state="COMPLETE", feasible=True,
+             energy_fraction=0.03,
              constant_policy=False, outage_farming=False, obs_dependence_db=11.0),
-        dict(algo="fbl-la", number=0, state="COMPLETE", feasible=True, energy_fraction=0.07,
+        dict(algo="fbl-la", kind="reference", number=0, state="COMPLETE", feasible=True,
+             energy_fraction=0.07,
              constant_policy=False, outage_farming=False, obs_dependence_db=5.0),
     ]
     text = "\n".join(diagnostics_lines(pd.DataFrame(rows)))
     assert "**sac**: its best feasible point, trial 0, is a constant policy" in text
     assert "1 of its 2 complete trials farm outages" in text
-    assert "**ddpg**: its least-energy trial (none is feasible), trial 0, is a constant" in text
+    assert ("**ddpg**: its trial nearest feasibility (none is feasible), trial 0, is a constant"
+            in text)
     assert "**td3**: its best feasible point, trial 4, depends on its observation" in text
     assert "fbl-la" not in text  # references are not judged
 

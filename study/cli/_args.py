@@ -1,0 +1,107 @@
+"""The options shared by commands, generated from the library's dataclasses: one flag per
+``StudyConfig`` field, the scenario's ``--formulation`` and ``--set``, and ``--storage``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import typing
+from typing import Any
+
+_SKIP = {"scenario", "progress"}
+
+
+_ALIASES = {"results": ["--artifacts"], "w1": [], "storage": []}
+
+
+def _arg_type(tp: Any) -> type:
+    args = [a for a in typing.get_args(tp) if a is not type(None)]
+    return args[0] if args else tp
+
+
+def _algo_choices() -> list[str]:
+    from linkadapt.study.agents import ALGORITHMS
+
+    return list(ALGORITHMS)
+
+
+def _preset_choices() -> list[str]:
+    from linkadapt.study.run import PRESETS
+
+    return list(PRESETS)
+
+
+def _sampler_choices() -> list[str]:
+    from linkadapt.study.run import SAMPLERS
+
+    return list(SAMPLERS)
+
+
+def _space_choices() -> list[str]:
+    from linkadapt.study.agents import SPACES
+
+    return list(SPACES)
+
+
+def _agent_choices() -> list[str]:
+    from linkadapt.study.run import AGENTS
+
+    return list(AGENTS)
+
+
+#: Options whose values are a closed list, shown by ``--help`` and checked by argparse.
+_CHOICES = {"algo": _algo_choices, "preset": _preset_choices, "sampler": _sampler_choices,
+            "space": _space_choices, "agent": _agent_choices}
+
+
+def add_study_config_args(p: argparse.ArgumentParser) -> None:
+    """One flag per ``StudyConfig`` field, with its type, default and documentation."""
+    from linkadapt.study.run import StudyConfig
+
+    hints = typing.get_type_hints(StudyConfig)
+    for f in dataclasses.fields(StudyConfig):
+        if f.name in _SKIP:
+            continue
+        flags = [f"--{f.name.replace('_', '-')}", *_ALIASES.get(f.name, [])]
+        default = f.default
+        doc = f.metadata["doc"]
+        if "default" not in doc:  # a doc that explains its default is not told it twice
+            doc += f" (default: {default})"
+        kw: dict[str, Any] = {}
+        if f.name in _CHOICES:  # listed, and checked by StudyConfig.validate (its own message)
+            kw["metavar"] = "{" + ",".join(_CHOICES[f.name]()) + "}"
+        p.add_argument(*flags, dest=f.name, type=_arg_type(hints[f.name]), default=default,
+                       help=doc, **kw)
+
+
+def add_scenario_args(p: argparse.ArgumentParser) -> None:
+    """``--formulation NAME`` (the base scenario) and ``--set KEY=VALUE`` overrides on top."""
+    from linkadapt.envs import FORMULATIONS
+
+    p.add_argument("--formulation", default="paper", choices=list(FORMULATIONS),
+                   help="base scenario: paper (eq. 11, as published) or aligned "
+                        "(docs/model.md); --set overrides apply on top (default: paper)")
+    p.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a scenario setting (see `linkadapt scenario`)")
+
+
+def study_config(a: argparse.Namespace) -> Any:
+    from linkadapt.envs import formulation
+    from linkadapt.study.run import StudyConfig
+
+    kw = {f.name: getattr(a, f.name) for f in dataclasses.fields(StudyConfig)
+          if f.name not in _SKIP}
+    return StudyConfig(scenario=formulation(a.formulation).with_overrides(a.sets),
+                       progress=not a.no_progress, **kw)
+
+
+EVIDENCE_STORAGE = "sqlite:///results/evidence.db"
+
+
+def storage_arg(p: argparse.ArgumentParser, default: str | None = None,
+             what: str = "storage URL") -> None:
+    from linkadapt.study.storage import DEFAULT_STORAGE
+
+    p.add_argument("--storage", default=default or DEFAULT_STORAGE,
+                   help=what + " (default: %(default)s)")

@@ -1,0 +1,192 @@
+"""Commands that read studies back: ``report``, ``evidence``, ``results``, ``compare`` and
+``judge``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+from linkadapt.study.core import LinkadaptError
+
+from ._args import EVIDENCE_STORAGE, storage_arg
+
+
+def cmd_report(a: argparse.Namespace) -> int:
+    from linkadapt.analysis import ReportError, format_summary
+    from linkadapt.study.evidence import write_study_report
+    from linkadapt.study.storage import open_storage
+
+    storage = open_storage(a.storage, create=False)
+    formats = tuple(x.strip() for x in a.format.split(",") if x.strip())
+    try:
+        res = write_study_report(storage, studies=a.studies or None, out_dir=a.out,
+                                 formats=formats)
+    except ReportError as e:
+        raise LinkadaptError(str(e)) from None
+    print(format_summary(res.fronts.summary))
+    missing = res.missing_artifacts
+    if missing:
+        print(f"\n{len(missing)} trial(s) have missing artifacts (listed in REPORT.md)")
+    print(f"\nreport written to {a.out}")
+    return 0
+
+
+def cmd_results(a: argparse.Namespace) -> int:
+    from linkadapt.study.evidence import write_results
+
+    write_results(a.storage, a.out, a.results)
+    print(f"results written to {a.out}")
+    return 0
+
+
+def cmd_evidence(a: argparse.Namespace) -> int:
+    from linkadapt.study.evidence import run_evidence
+
+    run_evidence(a.storage, a.results, a.part)
+    return 0
+
+
+def _finite(x: Any) -> Any:
+    """NaN and infinities as null, everywhere in ``x`` (strict JSON)."""
+    import math
+
+    if isinstance(x, float):
+        return x if math.isfinite(x) else None
+    if isinstance(x, dict):
+        return {k: _finite(v) for k, v in x.items()}
+    if isinstance(x, list | tuple):
+        return [_finite(v) for v in x]
+    return x
+
+
+def cmd_compare(a: argparse.Namespace) -> int:
+
+    from linkadapt.analysis import comparison_markdown
+    from linkadapt.study.evidence import compare_studies
+
+    c = compare_studies(a.storage, a.studies, None if a.edge == "none" else a.edge)
+    if a.json:
+        print(json.dumps(_finite(dataclasses.asdict(c)), allow_nan=False))
+        return 0
+    text = comparison_markdown(c)
+    if len(c.fronts) == 2:
+        text += (f"\n\n{c.fronts[1].study} / {c.fronts[0].study}: training steps "
+                 f"{c.ratio('training_steps'):.3f}×, HV {c.ratio('hv'):.4f}×"
+                 + (f", HV in box {c.ratio('hv_box'):.4f}×" if c.box is not None else ""))
+    print(text)
+    if a.out:
+        _write_generated(a.out, ["compare", "--storage", a.storage,
+                                 *[x for s in a.studies for x in ("--study", s)],
+                                 "--edge", a.edge], text)
+    return 0
+
+
+def _write_generated(out: str, argv: list[str], text: str) -> None:
+    """``text`` to ``out``, under a comment naming the command that wrote it (password
+    redacted), the date and the machine."""
+    import platform
+    import time
+
+    from linkadapt.study.storage import redact
+
+    cmd = " ".join(["linkadapt", *(redact(x) for x in argv)])
+    Path(out).write_text(f"<!-- written by `{cmd} --out {out}` on {time.strftime('%Y-%m-%d')}, "
+                         f"{platform.machine()}; do not edit -->\n\n{text}\n")
+    print(f"written to {out}", file=sys.stderr)
+
+
+def cmd_judge(a: argparse.Namespace) -> int:
+    import time
+
+    from linkadapt.study.evidence import judge_studies, judgement_dict, judgement_markdown
+
+    if a.out and a.json:
+        raise LinkadaptError("--out writes the Markdown; it cannot be combined with --json")
+    if a.out and not Path(a.out).resolve().parent.is_dir():
+        raise LinkadaptError(f"--out {a.out}: its folder does not exist")
+    t0 = time.monotonic()
+
+    def say(step: int, steps: int, what: str) -> None:
+        spent = time.monotonic() - t0
+        eta = f", ETA {spent / step * (steps - step):.0f} s" if step else ""
+        print(f"[{step + 1}/{steps}, {spent:.0f} s{eta}] {what}", file=sys.stderr, flush=True)
+
+    js = judge_studies(a.storage, a.studies, None if a.no_holdout else a.holdout_seed,
+                       progress=None if a.json else say)
+    if a.json:
+        print(json.dumps(_finite([judgement_dict(j) for j in js]), allow_nan=False))
+        return 0
+    text = judgement_markdown(js)
+    print(text, end="")
+    if a.out:
+        holdout = ["--no-holdout"] if a.no_holdout else ["--holdout-seed", str(a.holdout_seed)]
+        _write_generated(a.out, ["judge", "--storage", a.storage,
+                                 *[x for s in a.studies or () for x in ("--study", s)],
+                                 *holdout], text.rstrip())
+    return 0
+
+
+def add_report(sub: argparse._SubParsersAction) -> None:
+    rp = sub.add_parser("report", help="Pareto fronts, CDFs and CSV tables of the studies")
+    storage_arg(rp)
+    rp.add_argument("--studies", nargs="*", default=None,
+                    help="studies to include (default: every study)")
+    rp.add_argument("--out", default="results/report",
+                    help="output folder (default: %(default)s)")
+    rp.add_argument("--format", default="png",
+                    help="comma-separated figure formats: png,pdf (default: %(default)s)")
+    rp.set_defaults(func=cmd_report)
+
+
+def add_evidence(sub: argparse._SubParsersAction) -> None:
+    ev = sub.add_parser("evidence", help="train the studies behind docs/results.md (resumable)")
+    storage_arg(ev, EVIDENCE_STORAGE, "storage of the evidence studies")
+    ev.add_argument("--results", default="results/evidence",
+                    help="artifact root (default: %(default)s)")
+    ev.add_argument("--part", default="1/1",
+                    help="K/N: run the K-th of N interleaved shares (one process per core)")
+    ev.set_defaults(func=cmd_evidence)
+
+
+def add_results(sub: argparse._SubParsersAction) -> None:
+    rs = sub.add_parser("results", help="docs/results.md from the evidence studies")
+    storage_arg(rs, EVIDENCE_STORAGE, "storage of the evidence studies")
+    rs.add_argument("--results", default="results/evidence", help="their artifact root")
+    rs.add_argument("--out", default="docs/results.md", help="output (default: %(default)s)")
+    rs.set_defaults(func=cmd_results)
+
+
+def add_compare(sub: argparse._SubParsersAction) -> None:
+    cp = sub.add_parser("compare", help="fronts of studies on the same test slots, with the "
+                        "training steps each cost (e.g. --agent per-trial vs conditioned)")
+    storage_arg(cp)
+    cp.add_argument("--study", dest="studies", action="append", required=True,
+                    help="a study to compare (give two or more)")
+    cp.add_argument("--edge", default="fbl-la",
+                    help="reference whose feasibility edge bounds the HV box, or 'none' "
+                         "(default: %(default)s)")
+    cp.add_argument("--json", action="store_true", help="machine-readable output")
+    cp.add_argument("--out", default=None, help="also write the Markdown to this file")
+    cp.set_defaults(func=cmd_compare)
+
+
+def add_judge(sub: argparse._SubParsersAction) -> None:
+    from linkadapt.study.evidence import HOLDOUT_SEED
+
+    jd = sub.add_parser("judge", help="does a study's best learned policy count? feasible, "
+                        "beats const and fbl-la at their edges, acts on its observation; the "
+                        "genie beside it, and the same on unseen slots")
+    storage_arg(jd)
+    jd.add_argument("--study", dest="studies", action="append", default=None,
+                    help="a learner study to judge (repeatable; default: every learner study)")
+    jd.add_argument("--holdout-seed", type=int, default=HOLDOUT_SEED,
+                    help="study seed of the second, unseen test set (default: %(default)s)")
+    jd.add_argument("--no-holdout", action="store_true", help="skip the second test set")
+    jd.add_argument("--json", action="store_true", help="machine-readable output")
+    jd.add_argument("--out", default=None, help="also write the Markdown to this file")
+    jd.set_defaults(func=cmd_judge)

@@ -1,0 +1,135 @@
+"""Commands on studies: ``run``, ``status``, ``delete`` and ``demo``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+from linkadapt.study.core import LinkadaptError, table
+
+from ._args import add_scenario_args, add_study_config_args, storage_arg, study_config
+
+
+def cmd_run(a: argparse.Namespace) -> int:
+    from linkadapt.study.run import run_study
+    from linkadapt.study.storage import redact
+
+    cfg = study_config(a)
+    res = run_study(cfg)
+    c = res.counts
+    line = (f"study {res.name} ({redact(cfg.storage)}): {c['complete']}/{cfg.target} complete, "
+            f"{c['feasible']} feasible, {c['fail']} failed, {c['surplus']} surplus")
+    print(line)
+    if res.interrupted:
+        print("interrupted: finished trials are kept; run the same command to resume",
+              file=sys.stderr)
+        return 130
+    return 0
+
+
+def cmd_status(a: argparse.Namespace) -> int:
+    from linkadapt.study.evidence import study_status, verify_study
+
+    if a.verify:
+        problems = verify_study(a.storage, a.study)
+        if a.json:
+            print(json.dumps(problems, allow_nan=False))
+        for p in problems if not a.json else []:
+            print(f"{p['study']} trial {p['number']}: {p['problem']}")
+        if problems:
+            raise LinkadaptError(
+                f"{len(problems)} stored result(s) disagree with their trial's metrics.json"
+            )
+        if not a.json:
+            print("verified: every complete trial's stored objectives and constraint equal its "
+                  "metrics.json")
+        return 0
+    rows = study_status(a.storage, a.study)
+    if a.json:
+        print(json.dumps(rows, default=float))
+        return 0
+    if not rows:
+        print("no studies")
+        return 0
+    print(table(rows, ["study", "algo", "preset", "complete", "running", "failed", "surplus",
+                       "feasible"]))
+    for r in rows:
+        if r["best"]:
+            print(f"\n{r['study']}: best feasible trade-offs (non-dominated, by energy)")
+            print(table(r["best"], ["number", "f1", "energy_fraction", "param", "value"]))
+    return 0
+
+
+def cmd_demo(a: argparse.Namespace) -> int:
+    from linkadapt.analysis import format_summary
+    from linkadapt.study.evidence import run_demo
+
+    res = run_demo(a.storage, a.results, a.jobs, a.out, progress=not a.no_progress)
+    print(format_summary(res.fronts.summary))
+    print(f"\nreport: {res.report_md}")
+    return 0
+
+
+def cmd_delete(a: argparse.Namespace) -> int:
+    import optuna
+
+    from linkadapt.study.storage import open_storage, redact, with_retries
+
+    storage = open_storage(a.storage, create=False)
+    names = {s.study_name for s in optuna.get_all_study_summaries(storage)}
+    if a.study not in names:  # any study may be deleted, linkadapt's or not
+        raise LinkadaptError(f"no study '{a.study}' in {redact(a.storage)}")
+    if not a.yes:
+        if not sys.stdin.isatty():
+            raise LinkadaptError("refusing to delete without confirmation: add --yes")
+        answer = input(f"delete study '{a.study}' and all its trials from "
+                       f"{redact(a.storage)}? [y/N] ")
+        if answer.strip().lower() not in ("y", "yes"):
+            print("not deleted")
+            return 1
+    with_retries(lambda: optuna.delete_study(study_name=a.study, storage=storage))
+    print(f"deleted study '{a.study}' from {redact(a.storage)} (its artifact folder, if any, "
+          "is left in place)")
+    return 0
+
+
+def add_run(sub: argparse._SubParsersAction) -> None:
+    run = sub.add_parser("run", help="run or resume a study (Algorithm 1)")
+    add_study_config_args(run)
+    add_scenario_args(run)
+    run.add_argument("--no-progress", action="store_true", help="no progress bar")
+    run.set_defaults(func=cmd_run)
+
+
+def add_status(sub: argparse._SubParsersAction) -> None:
+    st = sub.add_parser("status", help="trials by state and best trade-offs of each study")
+    storage_arg(st)
+    st.add_argument("--study", default=None, help="one study (default: every study)")
+    st.add_argument("--json", action="store_true", help="machine-readable output")
+    st.add_argument("--verify", action="store_true",
+                    help="check that every complete trial's stored objectives and constraint "
+                         "equal its metrics.json (exit 2 on any mismatch)")
+    st.set_defaults(func=cmd_status)
+
+
+def add_delete(sub: argparse._SubParsersAction) -> None:
+    de = sub.add_parser("delete", help="remove a study and its trials from a storage")
+    storage_arg(de)
+    de.add_argument("--study", required=True, help="name of the study to delete")
+    de.add_argument("--yes", action="store_true", help="do not ask for confirmation")
+    de.set_defaults(func=cmd_delete)
+
+
+def add_demo(sub: argparse._SubParsersAction) -> None:
+    dm = sub.add_parser("demo", help="quick studies of sac, ql and the references, then a report")
+    storage_arg(dm)
+    dm.add_argument("--results", default="results",
+                    help="artifact root (default: %(default)s)")
+    dm.add_argument("--jobs", type=int, default=2,
+                    help="worker processes per study (default: %(default)s)")
+    dm.add_argument("--out", default="results/report",
+                    help="report folder (default: %(default)s)")
+    dm.add_argument("--no-progress", action="store_true", help="no progress bars")
+    dm.set_defaults(func=cmd_demo)
