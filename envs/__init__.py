@@ -1,4 +1,4 @@
-"""linkadapt.envs — the in-X subnetwork link scenario (docs/model.md §1–§3).
+"""linkadapt.envs — the in-X subnetwork link scenario (docs/model.md §1–§3, §7).
 
 Physics kernels are pure, vectorised numpy functions, one model per module; the Gymnasium
 environment and the batched simulator call the same kernels.
@@ -52,12 +52,28 @@ from ._policies import (
     least_energy,
     make_reference,
 )
+from ._scenarios import (
+    DEFAULT_SCENARIO,
+    PHYSICS_FIELDS,
+    SCENARIOS,
+    Scenario,
+    get_scenario,
+    scenario_config,
+    scenario_of,
+)
 
 ENV_ID = "linkadapt/InXLink-v0"
 if ENV_ID not in registry:
     register(id=ENV_ID, entry_point="envs._env:InXLinkEnv")
 
 __all__ = [
+    "DEFAULT_SCENARIO",
+    "PHYSICS_FIELDS",
+    "SCENARIOS",
+    "Scenario",
+    "get_scenario",
+    "scenario_config",
+    "scenario_of",
     "EDGE_TOL_DB",
     "ENV_ID",
     "ConditionedPolicy",
