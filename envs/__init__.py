@@ -18,6 +18,7 @@ from ._batch import (
     simulate,
     summarize,
 )
+from ._causal import CausalTable, fit_causal
 from ._channel import EpisodeChannel, draw_episode, draw_episodes
 from ._conditioned import ConditionedPolicy, OmegaConditioned, omega_feature
 from ._config import (
@@ -47,6 +48,7 @@ from ._link import (
 from ._policies import (
     REFERENCE_POLICIES,
     SWEEP_PARAMS,
+    CausalPolicy,
     Policy,
     SweepParam,
     least_energy,
@@ -70,7 +72,10 @@ __all__ = [
     "DEFAULT_SCENARIO",
     "PHYSICS_FIELDS",
     "SCENARIOS",
+    "CausalPolicy",
+    "CausalTable",
     "Scenario",
+    "fit_causal",
     "get_scenario",
     "scenario_config",
     "scenario_of",

@@ -11,7 +11,7 @@ channel realisations (common random numbers): their comparison is paired.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -19,7 +19,9 @@ from . import _metrics as mx
 from ._channel import draw_episodes
 from ._config import ScenarioConfig
 from ._link import PILOT_ACTION, link_constants, link_step, observe
-from ._policies import Policy
+
+if TYPE_CHECKING:  # type only: _policies (causal) imports this module
+    from ._policies import Policy
 
 #: Spawn keys that keep seed streams apart: test episodes never reuse a training seed.
 TRAIN_STREAM = 0x7A1

@@ -1,4 +1,4 @@
-"""Reference policies (docs/model.md §3): mr, ra, genie, fbl-la, olla.
+"""Reference policies (docs/model.md §3): mr, ra, genie, fbl-la, olla, const, causal.
 
 A policy maps a batch of observations (B, obs_dim) to a batch of actions (B, 2) in [−1, 1]².
 It is reset with the batch size before each batch of episodes. Only ``genie`` (``oracle = True``)
@@ -14,6 +14,7 @@ from typing import Any, NamedTuple, Protocol
 
 import numpy as np
 
+from ._causal import causal_action, choose, fit_causal, observed_db
 from ._config import ScenarioConfig
 from ._fbl import outage_probability
 from ._link import (
@@ -259,6 +260,31 @@ class ConstantAction:
         return self._a[: obs.shape[0]]
 
 
+class CausalPolicy(_FromLastSlot):
+    """causal: the best stationary rule of the last slot's g (docs/model.md §3.1, ``_causal``).
+
+    In the bin of its estimate of g_{t−1} (the pilot, or ρ_{t−1}/ζ_{t−1} from its own last
+    power under ``obs_signal='sinr'``) it gives up or backs fbl-la's inversion off by the bin's
+    margin, whichever minimises e_bj + λ·p_bj in the table fitted on ``episodes`` training
+    episodes, λ = 10^(``price_db``/10). Vectorised over the batch; the fit is cached per
+    scenario, so building one per price costs nothing.
+    """
+
+    def __init__(
+        self, cfg: ScenarioConfig, price_db: float = 0.0, episodes: int = 200, bins: int = 16,
+        seed: int = 0,
+    ) -> None:
+        super().__init__(cfg)
+        self.price_db = float(price_db)
+        self.table = fit_causal(cfg, episodes, bins, seed=seed)
+        self.choice = choose(self.table, self.price_db)
+
+    def act(self, obs: np.ndarray, gain: np.ndarray | None = None) -> np.ndarray:
+        """Action (B, action_dim) for observations (B, obs_dim); never looks at ``gain``."""
+        x = observed_db(self.cfg, self._gain_estimate(obs))
+        zeta, m = causal_action(self.k, self.table, self.choice, x)
+        return self._remember(physical_to_action(self.k, zeta, m))[:, : self.cfg.action_dim]
+
 REFERENCE_POLICIES: dict[str, type] = {
     "mr": MaxResource,
     "ra": RandomAction,
@@ -266,6 +292,7 @@ REFERENCE_POLICIES: dict[str, type] = {
     "fbl-la": FblLinkAdaptation,
     "olla": OuterLoop,
     "const": ConstantAction,
+    "causal": CausalPolicy,
 }
 
 class SweepParam(NamedTuple):
@@ -291,6 +318,7 @@ SWEEP_PARAMS: dict[str, SweepParam | None] = {
     "fbl-la": SweepParam("margin_db", 0.0, 25.0),
     "olla": SweepParam("step_up_db", 0.05, 10.0, log=True),
     "const": SweepParam("power_db", -20.0, 20.0),
+    "causal": SweepParam("price_db", -40.0, 40.0),
 }
 
 

@@ -15,7 +15,8 @@ SCENARIOS = [
      "inr_mode": "per_interferer", "obs_signal": "gain"},
     {"energy_reward": "linear", "n_interferers": 0, "zeta_min_db": -5.0},
 ]
-POLICIES = [("mr", {}), ("genie", {}), ("fbl-la", {"margin_db": 1.0}), ("olla", {})]
+POLICIES = [("mr", {}), ("genie", {}), ("fbl-la", {"margin_db": 1.0}), ("olla", {}),
+            ("causal", {"price_db": 3.0})]
 
 
 def _env_run(cfg, name, params, seeds):

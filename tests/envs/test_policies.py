@@ -133,7 +133,7 @@ def test_least_energy_exact_over_all_blocklengths(fbl):
 
 
 def test_make_reference_errors():
-    assert set(REFERENCE_POLICIES) == {"mr", "ra", "genie", "fbl-la", "olla", "const"}
+    assert set(REFERENCE_POLICIES) == {"mr", "ra", "genie", "fbl-la", "olla", "const", "causal"}
     with pytest.raises(ValueError, match="unknown policy"):
         make_reference("nope", CFG)
     with pytest.raises(ValueError, match="no parameter"):
