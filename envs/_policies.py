@@ -318,6 +318,9 @@ SWEEP_PARAMS: dict[str, SweepParam | None] = {
     "fbl-la": SweepParam("margin_db", 0.0, 25.0),
     "olla": SweepParam("step_up_db", 0.05, 10.0, log=True),
     "const": SweepParam("power_db", -20.0, 20.0),
+    # λ from 1e-4 (gives up in every bin: infeasible) to 1e4 (at 200 × 500 pairs in 16 bins one
+    # outage in a bin outweighs MR's energy);
+    # its edges lie at −1.9 to 16.7 dB over the scenario suite (aligned, 200 test episodes).
     "causal": SweepParam("price_db", -40.0, 40.0),
 }
 
