@@ -1,4 +1,4 @@
-"""linkadapt.envs — the in-X subnetwork link scenario (docs/model.md §1–§3).
+"""linkadapt.envs — the in-X subnetwork link scenario (docs/model.md §1–§3, §7).
 
 Physics kernels are pure, vectorised numpy functions, one model per module; the Gymnasium
 environment and the batched simulator call the same kernels.
@@ -18,6 +18,7 @@ from ._batch import (
     simulate,
     summarize,
 )
+from ._causal import CausalTable, fit_causal
 from ._channel import EpisodeChannel, draw_episode, draw_episodes
 from ._conditioned import ConditionedPolicy, OmegaConditioned, omega_feature
 from ._config import (
@@ -47,10 +48,20 @@ from ._link import (
 from ._policies import (
     REFERENCE_POLICIES,
     SWEEP_PARAMS,
+    CausalPolicy,
     Policy,
     SweepParam,
     least_energy,
     make_reference,
+)
+from ._scenarios import (
+    DEFAULT_SCENARIO,
+    PHYSICS_FIELDS,
+    SCENARIOS,
+    Scenario,
+    get_scenario,
+    scenario_config,
+    scenario_of,
 )
 
 ENV_ID = "linkadapt/InXLink-v0"
@@ -58,6 +69,16 @@ if ENV_ID not in registry:
     register(id=ENV_ID, entry_point="linkadapt.envs._env:InXLinkEnv")
 
 __all__ = [
+    "DEFAULT_SCENARIO",
+    "PHYSICS_FIELDS",
+    "SCENARIOS",
+    "CausalPolicy",
+    "CausalTable",
+    "Scenario",
+    "fit_causal",
+    "get_scenario",
+    "scenario_config",
+    "scenario_of",
     "EDGE_TOL_DB",
     "ENV_ID",
     "ConditionedPolicy",

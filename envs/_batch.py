@@ -20,7 +20,7 @@ from . import _metrics as mx
 from ._channel import draw_episodes
 from ._config import ScenarioConfig
 from ._link import PILOT_ACTION, link_constants, link_step, observe_history
-from ._policies import Policy
+from ._protocol import Policy
 
 #: Spawn keys that keep seed streams apart: test episodes never reuse a training seed.
 TRAIN_STREAM = 0x7A1

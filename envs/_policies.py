@@ -1,4 +1,4 @@
-"""Reference policies (docs/model.md §3): mr, ra, genie, fbl-la, olla.
+"""Reference policies (docs/model.md §3): mr, ra, genie, fbl-la, olla, const, causal.
 
 A policy maps a batch of observations (B, obs_dim) to a batch of actions (B, 2) in [−1, 1]².
 It is reset with the batch size before each batch of episodes. Only ``genie`` (``oracle = True``)
@@ -10,10 +10,11 @@ from __future__ import annotations
 
 import inspect
 import math
-from typing import Any, NamedTuple, Protocol
+from typing import Any, NamedTuple
 
 import numpy as np
 
+from ._causal import causal_action, choose, fit_causal, observed_db
 from ._config import ScenarioConfig
 from ._fbl import outage_probability
 from ._link import (
@@ -23,15 +24,7 @@ from ._link import (
     link_constants,
     physical_to_action,
 )
-
-
-class Policy(Protocol):
-    oracle: bool
-
-    def reset(self, n: int) -> None: ...
-
-    def act(self, obs: np.ndarray, gain: np.ndarray | None = None) -> np.ndarray: ...
-
+from ._protocol import Policy
 
 #: Safety factor on the genie's SINR: the action round trip may lose an ulp of ζ; never land
 #: just short of ε_th.
@@ -259,6 +252,31 @@ class ConstantAction:
         return self._a[: obs.shape[0]]
 
 
+class CausalPolicy(_FromLastSlot):
+    """causal: the best stationary rule of the last slot's g (docs/model.md §3.1, ``_causal``).
+
+    In the bin of its estimate of g_{t−1} (the pilot, or ρ_{t−1}/ζ_{t−1} from its own last
+    power under ``obs_signal='sinr'``) it gives up or backs fbl-la's inversion off by the bin's
+    margin, whichever minimises e_bj + λ·p_bj in the table fitted on ``episodes`` training
+    episodes, λ = 10^(``price_db``/10). Vectorised over the batch; the fit is cached per
+    scenario, so building one per price costs nothing.
+    """
+
+    def __init__(
+        self, cfg: ScenarioConfig, price_db: float = 0.0, episodes: int = 200, bins: int = 16,
+        seed: int = 0,
+    ) -> None:
+        super().__init__(cfg)
+        self.price_db = float(price_db)
+        self.table = fit_causal(cfg, episodes, bins, seed=seed)
+        self.choice = choose(self.table, self.price_db)
+
+    def act(self, obs: np.ndarray, gain: np.ndarray | None = None) -> np.ndarray:
+        """Action (B, action_dim) for observations (B, obs_dim); never looks at ``gain``."""
+        x = observed_db(self.cfg, self._gain_estimate(obs))
+        zeta, m = causal_action(self.k, self.table, self.choice, x)
+        return self._remember(physical_to_action(self.k, zeta, m))[:, : self.cfg.action_dim]
+
 REFERENCE_POLICIES: dict[str, type] = {
     "mr": MaxResource,
     "ra": RandomAction,
@@ -266,6 +284,7 @@ REFERENCE_POLICIES: dict[str, type] = {
     "fbl-la": FblLinkAdaptation,
     "olla": OuterLoop,
     "const": ConstantAction,
+    "causal": CausalPolicy,
 }
 
 class SweepParam(NamedTuple):
@@ -291,6 +310,10 @@ SWEEP_PARAMS: dict[str, SweepParam | None] = {
     "fbl-la": SweepParam("margin_db", 0.0, 25.0),
     "olla": SweepParam("step_up_db", 0.05, 10.0, log=True),
     "const": SweepParam("power_db", -20.0, 20.0),
+    # λ from 1e-4 (gives up in every bin: infeasible) to 1e4 (at 200 × 500 pairs in 16 bins one
+    # outage in a bin outweighs MR's energy);
+    # its edges lie at −1.9 to 16.7 dB over the scenario suite (aligned, 200 test episodes).
+    "causal": SweepParam("price_db", -40.0, 40.0),
 }
 
 
