@@ -106,14 +106,16 @@ def scenario_config(name: str, base: ScenarioConfig | None = None) -> ScenarioCo
 def scenario_of(cfg: ScenarioConfig) -> str | None:
     """The named scenario ``cfg`` is in, whatever its formulation; None if it is in none.
 
-    ``cfg`` is in scenario X when every physics field (:data:`PHYSICS_FIELDS`) equals that of
-    ``scenario_config(X)``; formulation and agent fields (reward, observation, action mapping,
-    ω1, λ, ...) do not matter. A config with any other physics change (say ``n_interferers=3``)
-    is in no named scenario.
+    ``cfg`` is in scenario X when every physics field (:data:`PHYSICS_FIELDS`) but the episode
+    length equals that of ``scenario_config(X)``; formulation and agent fields (reward,
+    observation, action mapping, ω1, λ, ...) do not matter, and neither does ``episode_slots``
+    (a test budget: the channel is the same). A config with any other physics change (say
+    ``n_interferers=3``) is in no named scenario.
     """
+    fields = PHYSICS_FIELDS - {"episode_slots"}
     for name in SCENARIOS:
         ref = scenario_config(name)
-        if all(getattr(cfg, k) == getattr(ref, k) for k in PHYSICS_FIELDS):
+        if all(getattr(cfg, k) == getattr(ref, k) for k in fields):
             return name
     return None
 

@@ -75,24 +75,29 @@ def add_study_config_args(p: argparse.ArgumentParser) -> None:
                        help=doc, **kw)
 
 
-def add_scenario_args(p: argparse.ArgumentParser) -> None:
-    """``--formulation NAME`` (the base scenario) and ``--set KEY=VALUE`` overrides on top."""
-    from linkadapt.envs import FORMULATIONS
+def add_scenario_args(p: argparse.ArgumentParser, model: bool = False) -> None:
+    """``--formulation NAME`` (the base scenario), ``--scenario NAME`` (the channel of the
+    suite) and ``--set KEY=VALUE`` overrides on top."""
+    from linkadapt.envs import FORMULATIONS, SCENARIOS
 
     p.add_argument("--formulation", default="paper", choices=list(FORMULATIONS),
                    help="base scenario: paper (eq. 11, as published) or aligned "
                         "(docs/model.md); --set overrides apply on top (default: paper)")
+    own = "; a model: its trial's own" if model else ""
+    p.add_argument("--scenario", default=None, metavar="NAME",
+                   help="the channel, one of the suite: " + ", ".join(SCENARIOS)
+                        + f" (see `linkadapt scenario`; default: block{own})")
     p.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",
                    help="override a scenario setting (see `linkadapt scenario`)")
 
 
 def study_config(a: argparse.Namespace) -> Any:
-    from linkadapt.envs import formulation
+    from linkadapt.study.evidence import scenario_from_cli
     from linkadapt.study.run import StudyConfig
 
     kw = {f.name: getattr(a, f.name) for f in dataclasses.fields(StudyConfig)
           if f.name not in _SKIP}
-    return StudyConfig(scenario=formulation(a.formulation).with_overrides(a.sets),
+    return StudyConfig(scenario=scenario_from_cli(a.sets, None, a.formulation, a.scenario),
                        progress=not a.no_progress, **kw)
 
 

@@ -29,9 +29,9 @@ def cmd_evaluate(a: argparse.Namespace) -> int:
 
     req = EvalRequest(
         policy=a.policy, params=parse_params(a.param), model=a.model, episodes=a.episodes,
-        seed=a.seed, scenario=scenario_from_cli(a.sets, a.steps, a.formulation),
+        seed=a.seed, scenario=scenario_from_cli(a.sets, a.steps, a.formulation, a.scenario),
         overrides=tuple(a.sets) + ((f"episode_slots={a.steps}",) if a.steps is not None else ()),
-        storage=a.storage, trust_model=a.trust_model,
+        storage=a.storage, trust_model=a.trust_model, scenario_name=a.scenario,
     )
     _, out = evaluate(req)
     if a.json:
@@ -43,9 +43,10 @@ def cmd_evaluate(a: argparse.Namespace) -> int:
 
 
 def cmd_scenario(a: argparse.Namespace) -> int:
-    from linkadapt.envs import field_docs, formulation
+    from linkadapt.envs import field_docs
+    from linkadapt.study.evidence import scenario_from_cli
 
-    cfg = formulation(a.formulation).with_overrides(a.sets)
+    cfg = scenario_from_cli(a.sets, None, a.formulation, a.scenario)
     if a.json:
         print(cfg.to_json())
         return 0
@@ -56,7 +57,22 @@ def cmd_scenario(a: argparse.Namespace) -> int:
     width = max(map(len, docs))
     for k, v in cfg.to_dict().items():
         print(f"{k.ljust(width)}  {str(v).ljust(10)}  {docs[k]}")
+    print()
+    print(suite_text())
     return 0
+
+
+def suite_text() -> str:
+    """The scenario suite as ``linkadapt scenario`` lists it: name, meaning, what it sets."""
+    from linkadapt.envs import SCENARIOS
+
+    width = max(map(len, SCENARIOS))
+    lines = ["named scenarios (--scenario NAME; a learned result is stated per scenario):"]
+    for s in SCENARIOS.values():
+        sets = ", ".join(f"{k}={v:g}" if isinstance(v, float) else f"{k}={v}"
+                         for k, v in s.overrides.items()) or "no change"
+        lines.append(f"  {s.name.ljust(width)}  {s.meaning} [{sets}]")
+    return "\n".join(lines)
 
 
 def scenario_markdown(cfg: object | None = None) -> str:
@@ -93,7 +109,7 @@ def add_evaluate(sub: argparse._SubParsersAction) -> None:
     ev.add_argument("--trust-model", action="store_true",
                     help="load a model whose hash cannot be checked: model files are code "
                          "(SB3 unpickles them), so only from a trusted source")
-    add_scenario_args(ev)
+    add_scenario_args(ev, model=True)
     ev.set_defaults(func=cmd_evaluate)
 
 

@@ -15,8 +15,11 @@ from linkadapt.envs import (
     formulation,
     make_reference,
     parse_overrides,
+    scenario_config,
+    scenario_of,
     simulate,
 )
+from linkadapt.envs._scenarios import SCENARIO_FIELDS
 from linkadapt.study.core import LinkadaptError
 
 
@@ -31,6 +34,9 @@ class EvalRequest:
     seed: int = 0
     scenario: ScenarioConfig = field(default_factory=ScenarioConfig)
     overrides: tuple[str, ...] = ()  # the ``--set`` items given, applied to a model's scenario
+    #: a named scenario (``--scenario``) a model is moved to (its own when None): trained on
+    #: one channel, tested on another, with everything else of its trial kept
+    scenario_name: str | None = None
     storage: str | None = None  # where a model's trial is looked up (default: its trial.json's)
     trust_model: bool = False  # load a model whose hash cannot be checked (trusted source)
 
@@ -61,7 +67,8 @@ def evaluate(req: EvalRequest) -> tuple[SimResult, dict[str, Any]]:
         from linkadapt.study.agents import load_trial_policy
 
         try:
-            changes = parse_overrides(list(req.overrides))
+            changes = scenario_changes(req.scenario_name)
+            changes.update(parse_overrides(list(req.overrides)))
         except ConfigError as e:
             raise LinkadaptError(str(e)) from None
         policy, scenario, label = load_trial_policy(Path(req.model), changes, req.storage,
@@ -76,15 +83,27 @@ def evaluate(req: EvalRequest) -> tuple[SimResult, dict[str, Any]]:
         raise LinkadaptError("give --policy NAME or --model PATH")
     res = simulate(policy, scenario, req.episodes, req.seed)
     out = dict(res.summary)
-    out.update(policy=label, params=req.params, seconds=round(time.perf_counter() - t0, 4))
+    out.update(policy=label, params=req.params, scenario=scenario_of(scenario),
+               seconds=round(time.perf_counter() - t0, 4))
     return res, out
 
 
+def scenario_changes(name: str | None) -> dict[str, Any]:
+    """The settings that put any config in scenario ``name`` (every field a scenario may set,
+    at that scenario's value); none for None."""
+    if name is None:
+        return {}
+    cfg = scenario_config(name)
+    return {k: getattr(cfg, k) for k in SCENARIO_FIELDS}
+
+
 def scenario_from_cli(
-    sets: list[str], steps: int | None, name: str = "paper"
+    sets: list[str], steps: int | None, name: str = "paper", scenario: str | None = None
 ) -> ScenarioConfig:
+    """The scenario of a command line: formulation ``name`` in the named ``scenario`` (the
+    paper's block fading when None), then the ``--set`` overrides, then ``--steps``."""
     try:
-        cfg = formulation(name).with_overrides(sets)
+        cfg = scenario_config(scenario or "block", formulation(name)).with_overrides(sets)
         return cfg.replace(episode_slots=steps) if steps is not None else cfg
     except ConfigError as e:
         raise LinkadaptError(str(e)) from None

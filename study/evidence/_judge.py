@@ -28,6 +28,7 @@ from linkadapt.envs import (
     feasibility_edge,
     make_reference,
     policy_diagnostics,
+    scenario_of,
 )
 from linkadapt.envs import simulate as _simulate
 from linkadapt.study.core import LinkadaptError
@@ -37,8 +38,9 @@ from ._table import algo_kind
 
 #: The default second test set: a study seed no study of the evidence uses.
 HOLDOUT_SEED = 777
-#: The references a learned result is judged against, and the limit beside them.
-JUDGED_REFS = ("genie", "fbl-la", "const")
+#: The references a learned result is judged against, the best memoryless rule of the same
+#: observation (``causal``: information, not a rule) and the limit beside them.
+JUDGED_REFS = ("genie", "fbl-la", "causal", "const")
 
 
 @dataclass
@@ -61,10 +63,12 @@ class RefRow:
 
 def reference_rows(cfg: ScenarioConfig, seeds: list[int],
                    names: Sequence[str] = ("mr", "genie", "genie (mr in hopeless slots)",
-                                           "fbl-la", "olla", "const")) -> dict[str, RefRow]:
+                                           "fbl-la", "olla", "causal", "const"),
+                   ) -> dict[str, RefRow]:
     """MR, the genie (least energy in hopeless slots, and MR there), and the feasibility edges
-    of fbl-la, olla and const (bisection to ``envs.EDGE_TOL_DB``), those of ``names``, all on
-    ``seeds``. A reference feasible nowhere in its range has no row."""
+    of fbl-la, olla, causal and const (bisection to ``envs.EDGE_TOL_DB``), those of ``names``,
+    all on ``seeds``. A reference feasible nowhere in its range has no row. ``causal`` is
+    fitted on training episodes only; its edge, like the others', on ``seeds``."""
     fixed = {"mr": ("mr", cfg), "genie": ("genie", cfg),
              "genie (mr in hopeless slots)": ("genie", cfg.replace(genie_hopeless="mr"))}
     rows: dict[str, RefRow] = {}
@@ -113,6 +117,26 @@ class Judgement:
     holdout_verdict: list[str] = field(default_factory=list)
     #: Rules that could not bite (a bar feasible nowhere in its range on these slots).
     notes: list[str] = field(default_factory=list)
+    scenario: str | None = None  # the study's channel in the suite (envs.SCENARIOS)
+
+    @property
+    def versus_causal(self) -> float | None:
+        """The judged trial's energy over ``causal``'s at its edge (None: no such bar)."""
+        c = self.refs.get("causal")
+        if self.best is None or c is None or not c.summary["energy_fraction"] > 0:
+            return None
+        return self.best["energy_fraction"] / c.summary["energy_fraction"]
+
+    def causal_line(self) -> str:
+        """The fifth line (SPEC §6): what beating, or not beating, ``causal`` says."""
+        r = self.versus_causal
+        if r is None:
+            return "causal has no feasible edge on these slots: nothing to say against it."
+        if self.best is not None and self.best["feasible"] and r < 1.0:
+            return (f"It beats causal ({r:.2f}× its energy): it uses information a memoryless "
+                    "rule of the same observation lacks.")
+        return (f"It does not beat causal ({r:.2f}× its energy): the best memoryless rule of "
+                "the same observation does at least as well.")
 
     @property
     def counts(self) -> bool:
@@ -195,7 +219,7 @@ def judge_studies(url: str, studies: Sequence[str] | None = None,
                       verdict(best, refs) if best is not None else ["no complete trial"],
                       notes=[f"{n} is feasible nowhere in its range on these slots: the rule "
                              f"to beat it cannot bite" for n in ("const", "fbl-la")
-                             if n not in refs])
+                             if n not in refs], scenario=scenario_of(cfg))
         if best is None:
             j.holdout_verdict = list(j.verdict)
         elif holdout_seed is not None:
@@ -258,7 +282,8 @@ def judgement_markdown(js: Sequence[Judgement]) -> str:
             "feasible episodes |", "|---|---|---|---|---|---|---|"]
     out: list[str] = []
     for j in js:
-        out += [f"## {j.study} ({j.algo}): {j.trials} complete, {j.feasible} feasible", ""]
+        on = f" on {j.scenario}" if j.scenario else ""
+        out += [f"## {j.study} ({j.algo}{on}): {j.trials} complete, {j.feasible} feasible", ""]
         b = j.best
         if b is None:
             out += ["No complete trial: nothing to judge.", ""]
@@ -270,7 +295,8 @@ def judgement_markdown(js: Sequence[Judgement]) -> str:
         out.append(f"Its power moves {b.get('obs_dependence_db', 0.0):.1f} dB across the deciles "
                    f"of what it observes (rule: > {DEPENDENCE_DB:g} dB).")
         out += ["", "**Verdict: " + ("counts.**" if not j.verdict
-                                     else "does not count: " + "; ".join(j.verdict) + ".**"), ""]
+                                     else "does not count: " + "; ".join(j.verdict) + ".**"), "",
+                j.causal_line(), ""]
         out += [f"Note: {n}." for n in j.notes] + ([""] if j.notes else [])
         if j.holdout:
             ho = j.holdout["best trial"]
@@ -297,7 +323,8 @@ def judgement_dict(j: Judgement) -> dict[str, Any]:
     """A JSON-ready summary of ``j`` (the judged trial's figures, not all its attributes)."""
     return {
         "study": j.study, "algo": j.algo, "trials": j.trials, "feasible": j.feasible,
-        "counts": j.counts, "verdict": j.verdict,
+        "scenario": j.scenario, "counts": j.counts, "verdict": j.verdict,
+        "versus_causal": j.versus_causal,
         "best": None if j.best is None else {k: j.best.get(k) for k in _BEST_KEYS},
         "references": {n: {"param": r.params, "energy_fraction": r.summary["energy_fraction"],
                            "f1": r.summary["f1"],

@@ -38,7 +38,7 @@ from ._judge import (
 from ._judge import fmt_fixed as _f
 from ._plan import ABLATIONS, PLANNED_LEARNERS, SEED_W1, plan
 
-_HOLDOUT_REFS = ("genie", "fbl-la", "olla", "const")
+_HOLDOUT_REFS = ("genie", "fbl-la", "olla", "causal", "const")
 
 
 @dataclass

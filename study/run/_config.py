@@ -6,7 +6,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from linkadapt.envs import ScenarioConfig
+from linkadapt.envs import DEFAULT_SCENARIO, ScenarioConfig, scenario_of
 from linkadapt.study.agents import SPACES, get_algo
 from linkadapt.study.core import LinkadaptError, has_control
 from linkadapt.study.storage import DEFAULT_STORAGE, StudyMeta, check_heartbeat
@@ -73,8 +73,11 @@ class StudyConfig:
     def study_name(self) -> str:
         if self.study:
             return self.study
+        # the paper's channel keeps the plain name; another of the suite is named in it
+        name = scenario_of(self.scenario)
+        channel = f"-{name}" if name not in (None, DEFAULT_SCENARIO) else ""
         suffix = f"-w1={self.w1:g}" if self.w1 is not None else ""
-        return f"{self.algo}-{self.preset}{suffix}"
+        return f"{self.algo}-{self.preset}{channel}{suffix}"
 
     @property
     def shared_train_episodes(self) -> int:
@@ -139,6 +142,7 @@ class StudyConfig:
             "preset": self.resolved_preset().to_dict(),
             "space": self.space if spec.kind != "reference" else None,
             "scenario": self.scenario.to_dict(),
+            "scenario_name": scenario_of(self.scenario),
             "fixed_w1": self.w1,
             "seed": self.seed,
             "sweep_param": spec.sweep.name if spec.sweep else None,

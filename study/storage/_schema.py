@@ -33,6 +33,7 @@ class StudyMeta(TypedDict):
     preset: dict[str, Any]
     space: str | None
     scenario: dict[str, Any]
+    scenario_name: str | None  # its name in the suite (envs.SCENARIOS), None for none of them
     fixed_w1: float | None
     seed: int
     sweep_param: str | None

@@ -88,6 +88,7 @@ def test_named_configs_are_distinct_and_default_is_block():
     assert len(set(configs)) == len(configs)
     assert scenario_config("block") == ScenarioConfig()
     assert scenario_of(ScenarioConfig()) == "block"
+    assert scenario_of(ScenarioConfig(episode_slots=100)) == "block"  # a budget, not a channel
     assert scenario_of(formulation("aligned")) == "block"
     assert scenario_of(ScenarioConfig(doppler_hz=500.0)) is None  # ar1 Doppler, block fading
 

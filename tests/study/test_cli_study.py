@@ -12,7 +12,7 @@ ROOT = Path(__file__).resolve().parents[2]
 
 
 def _cli(args: list[str], cwd: Path) -> subprocess.CompletedProcess:
-    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    env = dict(os.environ)
     return subprocess.run([sys.executable, "-m", "linkadapt", *args], cwd=cwd, env=env,
                           capture_output=True, text=True, timeout=300)
 
@@ -129,3 +129,38 @@ def test_compare_two_studies_and_refuse_different_test_slots(tmp_path, run_cli):
     rc, out, err = run_cli("compare", "--storage", db, "--study", "fbl-la-quick", "--study",
                            "nope")
     assert rc == 2 and "no study 'nope'" in err
+
+
+def test_scenario_suite_on_the_command_line(tmp_path: Path) -> None:
+    """`linkadapt scenario` lists the suite; --scenario picks one on run and evaluate, names the
+    study after it and stores it; a model is moved to another channel with its trial kept."""
+    r = _cli(["scenario"], tmp_path)
+    assert r.returncode == 0, r.stderr
+    for name in ("block", "ar1-100", "ar1-500", "block-5", "half-busy", "strong-inr"):
+        assert f"  {name} " in r.stdout
+    r = _cli(["scenario", "--scenario", "ar1-500", "--formulation", "aligned", "--json"],
+             tmp_path)
+    cfg = json.loads(r.stdout)
+    assert (cfg["fading"], cfg["doppler_hz"], cfg["obs_signal"]) == ("ar1", 500.0, "gain")
+    r = _cli(["scenario", "--scenario", "ar1-50"], tmp_path)
+    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1
+    assert "unknown scenario 'ar1-50'" in r.stderr and "did you mean" in r.stderr
+
+    db = f"sqlite:///{tmp_path / 's.db'}"
+    r = _cli(["run", "--algo", "fbl-la", "--scenario", "block-5", "--trials", "1",
+              "--test-episodes", "5", "--storage", db, "--no-progress"], tmp_path)
+    assert r.returncode == 0, r.stderr
+    import optuna
+
+    (summary,) = optuna.get_all_study_summaries(db)
+    assert summary.study_name == "fbl-la-quick-block-5"
+    meta = summary.user_attrs["linkadapt"]
+    assert meta["scenario_name"] == "block-5" and meta["scenario"]["coherence_slots"] == 5
+    trial = tmp_path / "results" / "fbl-la-quick-block-5" / "trial-0"
+    r = _cli(["evaluate", "--model", str(trial), "--scenario", "ar1-100", "--episodes", "5",
+              "--json"], tmp_path)
+    assert r.returncode == 0, r.stderr
+    out = json.loads(r.stdout)
+    assert out["scenario"] == "ar1-100"
+    r = _cli(["evaluate", "--model", str(trial), "--episodes", "5", "--json"], tmp_path)
+    assert json.loads(r.stdout)["scenario"] == "block-5"  # its own channel by default

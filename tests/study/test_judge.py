@@ -56,7 +56,7 @@ def test_judge_matches_brute_force(studies, cli_in) -> None:
     assert j["best"]["energy_fraction"] == best.values[1]
 
     genie = simulate(make_reference("genie", cfg), cfg, seeds=seeds).summary
-    edges = {n: feasibility_edge(n, cfg, seeds) for n in ("fbl-la", "const")}
+    edges = {n: feasibility_edge(n, cfg, seeds) for n in ("fbl-la", "causal", "const")}
     assert j["references"]["genie"]["energy_fraction"] == genie["energy_fraction"]
     for n, e in edges.items():
         assert j["references"][n]["param"] == {e.param: e.value}
@@ -69,6 +69,9 @@ def test_judge_matches_brute_force(studies, cli_in) -> None:
         (a["constant_policy"] or a["obs_dependence_db"] < 1.0, "action ignores the observation"),
         (a["outage_farming"], "farms outages")) if bad]
     assert j["verdict"] == expected and j["counts"] is (expected == [])
+    # causal is information beside the rules: the energy ratio to its edge, and no rule
+    assert j["versus_causal"] == e / edges["causal"].result.summary["energy_fraction"]
+    assert j["scenario"] == "block"
     assert j["holdout_counts"] is (j["counts"] and j["holdout_verdict"] == [])
 
     # out of sample: the judged trial equals `evaluate --model` on seed 777's test slots

@@ -34,7 +34,7 @@ def _complete(cfg: StudyConfig) -> list[optuna.trial.FrozenTrial]:
 
 
 def _cli(args: list[str], cwd: Path, **kw) -> subprocess.CompletedProcess:
-    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    env = dict(os.environ)
     return subprocess.run([sys.executable, "-m", "linkadapt", *args], cwd=cwd, env=env,
                           capture_output=True, text=True, timeout=300, **kw)
 
