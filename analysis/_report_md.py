@@ -12,6 +12,7 @@ from ._format import fmt
 from ._judged import DEPENDENCE_DB, judged_trial
 from ._report_info import FIGURES, ReportInfo
 from ._table import learner_algos
+from ._verdict import BARS, LIMIT, bar_energies, rank_learners
 
 _SUMMARY_VIEW: tuple[tuple[str, str], ...] = (
     ("algo", "algo"),
@@ -101,6 +102,46 @@ def diagnostics_lines(trials: pd.DataFrame) -> list[str]:
         if farming:
             out.append(f"  {farming} of its {len(g)} complete trials farm outages.")
     return ["## Does the learned policy adapt?", "", *out, ""] if out else []
+
+
+def verdict_lines(trials: pd.DataFrame) -> list[str]:
+    """The ranking of the learners in words, against the bars present (best of N, labelled)."""
+    ranked = rank_learners(trials)
+    if not ranked:
+        return []
+    bars = bar_energies(trials)
+    out = ["## Verdict", ""]
+    best = ranked[0]
+    if not best.feasible:
+        out.append("No learner has a feasible trial: none can count.")
+    else:
+        beaten = [b for b in BARS if b in bars and best.energy < bars[b]]
+        lost = [b for b in BARS if b in bars and not best.energy < bars[b]]
+        out.append(f"Best learner here: **{best.algo}**, trial {best.number}, at energy "
+                   f"{_fmt(best.energy)} (best of its {best.trials} complete trials).")
+        if beaten:
+            out.append("It spends less than the best feasible trial of " + ", ".join(
+                f"{b} ({best.energy / bars[b]:.2f}×)" for b in beaten) + ".")
+        if lost:
+            out.append("It does not beat " + ", ".join(
+                f"{b} ({best.energy / bars[b]:.2f}× its energy)" for b in lost) + ".")
+    if LIMIT in bars:
+        out.append(f"The genie (the limit: it sees the current gain) spends {_fmt(bars[LIMIT])}.")
+    out += ["", "| rank | learner | judged trial | energy_fraction | feasible episodes "
+            "(Wilson 95 % low) | over studies: IQM [95 % CI] |", "|---|---|---|---|---|---|"]
+    for i, r in enumerate(ranked, 1):
+        seeds = "–" if r.seeds_iqm is None else (
+            f"{_fmt(r.seeds_iqm[0])} [{_fmt(r.seeds_iqm[1])}, {_fmt(r.seeds_iqm[2])}] "
+            f"({r.seeds_iqm[3]} studies)")
+        out.append(f"| {i} | {r.algo} | #{r.number}{'' if r.feasible else ' (infeasible)'} | "
+                   f"{_fmt(r.energy)} | {r.feasible_fraction:.3f} ({_fmt(r.feasible_low)}) | "
+                   f"{seeds} |")
+    out += ["", "Each learner's figure is the best of its trials (its judged trial), not a "
+            "mean over training seeds; the interval column appears where a learner has two or "
+            "more studies (seeds). Intervals that overlap are a tie. Whether a result counts "
+            "(feasible on unseen slots, beats const and fbl-la at their feasibility edges, acts "
+            "on its observation; causal beside it) is `linkadapt judge`'s verdict.", ""]
+    return out
 
 
 def coinciding(samples: dict[str, np.ndarray]) -> list[list[str]]:
@@ -224,6 +265,7 @@ def render_markdown(info: ReportInfo, figure_files: dict[str, list[Path]]) -> st
         lines += ["Algorithms without a usable front:", ""]
         lines += [f"- **{r.algo}**: {r.status} ({r.trials} trials)" for r in bad.itertuples()]
         lines.append("")
+    lines += verdict_lines(trials)
     lines += diagnostics_lines(trials)
     pooled = s[s["studies"].astype(str).str.contains(";")]
     if len(pooled):
