@@ -17,7 +17,7 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 def bars(name: str, episodes: int, seed: int) -> dict[str, tuple[float | None, float, float]]:
     """reference -> (edge value or None, energy fraction, feasible-episode fraction)."""
-    from envs import (
+    from linkadapt.envs import (
         episode_seeds,
         feasibility_edge,
         formulation,
@@ -40,7 +40,7 @@ def bars(name: str, episodes: int, seed: int) -> dict[str, tuple[float | None, f
 
 
 def main() -> None:
-    from envs import SCENARIOS
+    from linkadapt.envs import SCENARIOS
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--episodes", type=int, default=200)
