@@ -20,6 +20,7 @@ from ._hull import HullResult, lower_hull
 from ._judged import DEPENDENCE_DB, judged_trial
 from ._pareto import DEFAULT_REF, hypervolume_2d, non_dominated
 from ._report import (
+    FIGURE_FORMATS,
     Fronts,
     MissingArtifact,
     ReportInfo,
@@ -84,6 +85,7 @@ __all__ = [
     "DEFAULT_ALPHA",
     "DEFAULT_REF",
     "DEPENDENCE_DB",
+    "FIGURE_FORMATS",
     "REFERENCE_KIND",
     "FrontComparison",
     "Fronts",

@@ -32,6 +32,9 @@ __all__ = ["FIGURES", "Fronts", "MissingArtifact", "ReportInfo", "ReportResult",
            "format_summary", "markdown_table", "shared_scale", "train_time_table",
            "write_report"]
 
+#: The figure formats a report can be written in.
+FIGURE_FORMATS: tuple[str, ...] = ("png", "pdf", "svg")
+
 TRIAL_CSV_FIRST: tuple[str, ...] = (
     "study", "algo", "number", "state", "w1", "param", "param_value", "f1", "energy_fraction",
     "feasible_episode_fraction", "feasible", "f1_ucb", "feasible_frac_low",
@@ -109,8 +112,9 @@ def write_report(
         ReportError: no trial, or no COMPLETE trial.
     """
     formats = tuple(dict.fromkeys(f.lower().lstrip(".") for f in formats))
-    if not formats or not set(formats) <= {"png", "pdf", "svg"}:
-        raise ValueError(f"formats must be a non-empty subset of png, pdf, svg: {formats!r}")
+    if not formats or not set(formats) <= set(FIGURE_FORMATS):
+        raise ValueError(f"formats must be a non-empty subset of {', '.join(FIGURE_FORMATS)}: "
+                         f"{formats!r}")
     info = build_report_info(trials, storage_label, missing, importances, ref, alpha)
     trials, fronts, train_time, missing = info.trials, info.fronts, info.train_time, info.missing
 

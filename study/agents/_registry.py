@@ -7,6 +7,7 @@ hyperparameters over an Optuna trial. Learners sweep ω1; references sweep their
 
 from __future__ import annotations
 
+import difflib
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
@@ -134,9 +135,15 @@ LEARNERS = [n for n, s in ALGORITHMS.items() if s.kind != "reference"]
 
 
 def get_algo(name: str) -> AlgoSpec:
-    if name not in ALGORITHMS:
-        raise LinkadaptError(f"unknown algorithm '{name}' (choose from {', '.join(ALGORITHMS)})")
-    return ALGORITHMS[name]
+    """The algorithm called ``name``; an unknown one is refused in one line, with the closest
+    name (``SAC`` → ``sac``, ``sacc`` → ``sac``)."""
+    if name in ALGORITHMS:
+        return ALGORITHMS[name]
+    close = [a for a in ALGORITHMS if a == name.lower()] or difflib.get_close_matches(
+        name.lower(), list(ALGORITHMS), n=1)
+    hint = f"; did you mean '{close[0]}'?" if close else ""
+    raise LinkadaptError(f"unknown algorithm '{name}' (choose from {', '.join(ALGORITHMS)})"
+                         f"{hint}")
 
 
 SPACES = ("paper", "tune", "aligned")

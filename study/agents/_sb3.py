@@ -13,6 +13,7 @@ import torch
 from stable_baselines3 import A2C, DDPG, PPO, SAC, TD3
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.logger import Logger
 from stable_baselines3.common.noise import NormalActionNoise
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
@@ -74,7 +75,12 @@ def build_model(
     kw.update(hp)
     if "learning_starts" in kw:  # a tiny budget still learns from a tenth of its steps
         kw["learning_starts"] = min(int(kw["learning_starts"]), max(total_steps // 10, 1))
-    return SB3_CLASSES[algo]("MlpPolicy", env, **kw)
+    model = SB3_CLASSES[algo]("MlpPolicy", env, **kw)
+    if kw.get("tensorboard_log") is None:
+        # Without a logger of its own, every learn() makes an empty tempdir/SB3-<time> folder
+        # (logger.configure); a logger that writes nowhere leaves none.
+        model.set_logger(Logger(folder=None, output_formats=[]))
+    return model
 
 
 def _deterministic_forward(policy: BasePolicy) -> Callable[[torch.Tensor], torch.Tensor] | None:

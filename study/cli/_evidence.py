@@ -11,6 +11,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from linkadapt.analysis import FIGURE_FORMATS
 from linkadapt.study.core import LinkadaptError
 
 from ._args import EVIDENCE_STORAGE, storage_arg
@@ -21,8 +22,12 @@ def cmd_report(a: argparse.Namespace) -> int:
     from linkadapt.study.evidence import write_study_report
     from linkadapt.study.storage import open_storage
 
+    formats = tuple(x.strip().lower() for x in a.format.split(",") if x.strip())
+    bad = [f for f in formats if f not in FIGURE_FORMATS] or ([] if formats else [a.format])
+    if bad:  # before any storage is read: a typo costs nothing
+        raise LinkadaptError(f"--format {', '.join(bad)}: not a figure format (choose from "
+                             f"{', '.join(FIGURE_FORMATS)})")
     storage = open_storage(a.storage, create=False)
-    formats = tuple(x.strip() for x in a.format.split(",") if x.strip())
     try:
         res = write_study_report(storage, studies=a.studies or None, out_dir=a.out,
                                  formats=formats)
@@ -139,7 +144,8 @@ def add_report(sub: argparse._SubParsersAction) -> None:
     rp.add_argument("--out", default="results/report",
                     help="output folder (default: %(default)s)")
     rp.add_argument("--format", default="png",
-                    help="comma-separated figure formats: png,pdf (default: %(default)s)")
+                    help="comma-separated figure formats: " + ",".join(FIGURE_FORMATS)
+                         + " (default: %(default)s)")
     rp.set_defaults(func=cmd_report)
 
 

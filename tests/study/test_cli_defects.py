@@ -1,0 +1,50 @@
+"""Small defects users reported (issue 21), each with a test that failed before its fix."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+
+def _cli(args: list[str], cwd: Path, env: dict[str, str] | None = None
+         ) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "linkadapt", *args], cwd=cwd,
+                          env={**os.environ, **(env or {})}, capture_output=True, text=True,
+                          timeout=300)
+
+
+def test_report_refuses_an_unknown_format_at_once(tmp_path: Path) -> None:
+    db = tmp_path / "absent.db"
+    r = _cli(["report", "--format", "png,bmp", "--storage", f"sqlite:///{db}"], tmp_path)
+    assert r.returncode == 2 and r.stderr.strip().splitlines() == [
+        "linkadapt: error: --format bmp: not a figure format (choose from png, pdf, svg)"]
+    assert not db.exists() and not (tmp_path / "results").exists()
+    assert "svg" in _cli(["report", "--help"], tmp_path).stdout
+
+
+@pytest.mark.parametrize("typed", ["SAC", "sacc"])
+def test_a_mistyped_algorithm_gets_the_closest_name(tmp_path: Path, typed: str) -> None:
+    r = _cli(["run", "--algo", typed], tmp_path)
+    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1
+    assert f"unknown algorithm '{typed}'" in r.stderr and "did you mean 'sac'?" in r.stderr
+
+
+def test_sb3_training_leaves_no_temporary_log_folder(tmp_path: Path) -> None:
+    """SB3 makes tempdir/SB3-<time> per learn() when no logger is set; ours sets one."""
+    code = """
+import gymnasium as gym
+from linkadapt.envs import InXLinkEnv, formulation
+from linkadapt.study.agents import ALGORITHMS, build_model
+for algo in ("sac", "ppo"):
+    model = build_model(algo, InXLinkEnv(formulation("aligned")), ALGORITHMS[algo].aligned, 0, 64)
+    model.learn(total_timesteps=64)
+"""
+    env = {**os.environ, "TMPDIR": str(tmp_path)}
+    r = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
+                       timeout=300)
+    assert r.returncode == 0, r.stderr
+    assert list(tmp_path.glob("SB3-*")) == []
