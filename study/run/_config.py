@@ -178,6 +178,11 @@ _LOCKED = ("algo", "preset", "space", "scenario", "fixed_w1", "seed", "sampler",
 _BEFORE = {"agent": "per-trial", "shared_episodes": None}
 
 
+def _said(v: Any) -> str:
+    """A stored setting in a message: never Python's ``None``."""
+    return "unset" if v is None else str(v)
+
+
 def check_metadata(stored: dict[str, Any], wanted: dict[str, Any], name: str) -> None:
     diffs = []
     for key in _LOCKED:
@@ -188,9 +193,10 @@ def check_metadata(stored: dict[str, Any], wanted: dict[str, Any], name: str) ->
             continue
         if isinstance(a, dict) and isinstance(b, dict):
             sub = sorted(k for k in set(a) | set(b) if a.get(k) != b.get(k))
-            diffs.append(f"{key} ({', '.join(f'{k}: {a.get(k)} -> {b.get(k)}' for k in sub)})")
+            pairs = (f"{k}: {_said(a.get(k))} -> {_said(b.get(k))}" for k in sub)
+            diffs.append(f"{key} ({', '.join(pairs)})")
         else:
-            diffs.append(f"{key} ({a} -> {b})")
+            diffs.append(f"{key} ({_said(a)} -> {_said(b)})")
     if diffs:
         raise LinkadaptError(
             f"study '{name}' exists with a different {'; '.join(diffs)}; "

@@ -48,3 +48,12 @@ for algo in ("sac", "ppo"):
                        timeout=300)
     assert r.returncode == 0, r.stderr
     assert list(tmp_path.glob("SB3-*")) == []
+
+
+def test_a_refused_resume_never_says_none(tmp_path: Path) -> None:
+    common = ["--algo", "ql", "--study", "s", "--trials", "1", "--train-episodes", "1",
+              "--test-episodes", "5", "--set", "episode_slots=50", "--no-progress"]
+    assert _cli(["run", *common], tmp_path).returncode == 0
+    r = _cli(["run", *common, "--w1", "0.3"], tmp_path)
+    assert r.returncode == 2 and "fixed_w1 (unset -> 0.3)" in r.stderr, r.stderr
+    assert "None" not in r.stderr
