@@ -46,7 +46,7 @@ class SharedMlp(BaseFeaturesExtractor):
 def build_model(
     algo: str, env: gym.Env, hp: dict[str, Any], seed: int, total_steps: int
 ) -> BaseAlgorithm:
-    """An untrained SB3 model of ``algo`` on ``env`` with hyperparameters ``hp`` (see _algos)."""
+    """An untrained SB3 model of ``algo`` on ``env`` with hyperparameters ``hp`` (see _registry)."""
     hp = dict(hp)
     net = list(hp.pop("net"))
     if hp.pop("ent_auto", False):  # SAC's automatic entropy tuning (--space tune samples it)

@@ -1,12 +1,8 @@
-"""One trial of Algorithm 1: train from scratch, test on unseen seeds, write the artifacts.
-
-Artifacts are written into a hidden temporary folder ``.trial-N.partial-PID-XXXXXXXX@HOST``
-next to their final place; every file in it is fsynced, then the folder is renamed into place
-with ``os.replace`` (atomic on one filesystem) and the parent directory is fsynced. A worker
-killed at any point therefore never leaves a half-written folder that looks finished: either
-``trial-N/`` holds every artifact, or it does not exist (the partial folder is removed by the
-next run on the same host, see :func:`parse_partial`).
-"""
+"""One trial of Algorithm 1 as a pipeline, each step in its own room: the agent trains
+(``agents``: its adapter, or the study's conditioned agent at this trial's ω1), the batched
+simulator tests it on unseen seeds (``envs``), the artifacts are written into a partial folder
+and placed atomically (``artifacts.write_artifacts``, ``artifacts.place``). The worker then
+records the result (``storage.record_result``) and seals the folder (``artifacts.seal``)."""
 
 from __future__ import annotations
 
