@@ -1,6 +1,6 @@
 """Test phase of a learner (issue 6): a trained SAC policy over 1000 × 500 slots.
 
-The batched simulator (``linkadapt.envs.simulate`` with ``linkadapt.study.agents.SB3Policy``) against SB3's
+The batched simulator (``linkadapt.envs.simulate`` with ``agents.SB3Policy``) against SB3's
 ``evaluate_policy`` on one ``InXLinkEnv`` (a sample of episodes, scaled to 1000). Also timed:
 the same batched run through ``model.predict`` (the path ``SB3Policy`` took before its direct
 actor forward), and a check that the fast path gives ``model.predict``'s actions.

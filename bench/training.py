@@ -1,7 +1,7 @@
 """Training cost of the SB3 learners (issue 6) and the paper's Table III analogue.
 
 Seconds per training step of each algorithm with its paper hyperparameters
-(``linkadapt.study.agents.build_model`` + ``ALGORITHMS[algo].paper``, built for a 25,000-step budget as in a
+(``agents.build_model`` + ``ALGORITHMS[algo].paper``, built for a 25,000-step budget as in a
 paper trial) on ``InXLinkEnv``, against the same algorithm on :class:`NullEnv` — the same spaces
 and episode length, no physics (a table of random observations and rewards). Both are wrapped
 in ``Monitor`` as in a trial, so the ratio is what the scenario's physics adds to SB3's own
