@@ -196,3 +196,43 @@ def add_judge(sub: argparse._SubParsersAction) -> None:
     jd.add_argument("--json", action="store_true", help="machine-readable output")
     jd.add_argument("--out", default=None, help="also write the Markdown to this file")
     jd.set_defaults(func=cmd_judge)
+
+
+def cmd_robustness(a: argparse.Namespace) -> int:
+    from linkadapt.study.evidence import matrix_markdown, robustness_matrix
+
+    def say(step: int, steps: int, what: str) -> None:
+        print(f"[{step + 1}/{steps}] {what}", file=sys.stderr, flush=True)
+
+    refs = a.reference if a.reference is not None else ("fbl-la", "causal")
+    cells = robustness_matrix(refs, a.model, a.formulation, a.scenario or None, a.episodes,
+                              a.seed, a.storage, say)
+    if a.json:
+        print(json.dumps([dataclasses.asdict(c) for c in cells], allow_nan=False))
+    else:
+        print(matrix_markdown(cells))
+    return 0
+
+
+def add_robustness(sub: argparse._SubParsersAction) -> None:
+    from linkadapt.envs import FORMULATIONS
+
+    rb = sub.add_parser("robustness", help="each policy chosen on one scenario, run unchanged on "
+                        "every scenario of the suite (energy / feasible share per cell)")
+    rb.add_argument("--reference", action="append", default=None,
+                    help="a reference, at its edge on each training scenario (repeatable; "
+                         "default: fbl-la and causal)")
+    rb.add_argument("--model", action="append", default=[], metavar="PATH",
+                    help="a trial folder: its policy on every scenario (repeatable)")
+    rb.add_argument("--scenario", action="append", default=None, metavar="NAME",
+                    help="scenarios of the matrix (repeatable; default: the whole suite)")
+    rb.add_argument("--formulation", default="aligned", choices=list(FORMULATIONS),
+                    help="formulation of the references (default: %(default)s)")
+    rb.add_argument("--episodes", type=int, default=200,
+                    help="test episodes per cell (default: %(default)s)")
+    rb.add_argument("--seed", type=int, default=0, help="study seed of the test slots "
+                    "(default: %(default)s)")
+    rb.add_argument("--storage", default=None, help="storage of the models' studies, to check "
+                    "their SHA-256 (default: the one each trial.json names)")
+    rb.add_argument("--json", action="store_true", help="machine-readable output")
+    rb.set_defaults(func=cmd_robustness)

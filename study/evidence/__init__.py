@@ -10,10 +10,14 @@ from ._judge import HOLDOUT_SEED, Judgement, judge_studies, judgement_dict, judg
 from ._plan import run_evidence
 from ._report import write_study_report
 from ._results_doc import write_results
+from ._robustness import Cell, matrix_markdown, robustness_matrix
 from ._status import study_status, verify_study
 from ._table import algo_kind, load_trials, param_importances
 
 __all__ = [
+    "Cell",
+    "matrix_markdown",
+    "robustness_matrix",
     "EvalRequest",
     "HOLDOUT_SEED",
     "Judgement",
