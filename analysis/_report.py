@@ -111,6 +111,9 @@ def write_report(
     Raises:
         ReportError: no trial, or no COMPLETE trial.
     """
+    if not isinstance(trials, pd.DataFrame):
+        raise TypeError("write_report takes a trials table; for a storage use "
+                        "linkadapt.study.write_study_report (or load_trials first)")
     formats = tuple(dict.fromkeys(f.lower().lstrip(".") for f in formats))
     if not formats or not set(formats) <= set(FIGURE_FORMATS):
         raise ValueError(f"formats must be a non-empty subset of {', '.join(FIGURE_FORMATS)}: "

@@ -254,7 +254,7 @@ def test_tune_space_samples_and_stores_hyperparameters(tmp_path: Path, algo: str
 
 
 def test_report_gives_hyperparameter_importance_for_tune_studies(tmp_path: Path) -> None:
-    from linkadapt.analysis import write_report
+    from linkadapt.study import write_study_report as write_report
 
     easy = TINY.replace(zeta_min_db=12.0, m_min=900)  # every action succeeds: all feasible
     cfg = _cfg(tmp_path, "ql", space="tune", trials=6, scenario=easy)
