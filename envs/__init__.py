@@ -17,6 +17,7 @@ from ._batch import (
     episode_seeds,
     simulate,
     summarize,
+    train_seed,
 )
 from ._causal import CausalTable, fit_causal
 from ._channel import EpisodeChannel, draw_episode, draw_episodes
@@ -113,6 +114,7 @@ __all__ = [
     "draw_gains",
     "episode_rng",
     "episode_seeds",
+    "train_seed",
     "field_docs",
     "field_names",
     "interferer_power",

@@ -33,6 +33,17 @@ def episode_seeds(seed: int, n: int, stream: int = TEST_STREAM) -> list[int]:
     return [int(s) for s in ss.generate_state(n, dtype=np.uint64)]
 
 
+def train_seed(seed: int, index: int, agent_seed: int = 0) -> int:
+    """The training seed of agent ``index`` of a study seeded ``seed``.
+
+    ``agent_seed`` > 0 draws an independent seed for the same (study seed, index): studies that
+    differ only there share their test slots (``episode_seeds``) and train on other seeds. With
+    0 the spawn key is the one used before ``agent_seed`` existed, so old studies keep theirs.
+    """
+    key = (TRAIN_STREAM, index) if agent_seed == 0 else (TRAIN_STREAM, index, agent_seed)
+    return int(np.random.SeedSequence(seed, spawn_key=key).generate_state(1)[0])
+
+
 def episode_rng(seed: int) -> np.random.Generator:
     """The generator of an episode seeded with ``seed``.
 

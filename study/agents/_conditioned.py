@@ -28,10 +28,9 @@ from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import optuna
 
-from linkadapt.envs import TRAIN_STREAM, ConditionedPolicy
+from linkadapt.envs import ConditionedPolicy, train_seed
 from linkadapt.study.artifacts import (
     COMPLETE_MARKER,
     fsync_path,
@@ -55,9 +54,8 @@ _LOCK = ".shared-agent.lock"
 _SHARED_KEY = 2**31
 
 
-def shared_train_seed(study_seed: int) -> int:
-    return int(np.random.SeedSequence(study_seed, spawn_key=(TRAIN_STREAM, _SHARED_KEY))
-               .generate_state(1)[0])
+def shared_train_seed(study_seed: int, agent_seed: int = 0) -> int:
+    return train_seed(study_seed, _SHARED_KEY, agent_seed)
 
 
 @dataclass(frozen=True)
@@ -200,7 +198,7 @@ def _build(cfg: Any, study: optuna.Study, folder: Path,
     steps = cfg.shared_train_episodes * scenario.episode_slots
     hp = hyperparameters(spec, cfg.space, None)
     low, high = spec.sweep.low, spec.sweep.high
-    seed = shared_train_seed(cfg.seed)
+    seed = shared_train_seed(cfg.seed, cfg.agent_seed)
     for p in folder.glob(f".{SHARED_DIR}.partial-*"):  # a dead builder's: we hold the lock
         shutil.rmtree(p, ignore_errors=True)
     final = folder / SHARED_DIR

@@ -52,7 +52,7 @@ def cmd_results(a: argparse.Namespace) -> int:
 def cmd_evidence(a: argparse.Namespace) -> int:
     from linkadapt.study.evidence import run_evidence
 
-    run_evidence(a.storage, a.results, a.part)
+    run_evidence(a.storage, a.results, a.part, a.plan)
     return 0
 
 
@@ -156,6 +156,10 @@ def add_evidence(sub: argparse._SubParsersAction) -> None:
                     help="artifact root (default: %(default)s)")
     ev.add_argument("--part", default="1/1",
                     help="K/N: run the K-th of N interleaved shares (one process per core)")
+    ev.add_argument("--plan", default="formulation", choices=["formulation", "scenarios"],
+                    help="formulation: docs/results.md's learners and ablations; scenarios: "
+                         "conditioned SAC and DDPG, 5 training seeds on every scenario of the "
+                         "suite (default: %(default)s)")
     ev.set_defaults(func=cmd_evidence)
 
 

@@ -11,7 +11,7 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass
 
-from linkadapt.envs import formulation
+from linkadapt.envs import SCENARIOS, formulation, scenario_config
 from linkadapt.study.core import LinkadaptError
 from linkadapt.study.run import StudyConfig, run_study
 
@@ -30,6 +30,19 @@ ABLATIONS: dict[str, dict[str, object]] = {
     "sinr-obs": {"obs_signal": "sinr"},
     "2d-action": {"blocklength": "action"},
 }
+
+
+#: The scenario plan (issue "where does learning pay?"): one ω1-conditioned agent per
+#: (learner, scenario, training seed), every seed of a scenario on that scenario's common test
+#: slots (study seed 0, ``agent_seed`` 0..4). Two phases: the first two scenarios (those the
+#: other learners are asked for too), then the rest; within a phase the seed loop is
+#: outermost, so an interrupted plan holds n seeds of each of its scenarios rather than 5 of one.
+SCENARIO_LEARNERS = ("sac", "ddpg")
+SCENARIO_ORDER = ("block", "ar1-100", "block-5", "ar1-500", "half-busy", "strong-inr")
+SCENARIO_SEEDS = 5
+#: Trials of a conditioned study: ω1 points at which the one agent is evaluated (its front).
+SCENARIO_TRIALS = 20
+PLANS = ("formulation", "scenarios")
 
 
 @dataclass(frozen=True)
@@ -66,6 +79,25 @@ def plan(storage: str, results: str) -> list[PlannedStudy]:
     return out
 
 
+def scenario_study_name(algo: str, scenario: str, agent_seed: int) -> str:
+    return f"{algo}-cond-{scenario}-s{agent_seed}"
+
+
+def scenario_plan(storage: str, results: str) -> list[PlannedStudy]:
+    """The scenario plan's studies, seeds outermost (see ``SCENARIO_ORDER``)."""
+    assert set(SCENARIO_ORDER) == set(SCENARIOS), "every scenario of the suite is planned"
+    base = StudyConfig(storage=storage, results=results, progress=False, seed=0,
+                       preset="aligned", space="aligned", agent="conditioned",
+                       trials=SCENARIO_TRIALS)
+    aligned = formulation("aligned")
+    phases = (SCENARIO_ORDER[:2], SCENARIO_ORDER[2:])
+    return [PlannedStudy(f"{algo}/{scen}", dataclasses.replace(
+                base, algo=algo, agent_seed=i, scenario=scenario_config(scen, aligned),
+                study=scenario_study_name(algo, scen, i)))
+            for phase in phases for i in range(SCENARIO_SEEDS) for scen in phase
+            for algo in SCENARIO_LEARNERS]
+
+
 def parse_part(text: str) -> tuple[int, int]:
     k, sep, n = text.partition("/")
     if not sep or not k.isdigit() or not n.isdigit() or not 1 <= int(k) <= int(n):
@@ -73,10 +105,18 @@ def parse_part(text: str) -> tuple[int, int]:
     return int(k), int(n)
 
 
-def run_evidence(storage: str, results: str, part: str = "1/1") -> list[str]:
-    """Run (or resume) this process's share of the plan; return the studies it ran."""
+def run_evidence(storage: str, results: str, part: str = "1/1",
+                 which: str = "formulation") -> list[str]:
+    """Run (or resume) this process's share of a plan; return the studies it ran.
+
+    ``which``: ``formulation`` (docs/results.md's learners and ablations) or ``scenarios``
+    (:func:`scenario_plan`).
+    """
     k, n = parse_part(part)
-    share = [p for i, p in enumerate(plan(storage, results)) if i % n == k - 1]
+    if which not in PLANS:
+        raise LinkadaptError(f"unknown plan '{which}' (choose from {', '.join(PLANS)})")
+    studies = plan(storage, results) if which == "formulation" else scenario_plan(storage, results)
+    share = [p for i, p in enumerate(studies) if i % n == k - 1]
     done = []
     for i, p in enumerate(share, 1):
         res = run_study(p.config)

@@ -27,7 +27,8 @@ class StudyConfig:
     """One ``linkadapt run``: which algorithm, where its trials are stored, and their budget."""
 
     algo: str = _opt("sac", "algorithm (learner or reference)")
-    study: str | None = _opt(None, "study name (default: ALGO-PRESET[-w1=X])")
+    study: str | None = _opt(
+        None, "study name (default: ALGO-PRESET[-SCENARIO][-w1=X][-sAGENT_SEED])")
     storage: str = _opt(DEFAULT_STORAGE, "Optuna storage URL, or a path ending in .log")
     trials: int | None = _opt(None, "total number of complete trials (default: the preset's)")
     preset: str = _opt("quick", "budget preset: quick, paper or aligned")
@@ -41,6 +42,9 @@ class StudyConfig:
         "paper", "hyperparameters: paper (Table I), tune (sampled) or aligned (docs/model.md)"
     )
     seed: int = _opt(0, "study seed: ω1 sequence, training and test seeds derive from it")
+    agent_seed: int = _opt(
+        0, "training-seed index: studies that differ only in it share their ω1 sequence and "
+        "test slots, and train their agents on independent seeds (seed statistics)")
     w1: float | None = _opt(None, "fix ω1 for every trial (0 < w1 < 1) instead of sampling it "
                                   "(default: sampled)")
     results: str = _opt("results", "artifact root; trials go to RESULTS/STUDY/trial-N/")
@@ -77,7 +81,8 @@ class StudyConfig:
         name = scenario_of(self.scenario)
         channel = f"-{name}" if name not in (None, DEFAULT_SCENARIO) else ""
         suffix = f"-w1={self.w1:g}" if self.w1 is not None else ""
-        return f"{self.algo}-{self.preset}{channel}{suffix}"
+        seed = f"-s{self.agent_seed}" if self.agent_seed else ""
+        return f"{self.algo}-{self.preset}{channel}{suffix}{seed}"
 
     @property
     def shared_train_episodes(self) -> int:
@@ -123,6 +128,8 @@ class StudyConfig:
             raise LinkadaptError("--trials must be >= 1")
         if self.jobs < 1:
             raise LinkadaptError("--jobs must be >= 1")
+        if not 0 <= self.agent_seed < 2**31:
+            raise LinkadaptError(f"--agent-seed must lie in [0, 2**31), got {self.agent_seed}")
         check_heartbeat(self.heartbeat_interval, self.grace_period)
         check_study_name(self.study_name, self.results)
         if self.tensorboard is not None:
@@ -145,6 +152,7 @@ class StudyConfig:
             "scenario_name": scenario_of(self.scenario),
             "fixed_w1": self.w1,
             "seed": self.seed,
+            "agent_seed": self.agent_seed,
             "sweep_param": spec.sweep.name if spec.sweep else None,
             "sampler": self.sampler,
             "agent": self.agent,
@@ -172,10 +180,10 @@ def check_study_name(name: str, results: str) -> None:
 #: Keys whose change would mix incomparable trials in one study.
 #: The sampler is locked too: a resume with another sampler would silently change how the
 #: remaining trials are drawn, and ``random`` promises trial n's parameters from (seed, n).
-_LOCKED = ("algo", "preset", "space", "scenario", "fixed_w1", "seed", "sampler", "agent",
-           "shared_episodes")
+_LOCKED = ("algo", "preset", "space", "scenario", "fixed_w1", "seed", "agent_seed", "sampler",
+           "agent", "shared_episodes")
 #: The value of a locked key in a study made before the key existed.
-_BEFORE = {"agent": "per-trial", "shared_episodes": None}
+_BEFORE = {"agent": "per-trial", "shared_episodes": None, "agent_seed": 0}
 
 
 def _said(v: Any) -> str:

@@ -10,11 +10,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import optuna
 from optuna.trial import TrialState
 
-from linkadapt.envs import TEST_STREAM, TRAIN_STREAM, episode_seeds
+from linkadapt.envs import TEST_STREAM, episode_seeds, train_seed
 from linkadapt.study.agents import get_algo, hyperparameters
 from linkadapt.study.artifacts import artifact_store, seal
 from linkadapt.study.core import LinkadaptError, every, host_tag
@@ -127,9 +126,7 @@ class _Objective:
         else:
             w1 = cfg.w1 if cfg.w1 is not None else trial.suggest_float("w1", sw.low, sw.high)
         hp = hyperparameters(spec, cfg.space, trial)
-        train_seed = int(np.random.SeedSequence(cfg.seed, spawn_key=(TRAIN_STREAM, trial.number))
-                         .generate_state(1)[0])
-        return w1, params, hp, train_seed
+        return w1, params, hp, train_seed(cfg.seed, trial.number, cfg.agent_seed)
 
     def _record(self, trial: optuna.Trial, out: TrialOutcome, w1: float, train_seed: int,
                 artifact_dir: Path) -> None:

@@ -86,8 +86,12 @@ def test_two_jobs_reach_exactly_n(tmp_path: Path) -> None:
     res = run_study(cfg)
     done = _complete(cfg)
     assert res.counts["complete"] == 5 and len(done) == 5
-    workers = {t.user_attrs["worker"] for t in done}
-    assert len(workers) == 2, workers  # both processes did work
+    # Two worker processes ran and between them completed every trial. Which one took how
+    # many is up to the scheduler: fbl-la trials are so short that one worker may take all.
+    assert len(res.reports) == 2
+    assert sum(r.completed for r in res.reports) == 5
+    main = f":{os.getpid()}"
+    assert all(not t.user_attrs["worker"].endswith(main) for t in done)
 
 
 def test_same_seed_same_w1_and_metrics(tmp_path: Path) -> None:
