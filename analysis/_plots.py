@@ -277,3 +277,56 @@ def plot_train_reward(curves: Mapping[str, pd.DataFrame], colors: Mapping[str, s
         ax.grid(True, alpha=0.3)
         _legend(fig, ax, "lower right", force_outside=True)  # never over the curves
     return fig
+
+
+def plot_seed_fronts(points: pd.DataFrame, refs: pd.DataFrame, title: str = "") -> Figure:
+    """Every training seed's front of every learner, with the references as single points.
+
+    ``points``: columns algo, seed, f1, energy_fraction, feasible (one row per trial); each
+    seed's non-dominated feasible trials are joined by a thin line, its infeasible trials drawn
+    as small crosses. ``refs``: columns name, f1, energy_fraction (one row per reference at its
+    edge; the genie as the limit). Energy on a log axis: the references span a decade.
+    """
+    algos = list(pd.unique(points["algo"])) if len(points) else []
+    colors = algo_colors(algos)
+    with _rc():
+        fig, ax = _figure(3.2)
+        for algo in algos:
+            g = points[points["algo"] == algo]
+            c = colors[algo]
+            for k, (_, s) in enumerate(g.groupby("seed", sort=True)):
+                feas = s[s["feasible"].astype(bool)]
+                bad = s[~s["feasible"].astype(bool)]
+                ax.scatter(bad["f1"], bad["energy_fraction"], s=6, marker="x", color=c,
+                           alpha=0.35, linewidths=0.5)  # fmt: skip
+                if feas.empty:
+                    continue
+                pts = feas[["f1", "energy_fraction"]].to_numpy(dtype=float)
+                from ._pareto import non_dominated
+
+                nd = feas[non_dominated(pts)].sort_values("f1")
+                ax.plot(nd["f1"], nd["energy_fraction"], "-", marker="o", ms=2.5, lw=0.7,
+                        color=c, alpha=0.8,
+                        label=f"{algo} (one line per seed)" if k == 0 else None)
+        ref_marks = {"genie": "*", "fbl-la": "s", "causal": "D", "const": "^"}
+        for r in refs.itertuples(index=False):
+            ax.scatter([r.f1], [r.energy_fraction], s=40, marker=ref_marks.get(r.name, "P"),
+                       color="black" if r.name != "genie" else "0.5", zorder=4,
+                       label=f"{r.name} (edge)" if r.name != "genie" else "genie (limit)")
+        if points.empty and refs.empty:
+            _no_data(ax, "trial")
+        ax.set_yscale("log")
+        ax.set_xlabel(r"$f_1 = \Pr\{C > L_{th}\}$ (fraction of slots)")
+        ax.set_ylabel(r"energy fraction $\overline{\zeta m}/(\zeta_{max} M_{max})$")
+        ax.grid(True, which="major", alpha=0.3)
+        if title:
+            ax.set_title(title)
+        _legend(fig, ax, "upper right", force_outside=True)
+    return fig
+
+
+def write_seed_fronts(points: pd.DataFrame, refs: pd.DataFrame, out_dir: Path, stem: str,
+                      title: str = "", formats: Sequence[str] = ("png",)) -> list[Path]:
+    """:func:`plot_seed_fronts` written as ``out_dir/stem.<fmt>``; returns the paths."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    return save_figure(plot_seed_fronts(points, refs, title), out_dir, stem, formats)

@@ -11,7 +11,6 @@ from pathlib import Path
 
 import pandas as pd
 
-from . import _plots
 from ._pareto import DEFAULT_REF
 from ._report_info import (
     FIGURES,
@@ -60,6 +59,8 @@ class ReportResult:
 
 def _draw_figures(info: ReportInfo, out_dir: Path, formats: Sequence[str]
                   ) -> dict[str, list[Path]]:
+    from . import _plots  # matplotlib loads only when a figure is drawn
+
     fronts, data = info.fronts, info.rep
     colors = _plots.algo_colors(fronts.algos)
     learners = fronts.learners

@@ -62,7 +62,6 @@ from typing import Literal
 
 import numpy as np
 from numpy.typing import ArrayLike
-from scipy import stats
 
 #: Scores of one learner: task (scenario) name -> per-seed values.
 Scores = Mapping[str, ArrayLike]
@@ -186,11 +185,15 @@ def iqm(x: ArrayLike) -> float:
     ``int(0.25 * n)`` values are cut from each end (rounded down): n = 5 → the middle 3,
     n = 6 → the middle 4, n ≤ 3 → all of them (the mean).
     """
+    from scipy import stats
+
     return float(stats.trim_mean(_values(x, "x"), IQM_PROPORTION, axis=None))
 
 
 def _iqm_statistic(*samples: np.ndarray, axis: int = -1) -> np.ndarray:
     """IQM of the tasks' samples pooled along ``axis`` (vectorised, for the bootstrap)."""
+    from scipy import stats
+
     return stats.trim_mean(np.concatenate(samples, axis=axis), IQM_PROPORTION, axis=axis)
 
 
@@ -234,6 +237,8 @@ def _bootstrap(
     method: str,
 ) -> tuple[float, float]:
     """(low, high) from ``scipy.stats.bootstrap``; a non-finite bound is a ValueError."""
+    from scipy import stats  # loaded on first use: importing analysis stays cheap for the CLI
+
     _check_confidence(confidence)
 
     def as_float(*samples: np.ndarray, axis: int = -1) -> np.ndarray:
@@ -307,6 +312,8 @@ def _u_fraction(x: np.ndarray, y: np.ndarray, axis: int = -1) -> np.ndarray:
     """
     x, y = np.moveaxis(x, axis, -1), np.moveaxis(y, axis, -1)
     n, m = x.shape[-1], y.shape[-1]
+    from scipy import stats
+
     ranks = stats.rankdata(np.concatenate([x, y], axis=-1), axis=-1)
     u = ranks[..., :n].sum(axis=-1) - n * (n + 1) / 2.0
     return u / (n * m)

@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import numpy as np
 import pandas as pd
-from scipy import special, stats
 
 DEFAULT_ALPHA = 0.05
 
@@ -27,6 +26,8 @@ def wilson_interval(
     """
     k = np.asarray(successes, dtype=float)
     m = np.asarray(n, dtype=float)
+    from scipy import special  # scipy loads lazily: ~1 s of every CLI start otherwise
+
     z = float(special.ndtri(1.0 - alpha / 2.0))
     with np.errstate(divide="ignore", invalid="ignore"):
         p = k / m
@@ -49,6 +50,8 @@ def f1_upper_bound(
     For ``count == 0`` this equals ``1 − alpha ** (1 / n)``; for ``count == n`` it is 1.
     Rows with ``n <= 0`` or NaN give NaN.
     """
+    from scipy import stats
+
     k = np.asarray(count, dtype=float)
     m = np.asarray(n, dtype=float)
     with np.errstate(divide="ignore", invalid="ignore"):

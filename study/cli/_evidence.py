@@ -42,10 +42,19 @@ def cmd_report(a: argparse.Namespace) -> int:
 
 
 def cmd_results(a: argparse.Namespace) -> int:
+    if a.plan == "scenarios":
+        from linkadapt.study.evidence import write_scenarios
+
+        out = a.out or "docs/scenarios.md"
+        done = write_scenarios(a.storage, out)
+        trained = sum(bool(r.learners) for r in done)
+        print(f"scenarios written to {out} ({trained} of {len(done)} scenarios trained)")
+        return 0
     from linkadapt.study.evidence import write_results
 
-    write_results(a.storage, a.out, a.results)
-    print(f"results written to {a.out}")
+    out = a.out or "docs/results.md"
+    write_results(a.storage, out, a.results)
+    print(f"results written to {out}")
     return 0
 
 
@@ -167,7 +176,12 @@ def add_results(sub: argparse._SubParsersAction) -> None:
     rs = sub.add_parser("results", help="docs/results.md from the evidence studies")
     storage_arg(rs, EVIDENCE_STORAGE, "storage of the evidence studies")
     rs.add_argument("--results", default="results/evidence", help="their artifact root")
-    rs.add_argument("--out", default="docs/results.md", help="output (default: %(default)s)")
+    rs.add_argument("--plan", default="formulation", choices=["formulation", "scenarios"],
+                    help="which plan's evidence: formulation (docs/results.md) or scenarios "
+                         "(docs/scenarios.md, its CSV and docs/img/scenario-*.png; default: "
+                         "%(default)s)")
+    rs.add_argument("--out", default=None,
+                    help="output (default: docs/results.md, or docs/scenarios.md)")
     rs.set_defaults(func=cmd_results)
 
 

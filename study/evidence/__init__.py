@@ -11,6 +11,7 @@ from ._plan import run_evidence
 from ._report import write_study_report
 from ._results_doc import write_results
 from ._robustness import Cell, matrix_markdown, robustness_matrix
+from ._scenarios_doc import ScenarioResult, scenarios_info, write_scenarios
 from ._status import study_status, verify_study
 from ._table import algo_kind, load_trials, param_importances
 
@@ -37,5 +38,8 @@ __all__ = [
     "study_status",
     "verify_study",
     "write_results",
+    "write_scenarios",
+    "scenarios_info",
+    "ScenarioResult",
     "write_study_report",
 ]

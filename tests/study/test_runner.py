@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import signal
@@ -16,6 +17,7 @@ from optuna.trial import TrialState
 
 from linkadapt.envs import ScenarioConfig
 from linkadapt.study import ALGORITHMS, StudyConfig, run_study
+from linkadapt.study.core import LinkadaptError
 
 ROOT = Path(__file__).resolve().parents[2]
 TINY = ScenarioConfig(episode_slots=50)
@@ -105,6 +107,29 @@ def test_same_seed_same_w1_and_metrics(tmp_path: Path) -> None:
     key = lambda cfg: [(t.params, t.values) for t in sorted(_complete(cfg), key=lambda t: t.number)]  # noqa: E731
     assert key(a) == key(b) and key(c) == key(d)
     assert [p for p, _ in key(c)] != [p for p, _ in key(e)]
+
+
+def test_agent_seed_changes_training_seeds_not_test_slots(tmp_path: Path) -> None:
+    """Seed statistics: studies differing only in agent_seed share ω1 and test slots."""
+    base = _cfg(tmp_path / "a", "ql", trials=2, seed=5)
+    other = _cfg(tmp_path / "b", "ql", trials=2, seed=5, agent_seed=3)
+    for x in (base, other):
+        run_study(x)
+    assert other.study_name == f"{base.study_name}-s3"
+    a, b = (sorted(_complete(x), key=lambda t: t.number) for x in (base, other))
+    assert [t.params["w1"] for t in a] == [t.params["w1"] for t in b]
+    assert all(x.user_attrs["seed"] != y.user_attrs["seed"] for x, y in zip(a, b, strict=True))
+    eps = [pd.read_csv(Path(t.user_attrs["artifact_dir"]) / "episodes.csv") for t in (a[0], b[0])]
+    assert list(eps[0]["seed"]) == list(eps[1]["seed"])
+    # agent_seed 0 keeps the training seeds studies had before the field existed
+    import numpy as np
+
+    from linkadapt.envs import TRAIN_STREAM
+    old = int(np.random.SeedSequence(5, spawn_key=(TRAIN_STREAM, 0)).generate_state(1)[0])
+    assert a[0].user_attrs["seed"] == old
+    with pytest.raises(LinkadaptError, match="agent_seed"):
+        run_study(dataclasses.replace(other, study=base.study_name, storage=base.storage,
+                                      results=base.results))
 
 
 def test_w1_sequence_does_not_depend_on_worker_count(tmp_path: Path) -> None:

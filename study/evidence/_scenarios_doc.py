@@ -1,0 +1,333 @@
+"""docs/scenarios.md: where does learning pay? The scenario plan's seeds, per scenario, beside
+fbl-la, ``causal`` and the genie on that scenario's common test slots.
+
+``scenarios_info`` computes everything (one :class:`ScenarioResult` per scenario, nothing
+drawn); ``scenarios_markdown`` formats it and ``analysis.scenario_figure`` draws it, from the
+same object.
+
+Per (learner, scenario) the score of one training seed is the energy of its judged trial: the
+least energy of a feasible trial of that seed's front (its ω1-conditioned agent evaluated at
+``SCENARIO_TRIALS`` ω1 points), i.e. the seed's feasibility edge. A seed with no feasible
+trial has no edge; its learner then gets no interval (a flattering interval over the feasible
+seeds alone would hide it), and the table says how many seeds reached feasibility.
+"""
+
+from __future__ import annotations
+
+import datetime
+import os
+import platform
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from optuna.trial import TrialState
+
+from linkadapt.analysis import compare_seeds, poi_interval, reference_verdict, seed_interval
+from linkadapt.envs import SCENARIOS, episode_seeds, formulation, scenario_config
+from linkadapt.study.core import LinkadaptError
+from linkadapt.study.storage import open_studies
+
+from ._judge import DEPENDENCE_DB, RefRow, judged_trial, reference_rows, trial_row, verdict
+from ._judge import fmt_fixed as _f
+from ._plan import (
+    SCENARIO_LEARNERS,
+    SCENARIO_ORDER,
+    SCENARIO_SEEDS,
+    SCENARIO_TRIALS,
+    scenario_study_name,
+)
+
+#: The references shown on each scenario: the limit, the two classical bars and const.
+REFS = ("genie", "fbl-la", "causal", "const")
+#: Bootstrap settings (one seed: the same evidence gives the same intervals).
+N_RESAMPLES = 10_000
+BOOT_SEED = 0
+
+
+@dataclass
+class SeedScore:
+    study: str
+    agent_seed: int
+    trials: int
+    feasible_trials: int
+    judged: dict[str, Any] | None  # its judged trial (None: the study has no complete trial)
+
+    @property
+    def edge(self) -> float | None:
+        """The seed's edge energy, None when no trial of it is feasible."""
+        j = self.judged
+        return float(j["energy_fraction"]) if j and j["feasible"] else None
+
+
+@dataclass
+class LearnerResult:
+    algo: str
+    seeds: list[SeedScore]
+    iqm: Any = None  # SeedInterval when every seed has an edge (≥ 2 seeds), else None
+    mean: Any = None
+    poi: dict[str, Any] = field(default_factory=dict)  # bar -> PoiInterval
+    verdicts: dict[str, str] = field(default_factory=dict)  # bar -> better/tie/worse (IQM)
+    fails: list[str] = field(default_factory=list)  # the four rules the best seed fails
+
+    @property
+    def edges(self) -> np.ndarray:
+        return np.array([s.edge for s in self.seeds if s.edge is not None], dtype=float)
+
+    @property
+    def all_feasible(self) -> bool:
+        return bool(self.seeds) and all(s.edge is not None for s in self.seeds)
+
+
+@dataclass
+class ScenarioResult:
+    name: str
+    meaning: str
+    test_episodes: int
+    episode_slots: int
+    refs: dict[str, RefRow]
+    learners: list[LearnerResult]
+    pairs: list[tuple[str, str, Any]] = field(default_factory=list)  # (a, b, SeedComparison)
+    points: list[dict[str, Any]] = field(default_factory=list)  # every trial, for the figure
+
+    def bar(self, name: str) -> float | None:
+        r = self.refs.get(name)
+        return float(r.summary["energy_fraction"]) if r else None
+
+    @property
+    def winners(self) -> list[str]:
+        """Learners whose whole IQM interval lies below both fbl-la and causal, and whose best
+        seed counts by the four rules."""
+        return [lr.algo for lr in self.learners
+                if lr.verdicts.get("fbl-la") == "better" and lr.verdicts.get("causal") == "better"
+                and not lr.fails]
+
+
+def _learner(algo: str, scores: list[SeedScore], refs: dict[str, RefRow]) -> LearnerResult:
+    lr = LearnerResult(algo, scores)
+    best = judged_trial([s.judged for s in scores if s.judged])
+    if best is not None:
+        lr.fails = verdict(best, refs)
+    e = lr.edges
+    if not lr.all_feasible or e.size < 2:
+        return lr
+    kw = dict(rng=BOOT_SEED, n_resamples=N_RESAMPLES)
+    lr.iqm = seed_interval({"edge": e}, "iqm", **kw)
+    lr.mean = seed_interval({"edge": e}, "mean", **kw)
+    for bar in ("fbl-la", "causal"):
+        if bar not in refs:
+            continue
+        v = float(refs[bar].summary["energy_fraction"])
+        lr.verdicts[bar] = reference_verdict(lr.iqm, v, better="lower")
+        # a deterministic reference on the same slots: every resample of it is the value
+        lr.poi[bar] = poi_interval({"edge": e}, {"edge": np.array([v, v])}, better="lower",
+                                   **kw)
+    return lr
+
+
+def scenario_result(storage_url: str, scenario: str, results: str = "") -> ScenarioResult:
+    """One scenario of the plan: its references and every seed study found in the storage."""
+    cfg = scenario_config(scenario, formulation("aligned"))
+    names = {(a, i): scenario_study_name(a, scenario, i)
+             for a in SCENARIO_LEARNERS for i in range(SCENARIO_SEEDS)}
+    opened = {ls.name: ls for ls in open_studies(storage_url, list(names.values()),
+                                                 missing_ok=True)}
+    test_episodes = 1000
+    per_algo: dict[str, list[SeedScore]] = {a: [] for a in SCENARIO_LEARNERS}
+    points: list[dict[str, Any]] = []
+    for (algo, i), name in names.items():
+        ls = opened.get(name)
+        if ls is None:
+            continue
+        rows = [trial_row(t) for t in ls.study.get_trials(
+            deepcopy=False, states=(TrialState.COMPLETE,))]
+        if not rows:
+            continue
+        if ls.meta.get("scenario") != cfg.to_dict() or ls.meta.get("seed") != 0:
+            raise LinkadaptError(f"study '{name}' is not the plan's (scenario {scenario}, "
+                                 "aligned, study seed 0): its test slots differ; rename it")
+        test_episodes = int(ls.meta["preset"]["test_episodes"])
+        per_algo[algo].append(SeedScore(name, i, len(rows), sum(r["feasible"] for r in rows),
+                                        judged_trial(rows)))
+        points += [{"algo": algo, "seed": i, "energy_fraction": r["energy_fraction"],
+                    "f1": r["f1"], "feasible": r["feasible"]} for r in rows]
+    # No seed trained yet: no test slots to measure the bars on (and nothing to compare).
+    refs = reference_rows(cfg, episode_seeds(0, test_episodes), REFS) if points else {}
+    learners = [_learner(a, s, refs) for a, s in per_algo.items() if s]
+    res = ScenarioResult(scenario, SCENARIOS[scenario].meaning, test_episodes,
+                         cfg.episode_slots, refs, learners, points=points)
+    done = [lr for lr in learners if lr.iqm is not None]
+    for k, a in enumerate(done):
+        for b in done[k + 1:]:
+            res.pairs.append((a.algo, b.algo, compare_seeds(
+                {"edge": a.edges}, {"edge": b.edges}, better="lower", rng=BOOT_SEED,
+                n_resamples=N_RESAMPLES)))
+    return res
+
+
+def scenarios_info(storage_url: str, scenarios: tuple[str, ...] = SCENARIO_ORDER
+                   ) -> list[ScenarioResult]:
+    return [scenario_result(storage_url, s) for s in scenarios]
+
+
+# ---- rendering ----------------------------------------------------------------------------
+
+def _iv(iv: Any) -> str:
+    return f"{iv.point:.4f} [{iv.low:.4f}, {iv.high:.4f}]" if iv is not None else "–"
+
+
+def _poi(p: Any) -> str:
+    return f"{p.point:.2f} [{p.low:.2f}, {p.high:.2f}]" if p is not None else "–"
+
+
+def _said(v: str | None, bar: str) -> str:
+    return {"better": f"beats {bar}", "worse": f"loses to {bar}",
+            "tie": f"ties {bar}"}.get(v or "", f"no interval against {bar}")
+
+
+def scenario_section(r: ScenarioResult, figure: str | None = None) -> list[str]:
+    fbl, causal, genie = r.bar("fbl-la"), r.bar("causal"), r.bar("genie")
+    lines = [f"## {r.name}: {r.meaning}", ""]
+    if not r.learners:
+        return [*lines, "No seed of this scenario has been trained yet.", ""]
+    if r.winners:
+        lines.append(f"**Yes: {', '.join(r.winners)} beat{'s' if len(r.winners) == 1 else ''} "
+                     "both fbl-la and `causal` with 95 % confidence.**")
+    else:
+        lines.append("**No learner beats both fbl-la and `causal` with 95 % confidence here.**")
+    lines += ["", "| policy | seeds (feasible) | edge energy IQM [95 % CI] | mean [95 % CI] | "
+              "× fbl-la (IQM) | × causal (IQM) | P(better than fbl-la) | P(better than causal) "
+              "| verdict |", "|---|---|---|---|---|---|---|---|---|"]
+    for lr in r.learners:
+        n, k = len(lr.seeds), len(lr.edges)
+        x_fbl = f"{lr.iqm.point / fbl:.2f}" if lr.iqm is not None and fbl else "–"
+        x_c = f"{lr.iqm.point / causal:.2f}" if lr.iqm is not None and causal else "–"
+        words = ("; ".join(_said(lr.verdicts.get(b), b) for b in ("fbl-la", "causal"))
+                 if lr.iqm is not None else
+                 ("needs ≥ 2 seeds" if n < 2 else f"{n - k} of {n} seeds never feasible"))
+        if lr.fails:
+            words += "; best seed fails: " + ", ".join(lr.fails)
+        lines.append(f"| {lr.algo} | {n} ({k}) | {_iv(lr.iqm)} | {_iv(lr.mean)} | {x_fbl} | "
+                     f"{x_c} | {_poi(lr.poi.get('fbl-la'))} | {_poi(lr.poi.get('causal'))} | "
+                     f"{words} |")
+    for name in REFS:
+        ref = r.refs.get(name)
+        if ref is None:
+            lines.append(f"| {name} | – | feasible nowhere in its range | | | | | | |")
+            continue
+        e = float(ref.summary["energy_fraction"])
+        lines.append(f"| {name}{f' ({ref.param})' if ref.param else ''} | deterministic | "
+                     f"{_f(e)} | | {e / fbl:.2f} | {e / causal:.2f} | | | "
+                     f"{'the limit (not causal)' if name == 'genie' else 'reference'} |"
+                     if fbl and causal else f"| {name} | deterministic | {_f(e)} | | | | | | |")
+    per_seed = ", ".join(f"{lr.algo}: " + " ".join(
+        "–" if s.edge is None else f"{s.edge:.4f}" for s in lr.seeds) for lr in r.learners)
+    lines += ["", f"Per-seed edge energies (agent seeds 0, 1, …): {per_seed}."]
+    for a, b, c in r.pairs:
+        lines.append(f"{a} against {b}: {c.verdict} on the IQM "
+                     f"({_iv(c.x)} vs {_iv(c.y)}), P({a} better) = {_poi(c.poi)}.")
+    if genie and causal:
+        lines.append(f"The genie sits at {genie / causal:.2f}× `causal`: the room left to any "
+                     "policy that sees more than the last pilot.")
+    if figure:
+        lines += ["", f"![{r.name}]({figure})"]
+    return [*lines, ""]
+
+
+def scenarios_markdown(results: list[ScenarioResult], storage: str,
+                       figures: dict[str, str] | None = None) -> str:
+    figures = figures or {}
+    head = [
+        "# Where does learning pay? The scenario suite",
+        "",
+        "Generated by `linkadapt results --plan scenarios` from the studies of `linkadapt "
+        f"evidence --plan scenarios` (storage `{storage}`), {datetime.date.today().isoformat()},"
+        f" on {platform.machine()} with {os.cpu_count()} cores. Do not edit.",
+        "",
+        f"Each learner trains one ω1-conditioned agent per training seed ({SCENARIO_SEEDS} "
+        "planned, `--agent-seed 0..4`), 200,000 slots each under the aligned formulation; its "
+        f"front is the agent evaluated at {SCENARIO_TRIALS} ω1 points. A seed's score is the "
+        "energy of its least-energy feasible point (its feasibility edge). All seeds and all "
+        "references of a scenario face the same 1000 × 500 unseen test slots (study seed 0). "
+        "Intervals: 95 % stratified bootstrap over seeds (scipy, "
+        f"{N_RESAMPLES:,} resamples, seed {BOOT_SEED}); IQM = interquartile mean. A learner "
+        "beats a bar only when its whole IQM interval lies below the bar's energy; an interval "
+        "containing it is a tie. P(better) is the probability of improvement with its interval.",
+        "",
+        "`causal` is the best stationary policy that sees what the learners see (the last "
+        "pilot), fitted on training episodes only (docs/model.md); fbl-la and const are at "
+        "their feasibility edges on the same test slots. A learner counts only if its best "
+        "seed is also feasible, beats `const` and fbl-la, and its power moves by more than "
+        f"{DEPENDENCE_DB:g} dB across the deciles of what it observes.",
+        "",
+        "| scenario | answer |",
+        "|---|---|",
+    ]
+    for r in results:
+        if not r.learners:
+            ans = "not trained yet"
+        elif r.winners:
+            ans = f"yes: {', '.join(r.winners)}"
+        else:
+            ans = "no"
+        seeds = ", ".join(f"{lr.algo} {len(lr.seeds)}" for lr in r.learners) or "0"
+        head.append(f"| {r.name} | {ans} (seeds: {seeds}) |")
+    body = [line for r in results for line in scenario_section(r, figures.get(r.name))]
+    return "\n".join([*head, "", *body])
+
+
+def seed_rows(results: list[ScenarioResult]) -> list[dict[str, Any]]:
+    """One row per (scenario, learner, seed) and per reference: the CSV beside the Markdown."""
+    rows: list[dict[str, Any]] = []
+    for r in results:
+        for lr in r.learners:
+            for s in lr.seeds:
+                j = s.judged or {}
+                rows.append({"scenario": r.name, "policy": lr.algo, "agent_seed": s.agent_seed,
+                             "study": s.study, "trials": s.trials,
+                             "feasible_trials": s.feasible_trials,
+                             "edge_energy": s.edge, "judged_trial": j.get("number"),
+                             "w1": j.get("w1"), "f1": j.get("f1"),
+                             "feasible_episodes": j.get("feasible_episode_fraction"),
+                             "obs_dependence_db": j.get("obs_dependence_db")})
+        for name, ref in r.refs.items():
+            sm = ref.summary
+            rows.append({"scenario": r.name, "policy": name, "agent_seed": None,
+                         "study": None, "trials": None, "feasible_trials": None,
+                         "edge_energy": sm["energy_fraction"], "judged_trial": None,
+                         "w1": None, "f1": sm["f1"],
+                         "feasible_episodes": sm["feasible_episode_fraction"],
+                         "obs_dependence_db": None, "parameter": ref.param})
+    return rows
+
+
+def write_scenarios(storage_url: str, out: str = "docs/scenarios.md",
+                    img_dir: str | None = None,
+                    scenarios: tuple[str, ...] = SCENARIO_ORDER) -> list[ScenarioResult]:
+    """docs/scenarios.md, its CSV (same stem) and one Pareto figure per scenario."""
+    import pandas as pd
+
+    from linkadapt.analysis import write_seed_fronts
+
+    path = Path(out)
+    img = Path(img_dir) if img_dir else path.parent / "img"
+    results = scenarios_info(storage_url, scenarios)
+    figures = {}
+    for r in results:
+        if not r.learners:
+            continue
+        refs = pd.DataFrame([{"name": n, "f1": x.summary["f1"],
+                              "energy_fraction": x.summary["energy_fraction"]}
+                             for n, x in r.refs.items()])
+        write_seed_fronts(pd.DataFrame(r.points), refs, img, f"scenario-{r.name}",
+                          f"{r.name}: every seed's front (feasible trials joined)")
+        figures[r.name] = os.path.relpath(img / f"scenario-{r.name}.png", path.parent)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    csv = path.with_suffix(".csv")
+    pd.DataFrame(seed_rows(results)).to_csv(csv.with_suffix(".csv.tmp"), index=False)
+    os.replace(csv.with_suffix(".csv.tmp"), csv)
+    tmp = path.with_suffix(path.suffix + ".tmp")
+    tmp.write_text(scenarios_markdown(results, storage_url, figures) + "\n")
+    os.replace(tmp, path)
+    return results
