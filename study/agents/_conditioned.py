@@ -181,7 +181,7 @@ def ensure_shared_agent(cfg: Any, study: optuna.Study,
                         f"that is missing or changed in {folder / SHARED_DIR}; restore it, or "
                         "start a new --study (a second agent would mix two in one study)")
                 return _build(cfg, study, folder, progress, held)
-            if on_wait is not None and not told:
+            if on_wait is not None and not told and held.owner:
                 on_wait(held.owner)
                 told = True
         time.sleep(1.0)

@@ -14,7 +14,7 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
-from ..core import every, host_name, pid_alive
+from ..core import every, host_name, process_start, same_process_alive
 
 
 class Held:
@@ -58,10 +58,15 @@ def builder_lock(path: Path, interval: float, grace: float) -> Iterator[Held]:
     """Try to take the builder's lock. While this process holds it, a thread touches it every
     ``interval`` s (only while it is still this process's lock)."""
     token = uuid.uuid4().hex
-    if not create_lock(path, {"host": host_name(), "pid": os.getpid(), "token": token}):
+    me_now = {"host": host_name(), "pid": os.getpid(), "start": process_start(os.getpid()),
+              "token": token}
+    if not create_lock(path, me_now):
         break_if_stale(path, grace)
         held = read_lock(path)
-        yield Held(path, None, f"{held.get('host', '?')}:{held.get('pid', '?')}")
+        if not held:  # broken just now (its builder was dead): the caller tries again
+            yield Held(path, None, "")
+            return
+        yield Held(path, None, f"{held.get('host', 'another host')}:{held.get('pid', '?')}")
         return
     me = Held(path, token)
 
@@ -82,10 +87,12 @@ def builder_lock(path: Path, interval: float, grace: float) -> Iterator[Held]:
 def break_if_stale(path: Path, grace: float) -> None:
     """Remove the lock of a dead builder.
 
-    Stale: its process is gone (same host; a live process on this host keeps its lock however
-    long it is stopped), or it is unreadable or untouched for ``grace`` s (another host). One
-    breaker at a time (an ``O_EXCL`` ``.break`` file), which re-reads the lock and removes it
-    only if it is still the one judged stale.
+    Stale, on this host: its process is gone, or its PID now names another process (the lock
+    records the builder's start time; PID 1 in containers and recycled PIDs make a PID alone
+    ambiguous), or, for a lock without a start time, it is untouched for ``grace`` s. A live
+    builder on this host keeps its lock however long it is stopped. On another host: unreadable
+    or untouched for ``grace`` s. One breaker at a time (an ``O_EXCL`` ``.break`` file), which
+    re-reads the lock and removes it only if it is still the one judged stale.
     """
     try:
         age = time.time() - path.stat().st_mtime
@@ -93,7 +100,11 @@ def break_if_stale(path: Path, grace: float) -> None:
         return
     held = read_lock(path)
     here = held.get("host") == host_name() and isinstance(held.get("pid"), int)
-    stale = (not pid_alive(held["pid"])) if here else age > grace
+    start = held.get("start") if isinstance(held.get("start"), int) else None
+    if here:
+        stale = not same_process_alive(held["pid"], start) or (start is None and age > grace)
+    else:
+        stale = age > grace
     if not stale:
         return
     guard = path.with_name(path.name + ".break")

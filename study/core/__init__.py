@@ -5,7 +5,7 @@ table text, the installed version, a periodic beat thread, and this process's id
 from ._errors import LinkadaptError, TrialError, has_control, one_line
 from ._format import fmt_value, key_value_table, table
 from ._periodic import every
-from ._process import host_name, host_tag, pid_alive
+from ._process import host_name, host_tag, pid_alive, process_start, same_process_alive
 from ._version import __version__
 
 __all__ = [
@@ -20,5 +20,7 @@ __all__ = [
     "key_value_table",
     "one_line",
     "pid_alive",
+    "process_start",
+    "same_process_alive",
     "table",
 ]

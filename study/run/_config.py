@@ -9,7 +9,7 @@ from typing import Any
 from linkadapt.envs import DEFAULT_SCENARIO, ScenarioConfig, scenario_of
 from linkadapt.study.agents import SPACES, get_algo
 from linkadapt.study.core import LinkadaptError, has_control
-from linkadapt.study.storage import DEFAULT_STORAGE, StudyMeta, check_heartbeat
+from linkadapt.study.storage import DEFAULT_STORAGE, StudyMeta, check_heartbeat, check_url
 
 from ._presets import Preset, get_preset
 from ._sampling import SAMPLERS
@@ -93,6 +93,7 @@ class StudyConfig:
 
     def validate(self) -> None:
         spec = get_algo(self.algo)
+        check_url(self.storage)  # before anything is written (a typo once made ./results/)
         self.resolved_preset()
         if self.sampler not in SAMPLERS:
             raise LinkadaptError(
@@ -161,6 +162,11 @@ class StudyConfig:
         }
 
 
+#: A study name is a folder name; file systems stop at 255 bytes, and the hidden names made
+#: beside a study's folders (``.NAME.failed-XXXXXXXX``) need room.
+MAX_STUDY_NAME_BYTES = 200
+
+
 def check_study_name(name: str, results: str) -> None:
     """A study name maps to the folder RESULTS/NAME, which must stay inside RESULTS.
 
@@ -172,6 +178,13 @@ def check_study_name(name: str, results: str) -> None:
             f"invalid study name {name!r}: use letters, digits and -_.=, not '.', '..', "
             "separators or control characters"
         )
+    if name.startswith("."):  # hidden names are the toolkit's own (.artifacts, partial folders)
+        raise LinkadaptError(f"invalid study name {name!r}: it may not start with '.'")
+    size = len(name.encode("utf-8", "surrogateescape"))
+    if size > MAX_STUDY_NAME_BYTES:
+        raise LinkadaptError(
+            f"study name of {size} bytes is too long: at most {MAX_STUDY_NAME_BYTES} (it names "
+            "the results folder, and file names stop at 255)")
     root = Path(results).resolve()
     if (root / name).resolve().parent != root:
         raise LinkadaptError(f"study name {name!r} leaves the results folder {root}")

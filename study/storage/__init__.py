@@ -30,9 +30,18 @@ from ._trials import (
     retry_callback,
     store_legacy_constraints,
 )
-from ._url import DEFAULT_STORAGE, is_journal, recorded_url, redact, resolve_url, sqlite_path
+from ._url import (
+    DEFAULT_STORAGE,
+    check_url,
+    is_journal,
+    recorded_url,
+    redact,
+    resolve_url,
+    sqlite_path,
+)
 
 __all__ = [
+    "check_url",
     "AVAILABILITY",
     "DEFAULT_STORAGE",
     "FAIL_REASON_ATTR",

@@ -27,7 +27,7 @@ from ._journal import SafeJournalFileBackend
 from ._retry import RetryingJournalStorage, RetryingRDBStorage, _first_line, is_transient
 from ._schema import META_KEY
 from ._trials import retry_callback
-from ._url import _driver_url, is_journal, redact, resolve_url, sqlite_path
+from ._url import _driver_url, check_url, is_journal, redact, resolve_url, sqlite_path
 
 _SCHEMA_RACE = re.compile(r"already exists|duplicate key|UNIQUE constraint|unique constraint",
                           re.IGNORECASE)
@@ -76,12 +76,7 @@ def open_storage(
     url = resolve_url(url)
     if is_journal(url):
         return _open_journal(url, create)
-    scheme = url.partition("://")[0]
-    if "://" not in url or not re.fullmatch(r"[a-zA-Z][\w+.-]*", scheme):
-        raise LinkadaptError(
-            f"malformed storage URL '{redact(url)}' (expected e.g. sqlite:///results/studies.db, "
-            "postgresql://user@host/db or a path ending in .log)"
-        )
+    check_url(url)
     check_heartbeat(heartbeat_interval, grace_period)
     engine_kwargs: dict = {"pool_pre_ping": True}
     db = sqlite_path(url)

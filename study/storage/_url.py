@@ -24,10 +24,81 @@ _PASSWORD = re.compile(r"(?P<head>[\w.%+~-]+:)(?P<pw>[^/]*?)(?P<tail>@[^@/\s]*(?
 _QUERY_PASSWORD = re.compile(r"(?P<head>[?&]password=)(?P<pw>[^&\s'\"]*)", re.IGNORECASE)
 
 
+#: A URL inside a message: scheme, "://", then anything up to white space.
+_URL_IN_TEXT = re.compile(r"[A-Za-z][\w+.-]*://\S+")
+#: Shorter secrets are hidden inside their URL only: replacing every "ab" of a message would
+#: garble it, and a two-character password is no secret anyway.
+_MIN_SECRET_ANYWHERE = 4
+
+
+def url_secrets(url: str) -> set[str]:
+    """The password of ``url`` as SQLAlchemy (the parser that connects) reads it, in the forms
+    a message may show it (decoded, percent-encoded, and with the part of an unencoded "@"
+    that SQLAlchemy takes for the host); empty when it has none or does not parse."""
+    from urllib.parse import quote
+
+    from sqlalchemy.engine import make_url
+
+    try:
+        u = make_url(url)
+    except Exception:  # noqa: BLE001 - not a URL SQLAlchemy reads: nothing it would send
+        return set()
+    pw = u.password
+    if pw is None:
+        return set()
+    pw = str(pw)
+    out = {pw, quote(pw, safe="")} - {""}
+    if u.host and "@" in u.host:  # "u:p@ss@host": SQLAlchemy reads password "p", host "ss@host"
+        head = u.host.rsplit("@", 1)[0]
+        out |= {f"{pw}@{head}", f"{quote(pw, safe='')}@{head}"}
+    return out
+
+
 def redact(text: str) -> str:
-    """Replace every password of a ``user:password@host`` shape inside ``text`` with ***."""
-    text = _PASSWORD.sub(lambda m: f"{m['head']}***{m['tail']}", str(text))
+    """Hide every password of a URL inside ``text``: as SQLAlchemy parses each URL (so a
+    password holding "/", "@" or spaces is hidden whole), then any ``user:password@host``
+    shape and ``password=`` query left over."""
+    text = str(text)
+    for m in _URL_IN_TEXT.finditer(text):
+        url = m.group().rstrip("'\",.;)]}>")
+        for secret in sorted(url_secrets(url), key=len, reverse=True):
+            hidden = url.replace(f":{secret}@", ":***@")
+            text = text.replace(url, hidden)
+            if len(secret) >= _MIN_SECRET_ANYWHERE:
+                text = text.replace(secret, "***")
+            url = hidden
+    text = _PASSWORD.sub(lambda m: f"{m['head']}***{m['tail']}", text)
     return _QUERY_PASSWORD.sub(lambda m: f"{m['head']}***", text)
+
+
+def check_url(url: str) -> None:
+    """Refuse, in one line and before anything is written, a storage URL no storage would
+    open: an unknown scheme (``sqlte:///x.db``), or a password holding an unencoded "@"
+    (SQLAlchemy would take its tail for the host name)."""
+    url = resolve_url(url)
+    if is_journal(url):
+        return
+    from sqlalchemy.engine import make_url
+
+    scheme = url.partition("://")[0]
+    if "://" not in url or not re.fullmatch(r"[a-zA-Z][\w+.-]*", scheme):
+        raise LinkadaptError(
+            f"malformed storage URL '{redact(url)}' (expected e.g. sqlite:///results/studies.db, "
+            "postgresql://user@host/db or a path ending in .log)")
+    try:
+        u = make_url(_driver_url(url) if scheme in ("postgres", "postgresql") else url)
+        u.get_dialect()
+    except LinkadaptError:
+        raise
+    except Exception:  # noqa: BLE001 - SQLAlchemy's NoSuchModuleError, ArgumentError, ...
+        raise LinkadaptError(
+            f"unknown storage scheme '{scheme}' in '{redact(url)}' (expected sqlite:///PATH, "
+            "postgresql://user@host/db, mysql://user@host/db or a path ending in .log)"
+        ) from None
+    if u.host and "@" in u.host:
+        raise LinkadaptError(
+            f"storage URL '{redact(url)}': the password holds an unencoded '@'; write it as "
+            "%40 (SQLAlchemy would read what follows as the host name)")
 
 
 def is_journal(url: str) -> bool:

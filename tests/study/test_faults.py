@@ -1,0 +1,142 @@
+"""The second fault campaign's failures, each with the case that found it: real storages, real
+processes, stopped at a known point (the ``stall`` fixture), never after a sleep."""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+from pathlib import Path
+
+import pytest
+
+from linkadapt.study.agents._lock import break_if_stale
+from linkadapt.study.core import host_name, process_start
+
+COND = ["--algo", "sac", "--agent", "conditioned", "--formulation", "aligned", "--space",
+        "aligned", "--train-episodes", "1", "--shared-episodes", "1", "--test-episodes", "5",
+        "--set", "episode_slots=100", "--no-progress"]
+REF = ["--algo", "ra", "--test-episodes", "5", "--set", "episode_slots=50", "--no-progress"]
+
+
+def _lock(path: Path, **content: object) -> Path:
+    path.write_text(json.dumps({"host": host_name(), "token": "t", **content}))
+    return path
+
+
+def _age(path: Path, seconds: float) -> None:
+    t = time.time() - seconds
+    os.utime(path, (t, t))
+
+
+# ---- 3. a lock naming this host and a live, unrelated PID --------------------------------
+
+def test_old_lock_of_a_live_unrelated_pid_without_start_time_is_broken(tmp_path: Path) -> None:
+    lock = _lock(tmp_path / ".lock", pid=1)  # PID 1 lives in every container
+    _age(lock, 2 * 3600)
+    break_if_stale(lock, grace=30)
+    assert not lock.exists()
+
+
+def test_fresh_lock_of_a_live_pid_without_start_time_is_kept(tmp_path: Path) -> None:
+    lock = _lock(tmp_path / ".lock", pid=1)
+    break_if_stale(lock, grace=30)
+    assert lock.exists()
+
+
+def test_lock_whose_pid_now_names_another_process_is_broken(tmp_path: Path) -> None:
+    me = os.getpid()
+    lock = _lock(tmp_path / ".lock", pid=me, start=process_start(me) + 1)  # PID reused
+    break_if_stale(lock, grace=3600)
+    assert not lock.exists()
+
+
+def test_lock_of_a_live_stopped_builder_is_kept_however_old(tmp_path: Path) -> None:
+    me = os.getpid()
+    lock = _lock(tmp_path / ".lock", pid=me, start=process_start(me))
+    _age(lock, 2 * 3600)  # a SIGSTOPped builder touches nothing, and is alive
+    break_if_stale(lock, grace=30)
+    assert lock.exists()
+
+
+def test_a_run_never_waits_on_a_stale_pid_1_lock(tmp_path: Path, run_cli) -> None:
+    """End to end: the campaign's case hung for ever; now the run breaks the lock and builds."""
+    db, res = f"sqlite:///{tmp_path / 's.db'}", tmp_path / "res"
+    folder = res / "cond"
+    folder.mkdir(parents=True)
+    lock = _lock(folder / ".shared-agent.lock", pid=1)
+    _age(lock, 2 * 3600)
+    rc, out, err = run_cli("run", "--storage", db, "--results", str(res), "--study", "cond",
+                           "--trials", "1", *COND, timeout=300)
+    assert rc == 0, err
+    assert "?:?" not in err and "waiting for the shared agent" not in err
+
+
+# ---- 4. a password holding "/" or "@" ----------------------------------------------------
+
+SLASHED = "Hunter2/xq"
+
+
+@pytest.mark.postgres
+def test_a_password_with_a_slash_is_never_printed_or_stored(pg_url, study_name, run_cli,
+                                                            tmp_path: Path) -> None:
+    """Trust auth accepts any password, so the whole run succeeds with it; nothing shows it."""
+    user, _, rest = pg_url.partition("://")[2].partition("@")
+    url = f"postgresql://{user}:{SLASHED}@{rest}"
+    res = tmp_path / "res"
+    rc, out, err = run_cli("run", "--storage", url, "--study", study_name, "--results",
+                           str(res), "--trials", "1", *REF)
+    assert rc == 0, err
+    assert f"{user}:***@" in out
+    rc2, out2, err2 = run_cli("status", "--storage", url)
+    assert rc2 == 0, err2
+    written = "".join(p.read_text(errors="replace") for p in res.rglob("*") if p.is_file())
+    assert "trial.json" in {p.name for p in res.rglob("*")}
+    for text in (out, err, out2, err2, written):
+        assert SLASHED not in text and "Hunter2" not in text
+
+
+def test_redact_agrees_with_the_parser_that_connects() -> None:
+    from sqlalchemy.engine import make_url
+
+    from linkadapt.study.storage import redact
+
+    for url in ("postgresql://u:Hunter2/x@127.0.0.1:5432/db", "postgresql://u:p%40ss@h/db",
+                "postgresql://u:a b c@h/db", "mysql+pymysql://u:s3cr/t?@h/db",
+                "postgresql://u:pw@h/db?password=zz"):
+        pw = make_url(url).password
+        shown = redact(f"could not connect to {url} - refused")
+        assert pw not in shown and "***" in shown, shown
+        assert shown.startswith("could not connect to ") and shown.endswith(" - refused")
+
+
+def test_a_password_with_an_unencoded_at_is_refused_without_showing_it(run_cli,
+                                                                        tmp_path: Path) -> None:
+    rc, out, err = run_cli("run", "--storage", "postgresql://u:p@ss@127.0.0.1:5432/db",
+                           "--results", str(tmp_path / "res"), *REF)
+    assert rc == 2 and len(err.strip().splitlines()) == 1, err
+    assert "%40" in err and "p@ss" not in err and "ss@" not in err
+    assert not (tmp_path / "res").exists()
+
+
+# ---- 5. a typo in the storage scheme ------------------------------------------------------
+
+def test_an_unknown_scheme_is_refused_before_anything_is_written(run_cli,
+                                                                  tmp_path: Path) -> None:
+    rc, out, err = run_cli("run", "--storage", "sqlte:///x.db", *REF)
+    assert rc == 2 and len(err.strip().splitlines()) == 1, err
+    assert "unknown storage scheme 'sqlte'" in err
+    assert sorted(p.name for p in tmp_path.iterdir()) == []  # no ./results/, no x.db
+
+
+# ---- 6. study names that cannot be folders -------------------------------------------------
+
+@pytest.mark.parametrize("name, says", [("x" * 300, "too long"),
+                                        (".artifacts", "may not start with '.'")])
+def test_a_bad_study_name_is_refused_before_any_write(run_cli, tmp_path: Path, name: str,
+                                                      says: str) -> None:
+    db = tmp_path / "s.db"
+    rc, out, err = run_cli("run", "--storage", f"sqlite:///{db}", "--study", name,
+                           "--results", str(tmp_path / "res"), *REF)
+    assert rc == 2 and len(err.strip().splitlines()) == 1 and says in err, err
+    assert not db.exists() and not (tmp_path / "res").exists()
