@@ -244,14 +244,15 @@ def check_exact() -> Callable[..., None]:
 def stall(tmp_path: Path) -> Callable[[], tuple[dict[str, str], Callable[[int], None]]]:
     """``env, wait = stall()``: run the CLI with ``env`` and every trial's training stalls
     (in every worker process, via tests/hooks/sitecustomize.py) after a tenth of its QL steps or
-    100 SB3
-    steps, and never finishes; ``wait(n, proc)`` returns once n trials are stalled there. A
-    kill or Ctrl-C then lands mid-training whatever the machine's speed."""
+    100 SB3 steps, until a file ``tmp_path / "_release"`` exists (then it trains on to its
+    end); ``wait(n, proc)`` returns once n trials are stalled there. A kill, a Ctrl-C or a
+    delete then lands mid-training whatever the machine's speed."""
     marks = tmp_path / "_stalled"
     marks.mkdir()
 
     def make() -> tuple[dict[str, str], Callable[..., None]]:
         env = {"LINKADAPT_STALL_DIR": str(marks),
+               "LINKADAPT_STALL_RELEASE": str(tmp_path / "_release"),
                "PYTHONPATH": str(HOOKS)}
 
         def wait(n: int, proc: subprocess.Popen | None = None, timeout: float = 120) -> None:

@@ -18,7 +18,8 @@ import uuid
 from pathlib import Path
 from typing import Any
 
-from ..core import TrialError, host_name
+from ..core import LinkadaptError, TrialError, host_name
+from ..storage import storage_identity
 
 PARTIAL_GLOB = ".trial-*.partial-*"
 
@@ -78,6 +79,52 @@ def fsync_tree(folder: Path) -> None:
     fsync_path(folder)
 
 
+#: ``RESULTS/STUDY/.owner.json``: the study and storage whose trials this folder holds.
+OWNER_FILE = ".owner.json"
+
+
+def _read_json(path: Path) -> dict[str, Any]:
+    try:
+        d = json.loads(path.read_text())
+        return d if isinstance(d, dict) else {}
+    except (OSError, ValueError):
+        return {}
+
+
+def _written_by(folder: Path) -> tuple[str, str] | None:
+    """(study, storage identity) of the first trial or agent file in a folder made before
+    owner files, whose storage differs from nothing yet; None if none says."""
+    for p in [*sorted(folder.glob("trial-*/trial.json")), folder / "shared-agent" / "agent.json"]:
+        d = _read_json(p)
+        st = d.get("storage")
+        if isinstance(st, str) and st and not st.startswith("env:"):
+            return str(d.get("study")), storage_identity(st)
+    return None
+
+
+def claim_folder(folder: Path, study: str, storage: str) -> None:
+    """Make ``folder`` this study's, or refuse it in one line, before anything is written.
+
+    A results folder holds the trials of one study of one storage. The same study name in
+    another storage (``--storage B.log`` beside ``sqlite:///A.db``, one ``--results``) would
+    otherwise take A's trial folders for its own. ``storage`` is the run's
+    ``storage_identity``. The owner is recorded in :data:`OWNER_FILE`; a folder made before
+    owner files is judged by what its trial files recorded.
+    """
+    owner = _read_json(folder / OWNER_FILE)
+    theirs = (owner.get("study"), owner.get("storage")) if owner else _written_by(folder)
+    if theirs is not None and tuple(theirs) != (study, storage):
+        raise LinkadaptError(
+            f"results folder {folder} holds study '{theirs[0]}' of storage {theirs[1]}, not "
+            f"this run's ({storage}): use another --results or --study (nothing was changed)")
+    if owner:
+        return
+    folder.mkdir(parents=True, exist_ok=True)
+    tmp = folder / f"{OWNER_FILE}.{os.getpid()}-{uuid.uuid4().hex[:8]}"
+    tmp.write_text(json.dumps({"study": study, "storage": storage}) + "\n")
+    os.replace(tmp, folder / OWNER_FILE)
+
+
 def check_owner(folder: Path, meta: dict[str, Any]) -> None:
     """Refuse to replace a trial folder that another study (or nobody) wrote."""
     try:
@@ -98,8 +145,12 @@ def place(tmp: Path, final: Path, meta: dict[str, Any]) -> None:
     trial (:func:`check_owner`)."""
     fsync_tree(tmp)
     if final.exists():  # left by an attempt killed between rename and tell
-        check_owner(final, meta)
-        shutil.rmtree(final)
+        old = _read_json(final / "trial.json").get("study_token")
+        if old and meta.get("study_token") and old != meta["study_token"]:
+            set_aside(final)  # a deleted study's of the same name: kept for a look
+        else:
+            check_owner(final, meta)
+            shutil.rmtree(final)
     os.replace(tmp, final)
     fsync_path(final.parent)
 

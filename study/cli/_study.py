@@ -75,12 +75,18 @@ def cmd_demo(a: argparse.Namespace) -> int:
 def cmd_delete(a: argparse.Namespace) -> int:
     import optuna
 
-    from linkadapt.study.storage import open_storage, redact, with_retries
+    from linkadapt.study.storage import open_storage, redact, running_workers, with_retries
 
     storage = open_storage(a.storage, create=False)
     names = {s.study_name for s in optuna.get_all_study_summaries(storage)}
     if a.study not in names:  # any study may be deleted, linkadapt's or not
         raise LinkadaptError(f"no study '{a.study}' in {redact(a.storage)}")
+    live = running_workers(optuna.load_study(study_name=a.study, storage=storage))
+    if live and not a.force:
+        who = ", ".join(sorted(set(live))[:3]) + (", ..." if len(set(live)) > 3 else "")
+        raise LinkadaptError(
+            f"study '{a.study}' has {len(live)} trial(s) running (worker {who}): stop that run "
+            "first, or add --force (the run then stops, and its trials in flight are lost)")
     if not a.yes:
         if not sys.stdin.isatty():
             raise LinkadaptError("refusing to delete without confirmation: add --yes")
@@ -118,6 +124,8 @@ def add_delete(sub: argparse._SubParsersAction) -> None:
     de = sub.add_parser("delete", help="remove a study and its trials from a storage")
     storage_arg(de)
     de.add_argument("--study", required=True, help="name of the study to delete")
+    de.add_argument("--force", action="store_true",
+                    help="delete even while trials run (their run stops; default: refuse)")
     de.add_argument("--yes", action="store_true", help="do not ask for confirmation")
     de.set_defaults(func=cmd_delete)
 

@@ -3,13 +3,21 @@
 from __future__ import annotations
 
 import time
+import uuid
 import warnings
 from typing import Any
 
 import optuna
 
 from linkadapt.study.core import LinkadaptError
-from linkadapt.study.storage import META_KEY, METRIC_NAMES, open_storage, redact, with_retries
+from linkadapt.study.storage import (
+    META_KEY,
+    METRIC_NAMES,
+    TOKEN_KEY,
+    open_storage,
+    redact,
+    with_retries,
+)
 
 from ._config import StudyConfig, check_metadata
 from ._sampling import make_sampler
@@ -61,6 +69,8 @@ def _write_metadata(study: optuna.Study, wanted: dict[str, Any]) -> None:
     with warnings.catch_warnings():  # marked experimental in Optuna 5.1
         warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
         study.set_metric_names(METRIC_NAMES)
+    if TOKEN_KEY not in study.user_attrs:  # before the metadata: whoever sees one sees both
+        study.set_user_attr(TOKEN_KEY, uuid.uuid4().hex)
     for key in _PLAIN_KEYS:
         study.set_user_attr(key, wanted.get(key))
     study.set_user_attr("preset", wanted["preset"]["name"])

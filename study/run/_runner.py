@@ -14,8 +14,9 @@ import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from linkadapt.study.artifacts import claim_folder
 from linkadapt.study.core import LinkadaptError
-from linkadapt.study.storage import AVAILABILITY, count_states
+from linkadapt.study.storage import AVAILABILITY, count_states, storage_identity
 
 from ._config import StudyConfig, check_study_name
 from ._open import open_study
@@ -82,8 +83,11 @@ def run_study(cfg: StudyConfig) -> StudyResult:
     """Run (or resume) the study until ``cfg.target`` trials are complete."""
     cfg.validate()
     _check_results_writable(Path(cfg.results))
-    study = open_study(cfg)
     folder = Path(cfg.results) / cfg.study_name
+    # Before the study is opened (or created): a folder of another storage's study is refused
+    # with nothing written, in either storage.
+    claim_folder(folder, cfg.study_name, storage_identity(cfg.storage))
+    study = open_study(cfg)
     recover(study, folder, cfg.grace_period)
     left = cfg.target - count_states(study)["complete"]
     if cfg.agent == "conditioned" and left > 0:

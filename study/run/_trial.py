@@ -85,8 +85,13 @@ def _train(
     return t.policy, t.curve, t.steps, t.seconds
 
 
-def run_trial(spec: TrialSpec, artifact_dir: Path, meta: dict[str, Any]) -> TrialOutcome:
-    """Run one trial and place its artifacts atomically in ``artifact_dir``."""
+def run_trial(spec: TrialSpec, artifact_dir: Path, meta: dict[str, Any],
+              before_place: Callable[[], None] | None = None) -> TrialOutcome:
+    """Run one trial and place its artifacts atomically in ``artifact_dir``.
+
+    ``before_place`` runs just before the folder is placed (the worker checks there that its
+    study is still in the storage, so a deleted study's run never writes into a new one's).
+    """
     artifact_dir.parent.mkdir(parents=True, exist_ok=True)
     tmp = artifact_dir.parent / partial_name(artifact_dir.name)
     tmp.mkdir()
@@ -110,6 +115,8 @@ def run_trial(spec: TrialSpec, artifact_dir: Path, meta: dict[str, Any]) -> Tria
         t1 = time.perf_counter()
         write_artifacts(tmp, out.result, out.curve, out.user_attrs(), meta)
         out.sha256 = artifact_hashes(tmp)
+        if before_place is not None:
+            before_place()
         place(tmp, artifact_dir, meta)
         out.write_seconds = time.perf_counter() - t1
         return out

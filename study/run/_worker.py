@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import contextlib
 import errno
+import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -29,7 +30,10 @@ from linkadapt.study.storage import (
     live_trials,
     record_result,
     recorded_url,
+    redact,
     retry_callback,
+    study_replaced,
+    study_token,
 )
 
 from ._config import StudyConfig
@@ -47,6 +51,12 @@ _FATAL_ERRNOS = (errno.ENOSPC, errno.EDQUOT, errno.EROFS)
 SURPLUS_REASON = "surplus: never ran, the study already had its trials in flight"
 
 
+class StudyGone(BaseException):
+    """The run's study was deleted under it. A BaseException on purpose: Optuna tells every
+    Exception as a FAIL of the trial, and that write could land in a study created since under
+    the same name (SQLite reuses ids); this one leaves the storage untouched."""
+
+
 class SurplusTrial(Exception):
     """Raised by the objective for a trial beyond the study's target (it runs nothing)."""
 
@@ -62,6 +72,7 @@ class _Objective:
         self.folder = Path(cfg.results) / cfg.study_name
         self.current: int | None = None  # number of the trial being run
         self.store = artifact_store(cfg.results)
+        self.token = study_token(study)
         self.shared = None
         if cfg.agent == "conditioned":  # run_study built it before any worker started
             from linkadapt.study.agents import find_shared_agent
@@ -93,12 +104,12 @@ class _Objective:
         meta = {"study": cfg.study_name, "number": trial.number, "algo": spec.name,
                 "kind": spec.kind, "scenario": tspec.scenario.to_dict(), "params": params,
                 "hyperparameters": hp, "train_seed": train_seed, "w1": w1,
-                "storage": recorded_url(cfg.storage)}
+                "storage": recorded_url(cfg.storage), "study_token": self.token}
         beat = _journal_heartbeat(trial, cfg.heartbeat_interval) \
             if is_journal(cfg.storage) else contextlib.nullcontext()
         try:
             with beat:
-                out = run_trial(tspec, artifact_dir, meta)
+                out = run_trial(tspec, artifact_dir, meta, before_place=self._still_there)
                 self._record(trial, out, w1, train_seed, artifact_dir)
         except KeyboardInterrupt:
             trial.set_user_attr(FAIL_REASON_ATTR, "interrupted")
@@ -113,6 +124,10 @@ class _Objective:
         trial.set_user_attr("wall_seconds", time.perf_counter() - t_start)
         s = out.result.summary
         return s["f1"], s["energy_fraction"]
+
+    def _still_there(self) -> None:
+        if study_replaced(self.study, self.token):
+            raise StudyGone(gone_message(self.cfg, self.current))
 
     def _sample(self, trial: optuna.Trial) -> tuple[float, dict[str, float], dict, int]:
         """The trial's ω1, sweep parameter, hyperparameters and training seed."""
@@ -195,6 +210,7 @@ def run_worker(cfg: StudyConfig, on_trial: Any = None) -> WorkerReport:
     objective = _Objective(cfg, study)
     consecutive_failures = 0
     while True:
+        _check_study_still_there(cfg, study, objective.token, None)
         counts = [t.state for t in live_trials(study)]
         complete = counts.count(TrialState.COMPLETE)
         if complete >= cfg.target:
@@ -212,6 +228,16 @@ def run_worker(cfg: StudyConfig, on_trial: Any = None) -> WorkerReport:
             _requeue_interrupted(study, objective.current)
             report.interrupted = True
             return report
+        except StudyGone as e:
+            raise LinkadaptError(str(e)) from None
+        except Exception:  # raised by Optuna's bookkeeping, after (or instead of) the objective
+            _check_study_still_there(cfg, study, objective.token, objective.current)
+            if not _finished_elsewhere(study, objective.current):
+                raise
+            print(f"linkadapt: trial {objective.current} of study '{cfg.study_name}' was "
+                  "failed by another process (its heartbeat looked stale); going on",
+                  file=sys.stderr, flush=True)
+            continue
         if not finished:
             continue
         last = finished[-1]
@@ -238,6 +264,28 @@ def run_worker(cfg: StudyConfig, on_trial: Any = None) -> WorkerReport:
                 )
         if on_trial is not None:
             on_trial(last)
+
+
+def gone_message(cfg: StudyConfig, trial: int | None) -> str:
+    lost = f" (its trial {trial} is lost)" if trial is not None else ""
+    return (f"study '{cfg.study_name}' was deleted from {redact(cfg.storage)} while this run "
+            f"went on{lost}: stopping")
+
+
+def _check_study_still_there(cfg: StudyConfig, study: optuna.Study, token: str | None,
+                             trial: int | None) -> None:
+    """Stop, in one line, a run whose study was deleted (or deleted and made again) under it:
+    another trial written there would land in a study that is not this run's."""
+    if study_replaced(study, token):
+        raise LinkadaptError(gone_message(cfg, trial))
+
+
+def _finished_elsewhere(study: optuna.Study, number: int | None) -> bool:
+    """Whether the trial this worker ran was finished (failed) by another process meanwhile."""
+    if number is None:
+        return False
+    t = next((x for x in study.get_trials(deepcopy=False) if x.number == number), None)
+    return t is not None and t.state.is_finished()
 
 
 class _Collect:

@@ -14,6 +14,7 @@ from ._schema import (
     RETRY_OF_ATTR,
     SHARED_AGENT_ATTR,
     SURPLUS_ATTR,
+    TOKEN_KEY,
     WORKER_ATTR,
     StudyMeta,
     availability_constraint,
@@ -28,7 +29,10 @@ from ._trials import (
     live_trials,
     record_result,
     retry_callback,
+    running_workers,
     store_legacy_constraints,
+    study_replaced,
+    study_token,
 )
 from ._url import (
     DEFAULT_STORAGE,
@@ -38,9 +42,15 @@ from ._url import (
     redact,
     resolve_url,
     sqlite_path,
+    storage_identity,
 )
 
 __all__ = [
+    "storage_identity",
+    "TOKEN_KEY",
+    "running_workers",
+    "study_replaced",
+    "study_token",
     "check_url",
     "AVAILABILITY",
     "DEFAULT_STORAGE",

@@ -13,6 +13,10 @@ AVAILABILITY = "availability"
 METRIC_NAMES = ["f1", "energy_fraction"]
 #: Study user attribute holding the :class:`StudyMeta`.
 META_KEY = "linkadapt"
+#: Study user attribute: a random token drawn when the study is created. A study deleted and
+#: created again under the same name (SQLite even reuses its id) has another token, so a run of
+#: the old one can tell, and its trial folders are never taken for the new one's.
+TOKEN_KEY = "linkadapt_token"
 
 # Trial user attributes.
 WORKER_ATTR = "worker"  # HOST:PID of the process running it

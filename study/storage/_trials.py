@@ -12,7 +12,8 @@ import optuna
 from optuna.storages import RetryHeartbeatStaleTrialCallback as _Retry
 from optuna.trial import FrozenTrial, TrialState
 
-from ._schema import AVAILABILITY, SURPLUS_ATTR, is_feasible
+from ..core import host_name, pid_alive
+from ._schema import AVAILABILITY, SURPLUS_ATTR, TOKEN_KEY, WORKER_ATTR, is_feasible
 
 #: System attributes a re-queued configuration keeps (the rest is the dead attempt's state).
 _RETRY_KEYS = ("retry_history",)
@@ -99,6 +100,40 @@ def store_legacy_constraints(trial: optuna.Trial, values: list[float]) -> None:
     study_id = st.get_study_id_from_name(trial.study.study_name)
     trial_id = st.get_trial_id_from_study_id_trial_number(study_id, trial.number)
     st.set_trial_system_attr(trial_id, LEGACY_CONSTRAINTS_KEY, [float(v) for v in values])
+
+
+def study_token(study: optuna.Study) -> str | None:
+    """The study's creation token (None for a study made before tokens)."""
+    token = study.user_attrs.get(TOKEN_KEY)
+    return str(token) if token else None
+
+
+def study_replaced(study: optuna.Study, token: str | None) -> bool:
+    """Whether ``study`` is no longer in its storage: deleted, or deleted and created again
+    under its name (another id, or the same id with another token)."""
+    # Study has no public handle on its storage and id; these two attributes are stable
+    # across Optuna 3-5 and are what Study itself uses.
+    storage, sid = study._storage, study._study_id  # noqa: SLF001
+    try:
+        now = storage.get_study_id_from_name(study.study_name)
+    except KeyError:
+        return True
+    if now != sid:
+        return True
+    return token is not None and storage.get_study_user_attrs(sid).get(TOKEN_KEY) != token
+
+
+def running_workers(study: optuna.Study) -> list[str]:
+    """Worker tags (HOST:PID) of the study's RUNNING trials that may still be running: all
+    but those of processes known dead on this host."""
+    out = []
+    for t in study.get_trials(deepcopy=False, states=(TrialState.RUNNING,)):
+        tag = str(t.user_attrs.get(WORKER_ATTR, ""))
+        host, _, pid = tag.rpartition(":")
+        if host == host_name() and pid.isdigit() and not pid_alive(int(pid)):
+            continue
+        out.append(tag or f"untagged trial {t.number}")
+    return out
 
 
 def live_trials(study: optuna.Study) -> list[optuna.trial.FrozenTrial]:

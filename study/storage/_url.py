@@ -152,6 +152,28 @@ def recorded_url(url: str) -> str:
     return redact(url)
 
 
+def storage_identity(url: str) -> str:
+    """One spelling per storage, to tell whether two URLs name the same one: a journal or
+    SQLite file by its absolute path (no query), a server URL as SQLAlchemy parses it, with
+    the driver dropped (``postgresql+psycopg2`` is ``postgresql``) and no password."""
+    url = resolve_url(url)
+    if is_journal(url):
+        return str(Path(url).absolute())
+    db = sqlite_path(url) if url.startswith("sqlite:") else None
+    if db is not None:
+        return f"sqlite:///{db.absolute()}"
+    from sqlalchemy.engine import make_url
+
+    try:
+        u = make_url(url)
+    except Exception:  # noqa: BLE001 - check_url has refused what does not parse
+        return redact(url)
+    backend = u.get_backend_name()
+    port = f":{u.port}" if u.port else ""
+    user = f"{u.username}@" if u.username else ""
+    return f"{backend}://{user}{u.host or ''}{port}/{u.database or ''}"
+
+
 def sqlite_path(url: str) -> Path | None:
     """The database file of a ``sqlite:///PATH[?query]`` URL; None for any other URL.
 

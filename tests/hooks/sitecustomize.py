@@ -1,6 +1,7 @@
 """Loaded by every Python process whose PYTHONPATH starts with this folder (the ``stall``
 fixture): with ``LINKADAPT_STALL_DIR`` set, every trial's training stalls after a tenth of its
-QL steps or 100 SB3 steps and never finishes, leaving a mark file per stalled process."""
+QL steps or 100 SB3 steps, leaving a mark file per stalled process, until the file named by
+``LINKADAPT_STALL_RELEASE`` exists (then training goes on to its end)."""
 
 from __future__ import annotations
 
@@ -13,7 +14,8 @@ def _stall(kind: str) -> None:
     d = os.environ["LINKADAPT_STALL_DIR"]
     with open(os.path.join(d, f"train-{kind}-{os.getpid()}"), "w"):
         pass
-    while True:  # until a signal ends this process (or interrupts the trial)
+    release = os.environ.get("LINKADAPT_STALL_RELEASE", "")
+    while not (release and os.path.exists(release)):  # or until a signal ends this process
         time.sleep(0.05)
 
 

@@ -140,3 +140,89 @@ def test_a_bad_study_name_is_refused_before_any_write(run_cli, tmp_path: Path, n
                            "--results", str(tmp_path / "res"), *REF)
     assert rc == 2 and len(err.strip().splitlines()) == 1 and says in err, err
     assert not db.exists() and not (tmp_path / "res").exists()
+
+
+# ---- 1. the same study name in two storages, one results folder --------------------------
+
+def _snapshot(root: Path) -> dict[str, bytes]:
+    return {str(p.relative_to(root)): p.read_bytes() for p in sorted(root.rglob("*"))
+            if p.is_file()}
+
+
+@pytest.mark.parametrize("legacy", [False, True], ids=["owner-file", "folder-from-before"])
+def test_a_results_folder_of_another_storages_study_is_refused(run_cli, tmp_path: Path,
+                                                               legacy: bool) -> None:
+    a, b, res = f"sqlite:///{tmp_path / 'A.db'}", tmp_path / "B.log", tmp_path / "R"
+    rc, _, err = run_cli("run", "--storage", a, "--study", "same", "--results", str(res),
+                         "--trials", "3", *REF)
+    assert rc == 0, err
+    if legacy:  # a folder written before owner files: judged by its trial.json files
+        (res / "same" / ".owner.json").unlink()
+    before = _snapshot(res)
+    rc, out, err = run_cli("run", "--storage", str(b), "--study", "same", "--results",
+                           str(res), "--trials", "3", "--seed", "7", *REF)
+    assert rc == 2 and len(err.strip().splitlines()) == 1, err
+    assert "holds study 'same' of storage" in err and "nothing was changed" in err
+    assert _snapshot(res) == before and not b.exists()
+    rc, out, err = run_cli("status", "--storage", a, "--verify")
+    assert rc == 0, out + err
+
+
+def test_the_same_storage_spelt_otherwise_may_resume(run_cli, tmp_path: Path) -> None:
+    res = tmp_path / "R"
+    rc, _, err = run_cli("run", "--storage", "sqlite:///A.db?timeout=30", "--study", "s",
+                         "--results", str(res), "--trials", "1", *REF)
+    assert rc == 0, err
+    rc, _, err = run_cli("run", "--storage", f"sqlite:///{tmp_path / 'A.db'}", "--study", "s",
+                         "--results", str(res), "--trials", "2", *REF)
+    assert rc == 0, err
+
+
+# ---- 2. delete while a run of the study goes on --------------------------------------------
+
+def _stalled_run(start_cli, stall, db: str, res: Path, name: str):
+    env, wait = stall()
+    p = start_cli("run", "--storage", db, "--study", name, "--results", str(res), "--algo",
+                  "ql", "--trials", "1", "--train-episodes", "1", "--test-episodes", "5",
+                  "--set", "episode_slots=50", "--no-progress", env=env)
+    wait(1, p)
+    return p
+
+
+def test_delete_refuses_while_trials_run_and_a_forced_delete_stops_the_run(
+        tmp_path: Path, start_cli, run_cli, stall, load_trials) -> None:
+    db, res = f"sqlite:///{tmp_path / 's.db'}", tmp_path / "res"
+    p = _stalled_run(start_cli, stall, db, res, "live")
+    rc, out, err = run_cli("delete", "--storage", db, "--study", "live", "--yes")
+    assert rc == 2 and len(err.strip().splitlines()) == 1, err
+    assert "1 trial(s) running" in err and f":{p.pid}" in err and "--force" in err
+    assert len(load_trials(db, "live")) == 1  # still there
+    rc, out, err = run_cli("delete", "--storage", db, "--study", "live", "--yes", "--force")
+    assert rc == 0, err
+    # The same name again at once, in the same file: SQLite gives it the old study's id.
+    rc, out, err = run_cli("run", "--storage", db, "--study", "live", "--results", str(res),
+                           "--algo", "ra", "--trials", "1", "--test-episodes", "5", "--set",
+                           "episode_slots=50", "--no-progress")
+    assert rc == 0, err
+    new = load_trials(db, "live")
+    folder = res / "live" / "trial-0"
+    mine = (folder / "trial.json").read_bytes()
+    (tmp_path / "_release").touch()  # the old run's trial now ends
+    out, err = p.communicate(timeout=120)
+    assert p.returncode == 2, err
+    assert len(err.strip().splitlines()) == 1 and "Traceback" not in err, err
+    assert "was deleted from" in err and "its trial 0 is lost" in err
+    after = load_trials(db, "live")  # the new study is untouched: its trial, its folder
+    assert [(t.number, t.state, t.user_attrs) for t in after] == \
+        [(t.number, t.state, t.user_attrs) for t in new]
+    assert (folder / "trial.json").read_bytes() == mine
+
+
+def test_delete_of_a_study_whose_run_died_needs_no_force(tmp_path: Path, start_cli, run_cli,
+                                                        stall) -> None:
+    db, res = f"sqlite:///{tmp_path / 's.db'}", tmp_path / "res"
+    p = _stalled_run(start_cli, stall, db, res, "dead")
+    p.kill()
+    p.communicate(timeout=30)
+    rc, out, err = run_cli("delete", "--storage", db, "--study", "dead", "--yes")
+    assert rc == 0, err
