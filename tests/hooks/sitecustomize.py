@@ -33,8 +33,9 @@ def _install() -> None:
 
     def ql_learn(real: Any) -> Any:
         def learn(self: Any, env: Any, total_steps: int, **kw: Any) -> Any:
-            real(self, env, max(1, total_steps // 10))
+            out = real(self, env, max(1, total_steps // 10))
             _stall("ql")
+            return out
         return learn
 
     def build(real: Any) -> Any:

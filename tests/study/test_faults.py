@@ -226,3 +226,30 @@ def test_delete_of_a_study_whose_run_died_needs_no_force(tmp_path: Path, start_c
     p.communicate(timeout=30)
     rc, out, err = run_cli("delete", "--storage", db, "--study", "dead", "--yes")
     assert rc == 0, err
+
+
+# ---- smaller: a trial failed by another process -------------------------------------------
+
+def test_a_worker_whose_trial_was_failed_elsewhere_goes_on(tmp_path: Path, start_cli,
+                                                          stall, load_trials) -> None:
+    """A stopped run resumed after its grace period finds its trial FAIL (a reaper on another
+    host did it): one line, then the next trial, instead of ``Cannot tell a FAIL trial``."""
+    from optuna.trial import TrialState
+
+    from linkadapt.study.storage._open import open_storage
+
+    db, res = f"sqlite:///{tmp_path / 's.db'}", tmp_path / "res"
+    p = _stalled_run(start_cli, stall, db, res, "reaped")
+    storage = open_storage(db)
+    (t,) = load_trials(db, "reaped")
+    assert storage.set_trial_state_values(t._trial_id, TrialState.FAIL)
+    (tmp_path / "_release").touch()
+    out, err = p.communicate(timeout=120)
+    assert p.returncode == 0, err
+    assert "trial 0 of study 'reaped' was failed by another process" in err
+    assert "Traceback" not in err and "Cannot tell" not in err
+    states = [x.state for x in load_trials(db, "reaped")]
+    # trial 0 stays FAIL, the next one completes the study (a re-queued copy of trial 0's
+    # configuration may wait: a FAIL without a reason is retried, as after any crash)
+    assert states[:2] == [TrialState.FAIL, TrialState.COMPLETE]
+    assert states.count(TrialState.COMPLETE) == 1
