@@ -230,8 +230,14 @@ def run_worker(cfg: StudyConfig, on_trial: Any = None) -> WorkerReport:
             return report
         except StudyGone as e:
             raise LinkadaptError(str(e)) from None
-        except Exception:  # raised by Optuna's bookkeeping, after (or instead of) the objective
+        except Exception as e:  # from Optuna's bookkeeping, after (or instead of) the objective
             _check_study_still_there(cfg, study, objective.token, objective.current)
+            disk = _machine_error(e)
+            if disk is not None:  # Optuna masks it ("Should not reach."): name the real cause
+                raise LinkadaptError(
+                    f"the storage could not be written ({disk.strerror or disk}): free space "
+                    f"(or make it writable) and run the same command; trial "
+                    f"{objective.current} is re-queued then") from None
             if not _finished_elsewhere(study, objective.current):
                 raise
             print(f"linkadapt: trial {objective.current} of study '{cfg.study_name}' was "
@@ -278,6 +284,18 @@ def _check_study_still_there(cfg: StudyConfig, study: optuna.Study, token: str |
     another trial written there would land in a study that is not this run's."""
     if study_replaced(study, token):
         raise LinkadaptError(gone_message(cfg, trial))
+
+
+def _machine_error(e: BaseException) -> OSError | None:
+    """A full or read-only disk anywhere in ``e``'s chain of causes, or None."""
+    seen: set[int] = set()
+    x: BaseException | None = e
+    while x is not None and id(x) not in seen:
+        seen.add(id(x))
+        if isinstance(x, OSError) and x.errno in _FATAL_ERRNOS:
+            return x
+        x = x.__cause__ or x.__context__
+    return None
 
 
 def _finished_elsewhere(study: optuna.Study, number: int | None) -> bool:

@@ -67,10 +67,14 @@ def repair_torn_tail(path: Path) -> Path | None:
             n += 1
         backup = Path(f"{path}.torn-{n}")
         f.seek(0)
-        with open(backup, "wb") as b:
-            shutil.copyfileobj(f, b)
-            b.flush()
-            os.fsync(b.fileno())
+        try:
+            with open(backup, "wb") as b:
+                shutil.copyfileobj(f, b)
+                b.flush()
+                os.fsync(b.fileno())
+        except OSError:  # no room for the copy (a full disk tore the record): cut nothing
+            backup.unlink(missing_ok=True)
+            raise
         f.truncate(keep)
         f.flush()
         os.fsync(f.fileno())

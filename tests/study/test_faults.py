@@ -253,3 +253,62 @@ def test_a_worker_whose_trial_was_failed_elsewhere_goes_on(tmp_path: Path, start
     # configuration may wait: a FAIL without a reason is retried, as after any crash)
     assert states[:2] == [TrialState.FAIL, TrialState.COMPLETE]
     assert states.count(TrialState.COMPLETE) == 1
+
+
+# ---- smaller: a journal on a full disk -----------------------------------------------------
+
+@pytest.fixture
+def small_disk(tmp_path: Path):
+    """A real 64 KiB tmpfs for the journal alone (needs root; skipped otherwise)."""
+    import subprocess
+
+    disk = tmp_path / "disk"
+    disk.mkdir()
+    r = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=64k", "tmpfs", str(disk)],
+                       capture_output=True, text=True)
+    if r.returncode != 0:
+        pytest.skip(f"cannot mount a tmpfs here ({r.stderr.strip() or r.returncode})")
+    try:
+        yield disk
+    finally:
+        subprocess.run(["umount", "-l", str(disk)], capture_output=True)
+
+
+def test_a_journal_on_a_full_disk_stops_in_one_line_and_resumes(small_disk: Path, run_cli,
+                                                                tmp_path: Path) -> None:
+    import subprocess
+
+    journal = small_disk / "j.log"
+    args = ["run", "--storage", str(journal), "--study", "s", "--results",
+            str(tmp_path / "res"), "--trials", "60", *REF]
+    rc, out, err = run_cli(*args)
+    assert rc != 0 and len(err.strip().splitlines()) == 1, err
+    assert "AssertionError" not in err and "Should not reach" not in err
+    assert "No space left" in err or "full" in err, err
+    for backup in small_disk.glob("j.log.torn-*"):  # a backup is whole, or not there at all
+        assert backup.stat().st_size > 0
+    subprocess.run(["mount", "-o", "remount,size=50m", str(small_disk)], check=True)
+    rc, out, err = run_cli(*args)
+    assert rc == 0, err
+    assert "60/60 complete" in out
+    rc, out, err = run_cli("status", "--storage", str(journal), "--verify")
+    assert rc == 0, out + err
+
+
+def test_a_torn_journal_on_a_full_disk_keeps_no_empty_backup(small_disk: Path) -> None:
+    from linkadapt.study.storage._journal import repair_torn_tail
+
+    journal = small_disk / "j.log"
+    body = b'{"op":1}\n' * 2000 + b'{"op":2,"torn'  # ~18 KB, its last record torn
+    journal.write_bytes(body)
+    st = os.statvfs(small_disk)
+    with open(small_disk / "filler", "wb") as f:  # leave less than the copy would need
+        f.write(b"\0" * max(0, st.f_bavail * st.f_frsize - 4096))
+    with pytest.raises(OSError):
+        repair_torn_tail(journal)
+    assert not list(small_disk.glob("j.log.torn-*"))
+    assert journal.read_bytes() == body  # nothing cut without its copy
+    (small_disk / "filler").unlink()
+    backup = repair_torn_tail(journal)
+    assert backup is not None and backup.read_bytes() == body
+    assert journal.read_bytes() == b'{"op":1}\n' * 2000
