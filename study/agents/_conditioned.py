@@ -112,8 +112,12 @@ def load_agent_model(algo: str, path: str, sha: str) -> Any:
         raise LinkadaptError(f"model file {path} is corrupt or truncated ({msg})") from None
 
 
-def read_agent(folder: Path, stored: dict[str, str] | None) -> SharedAgent:
-    """The agent in ``folder``, checked against the hashes ``stored`` with its study."""
+def read_agent(folder: Path, stored: dict[str, str] | None, used: bool = False) -> SharedAgent:
+    """The agent in ``folder``, checked against the hashes ``stored`` with its study.
+
+    ``used``: complete trials of the study evaluated it (then a new agent cannot replace it,
+    and the refusal says so instead of advising a rebuild).
+    """
     try:
         d = json.loads((folder / AGENT_FILE).read_text())
         low, high = (float(x) for x in d["w1_range"])
@@ -124,9 +128,12 @@ def read_agent(folder: Path, stored: dict[str, str] | None) -> SharedAgent:
     sha = sha256_file(agent.model_file) if agent.model_file.is_file() else None
     if not stored or sha is None or stored.get(agent.model_file.name) != sha \
             or stored.get(AGENT_FILE) != sha256_file(folder / AGENT_FILE):
+        fix = ("restore its files, or start a new --study (its complete trials evaluated this "
+               "agent, so a new one cannot take its place)") if used else \
+            "delete the folder and run the study again (no complete trial evaluated it)"
         raise LinkadaptError(
             f"refusing the shared agent in {folder}: its files are not the ones its study "
-            "stored (changed or half-written); delete the folder and run the study again")
+            f"stored (changed or half-written); {fix}")
     return SharedAgent(folder, algo, sha, low, high, steps, seconds)
 
 
@@ -140,7 +147,12 @@ def find_shared_agent(folder: Path, study: optuna.Study) -> SharedAgent | None:
     if not (path / COMPLETE_MARKER).is_file():
         return None
     stored = study.user_attrs.get(SHARED_AGENT_ATTR)
-    return read_agent(path, stored)
+    try:
+        return read_agent(path, stored)
+    except LinkadaptError:
+        if not _evaluated_hashes(study):
+            raise
+        return read_agent(path, stored, used=True)
 
 
 def _evaluated_hashes(study: optuna.Study) -> set[str]:

@@ -9,6 +9,7 @@ import os
 import signal
 import threading
 import time
+from pathlib import Path
 from typing import Any
 
 import optuna
@@ -18,7 +19,7 @@ from linkadapt.study.storage import open_storage, redact
 
 from ._config import StudyConfig
 from ._progress import ProgressBar
-from ._recovery import reap_dead_workers
+from ._recovery import joblib_folder, reap_dead_workers
 from ._worker import WorkerReport, quiet_worker_process, run_worker
 
 _INTERRUPTED = threading.Event()
@@ -85,10 +86,15 @@ def run_parallel(cfg: StudyConfig, bar: ProgressBar | None) -> tuple[list[Worker
 
     parent = os.getpid()
     box: dict[str, Any] = {}
+    # joblib's temporary folder in the study's own folder, not /dev/shm: a killed run (SIGKILL
+    # reaches no cleanup) leaves it where the next run on this host removes it (recover()).
+    scratch = joblib_folder(Path(cfg.results) / cfg.study_name)
+    scratch.mkdir(parents=True, exist_ok=True)
 
     def target() -> None:
         try:
-            box["reports"] = Parallel(n_jobs=cfg.jobs, backend="loky")(
+            box["reports"] = Parallel(n_jobs=cfg.jobs, backend="loky", temp_folder=str(scratch),
+                                      max_nbytes=None)(
                 delayed(_worker_entry)(cfg, parent) for _ in range(cfg.jobs)
             )
         except BaseException as e:  # re-raised in the main thread

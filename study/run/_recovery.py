@@ -108,6 +108,23 @@ def clean_partials(folder: Path, study: optuna.Study | None = None) -> None:
             shutil.rmtree(p, ignore_errors=True)
 
 
+def joblib_folder(folder: Path) -> Path:
+    """Where ``--jobs N`` runs of this host keep joblib's temporary folders (PIDs are per host,
+    and a results folder may be shared between hosts)."""
+    return folder / f".joblib-{host_name()}"
+
+
+def clean_joblib_folders(folder: Path) -> None:
+    """Remove joblib temporary folders whose run is dead (``joblib_memmapping_folder_PID_…``)."""
+    scratch = joblib_folder(folder)
+    if not scratch.is_dir():
+        return
+    for p in scratch.iterdir():
+        pid = p.name.removeprefix("joblib_memmapping_folder_").split("_")[0]
+        if pid.isdigit() and not pid_alive(int(pid)):
+            shutil.rmtree(p, ignore_errors=True)
+
+
 def seal_folders(study: optuna.Study, folder: Path) -> None:
     """Bring every ``trial-N/`` in line with the storage (a worker may have died in between):
     COMPLETE trials get their marker, folders of FAIL or unknown trials are set aside."""
@@ -133,4 +150,5 @@ def recover(study: optuna.Study, folder: Path, grace_period: float) -> None:
     reap_dead_workers(study, orphan_after=grace_period)
     requeue_lost_retries(study)
     clean_partials(folder, study)
+    clean_joblib_folders(folder)
     seal_folders(study, folder)

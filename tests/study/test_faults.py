@@ -312,3 +312,72 @@ def test_a_torn_journal_on_a_full_disk_keeps_no_empty_backup(small_disk: Path) -
     backup = repair_torn_tail(journal)
     assert backup is not None and backup.read_bytes() == body
     assert journal.read_bytes() == b'{"op":1}\n' * 2000
+
+
+# ---- smaller: the tampered-agent refusal gives advice that works -------------------------
+
+def test_a_changed_agent_that_trials_used_is_refused_with_advice_that_works(
+        run_cli, tmp_path: Path) -> None:
+    import shutil
+
+    db, res = f"sqlite:///{tmp_path / 's.db'}", tmp_path / "res"
+    base = ["run", "--storage", db, "--study", "c", "--results", str(res), *COND]
+    rc, _, err = run_cli(*base, "--trials", "1", timeout=300)
+    assert rc == 0, err
+    model = res / "c" / "shared-agent" / "model.zip"
+    good = model.read_bytes()
+    model.write_bytes(good[:-10] + b"0123456789")  # changed after trials evaluated it
+    rc, _, err = run_cli(*base, "--trials", "2", timeout=300)
+    assert rc == 2 and len(err.strip().splitlines()) == 1, err
+    assert "restore its files" in err and "delete the folder" not in err
+    # what deleting the folder would do: refused, as the advice says
+    shutil.move(res / "c" / "shared-agent", tmp_path / "kept")
+    rc, _, err = run_cli(*base, "--trials", "2", timeout=300)
+    assert rc == 2 and "evaluated a shared agent" in err, err
+    # restoring its files works
+    shutil.move(tmp_path / "kept", res / "c" / "shared-agent")
+    model.write_bytes(good)
+    rc, out, err = run_cli(*base, "--trials", "2", timeout=300)
+    assert rc == 0, err
+
+
+# ---- smaller: a group SIGKILL leaves nothing in /dev/shm --------------------------------
+
+def test_a_killed_two_job_run_leaves_nothing_in_dev_shm(tmp_path: Path, start_cli, run_cli,
+                                                       stall, load_trials,
+                                                       check_exact) -> None:
+    import signal
+
+    db, res = f"sqlite:///{tmp_path / 's.db'}", tmp_path / "res"
+    args = ["run", "--storage", db, "--study", "k", "--results", str(res), "--algo", "ql",
+            "--trials", "2", "--jobs", "2", "--train-episodes", "1", "--test-episodes", "5",
+            "--set", "episode_slots=50", "--no-progress"]
+    env, wait = stall()
+    p = start_cli(*args, env=env, new_session=True)
+    wait(2, p)  # both workers mid-training
+    os.killpg(p.pid, signal.SIGKILL)
+    p.communicate(timeout=30)
+    assert not [x for x in os.listdir("/dev/shm") if x.startswith(
+        f"joblib_memmapping_folder_{p.pid}_")]
+    scratch = res / "k" / f".joblib-{host_name()}"  # joblib's folder, if it makes one
+    rc, out, err = run_cli(*args, timeout=300)
+    assert rc == 0, err
+    check_exact(load_trials(db, "k"), 2, res / "k", 5,
+                files=("episodes.csv", "bursts.csv", "metrics.json", "trial.json"))
+    assert not [x for x in scratch.iterdir() if x.name.startswith(
+        f"joblib_memmapping_folder_{p.pid}_")]
+
+
+def test_joblib_folders_of_dead_runs_are_removed_and_live_ones_kept(tmp_path: Path) -> None:
+    import subprocess
+
+    from linkadapt.study.run._recovery import clean_joblib_folders, joblib_folder
+
+    dead = subprocess.Popen(["true"])
+    dead.wait()
+    scratch = joblib_folder(tmp_path)
+    for pid in (dead.pid, os.getpid()):
+        (scratch / f"joblib_memmapping_folder_{pid}_abc_def").mkdir(parents=True)
+    clean_joblib_folders(tmp_path)
+    assert [p.name for p in scratch.iterdir()] == \
+        [f"joblib_memmapping_folder_{os.getpid()}_abc_def"]
