@@ -91,37 +91,45 @@ def _read_json(path: Path) -> dict[str, Any]:
         return {}
 
 
-def _written_by(folder: Path) -> tuple[str, str] | None:
-    """(study, storage identity) of the first trial or agent file in a folder made before
-    owner files, whose storage differs from nothing yet; None if none says."""
+def _written_by(folder: Path) -> dict[str, Any] | None:
+    """Study, storage identity and token recorded by the first trial or agent file of a folder
+    made before owner files; None if none says."""
     for p in [*sorted(folder.glob("trial-*/trial.json")), folder / "shared-agent" / "agent.json"]:
         d = _read_json(p)
         st = d.get("storage")
         if isinstance(st, str) and st and not st.startswith("env:"):
-            return str(d.get("study")), storage_identity(st)
+            return {"study": d.get("study"), "storage": storage_identity(st),
+                    "token": d.get("study_token")}
     return None
 
 
-def claim_folder(folder: Path, study: str, storage: str) -> None:
+def claim_folder(folder: Path, study: str, storage: str, token: str | None) -> None:
     """Make ``folder`` this study's, or refuse it in one line, before anything is written.
 
     A results folder holds the trials of one study of one storage. The same study name in
     another storage (``--storage B.log`` beside ``sqlite:///A.db``, one ``--results``) would
     otherwise take A's trial folders for its own. ``storage`` is the run's
-    ``storage_identity``. The owner is recorded in :data:`OWNER_FILE`; a folder made before
-    owner files is judged by what its trial files recorded.
+    ``storage_identity``; ``token`` the study's creation token in that storage (None when the
+    study is not there yet). The folder is the study's when the tokens agree (a storage and
+    its results moved elsewhere together stay one study), or when it was written through this
+    same storage (a study deleted and made again there, or one from before tokens). The owner
+    is recorded in :data:`OWNER_FILE`; a folder made before owner files is judged by what its
+    trial files recorded.
     """
-    owner = _read_json(folder / OWNER_FILE)
-    theirs = (owner.get("study"), owner.get("storage")) if owner else _written_by(folder)
-    if theirs is not None and tuple(theirs) != (study, storage):
-        raise LinkadaptError(
-            f"results folder {folder} holds study '{theirs[0]}' of storage {theirs[1]}, not "
-            f"this run's ({storage}): use another --results or --study (nothing was changed)")
+    owner = _read_json(folder / OWNER_FILE) or _written_by(folder)
     if owner:
-        return
+        same_study = bool(token) and owner.get("token") == token
+        same_storage = owner.get("storage") == storage and owner.get("study") == study
+        if not (same_study or same_storage):
+            raise LinkadaptError(
+                f"results folder {folder} holds study '{owner.get('study')}' of storage "
+                f"{owner.get('storage')}, not this run's ({storage}): use another --results or "
+                "--study (nothing was changed)")
+        if (folder / OWNER_FILE).is_file() and (same_study or token is None):
+            return  # recorded already (a moved folder keeps its file: nothing is rewritten)
     folder.mkdir(parents=True, exist_ok=True)
     tmp = folder / f"{OWNER_FILE}.{os.getpid()}-{uuid.uuid4().hex[:8]}"
-    tmp.write_text(json.dumps({"study": study, "storage": storage}) + "\n")
+    tmp.write_text(json.dumps({"study": study, "storage": storage, "token": token}) + "\n")
     os.replace(tmp, folder / OWNER_FILE)
 
 

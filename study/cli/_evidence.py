@@ -42,11 +42,13 @@ def cmd_report(a: argparse.Namespace) -> int:
 
 
 def cmd_results(a: argparse.Namespace) -> int:
+    if a.robustness_episodes < 0:
+        raise LinkadaptError("--robustness-episodes must be >= 0")
     if a.plan == "scenarios":
         from linkadapt.study.evidence import write_scenarios
 
         out = a.out or "docs/scenarios.md"
-        done = write_scenarios(a.storage, out)
+        done = write_scenarios(a.storage, out, robustness_episodes=a.robustness_episodes)
         trained = sum(bool(r.learners) for r in done)
         print(f"scenarios written to {out} ({trained} of {len(done)} scenarios trained)")
         return 0
@@ -182,6 +184,9 @@ def add_results(sub: argparse._SubParsersAction) -> None:
                          "%(default)s)")
     rs.add_argument("--out", default=None,
                     help="output (default: docs/results.md, or docs/scenarios.md)")
+    rs.add_argument("--robustness-episodes", type=int, default=0, metavar="N",
+                    help="with --plan scenarios: also the robustness matrix of the judged "
+                         "policies, on N test episodes per scenario (default: 0, none)")
     rs.set_defaults(func=cmd_results)
 
 

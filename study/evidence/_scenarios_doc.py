@@ -277,6 +277,32 @@ def scenarios_markdown(results: list[ScenarioResult], storage: str,
     return "\n".join([*head, "", *body])
 
 
+def judged_models(results: list[ScenarioResult]) -> list[str]:
+    """The artifact folder of each learner's judged trial per trained scenario: its best
+    feasible seed (best of the seeds; labelled so in the robustness section)."""
+    out = []
+    for r in results:
+        for lr in r.learners:
+            best = judged_trial([s.judged for s in lr.seeds if s.judged])
+            if best is not None and best["feasible"] and best.get("artifact_dir"):
+                out.append(str(best["artifact_dir"]))
+    return out
+
+
+def robustness_section(cells: list[Any], episodes: int) -> list[str]:
+    from ._robustness import matrix_markdown
+
+    if not cells:
+        return []
+    return ["## Robustness: chosen on one scenario, run unchanged on every other", "",
+            f"Each learner's best seed on its training scenario (best of the seeds trained: "
+            "labelled), and fbl-la and `causal` at their edges on the training scenario (causal "
+            "with its table fitted there), each run on every scenario's first "
+            f"{episodes} test episodes; a cell is energy / feasible share, infeasible cells in "
+            "bold. `linkadapt robustness` computes the same cells for any policy.", "",
+            matrix_markdown(cells)]
+
+
 def seed_rows(results: list[ScenarioResult]) -> list[dict[str, Any]]:
     """One row per (scenario, learner, seed) and per reference: the CSV beside the Markdown."""
     rows: list[dict[str, Any]] = []
@@ -304,8 +330,10 @@ def seed_rows(results: list[ScenarioResult]) -> list[dict[str, Any]]:
 
 def write_scenarios(storage_url: str, out: str = "docs/scenarios.md",
                     img_dir: str | None = None,
-                    scenarios: tuple[str, ...] = SCENARIO_ORDER) -> list[ScenarioResult]:
-    """docs/scenarios.md, its CSV (same stem) and one Pareto figure per scenario."""
+                    scenarios: tuple[str, ...] = SCENARIO_ORDER,
+                    robustness_episodes: int = 0) -> list[ScenarioResult]:
+    """docs/scenarios.md, its CSV (same stem) and one Pareto figure per scenario; with
+    ``robustness_episodes`` > 0 also the robustness matrix of the judged policies."""
     import pandas as pd
 
     from linkadapt.analysis import write_seed_fronts
@@ -327,7 +355,15 @@ def write_scenarios(storage_url: str, out: str = "docs/scenarios.md",
     csv = path.with_suffix(".csv")
     pd.DataFrame(seed_rows(results)).to_csv(csv.with_suffix(".csv.tmp"), index=False)
     os.replace(csv.with_suffix(".csv.tmp"), csv)
+    extra: list[str] = []
+    if robustness_episodes > 0:
+        from ._robustness import robustness_matrix
+
+        cells = robustness_matrix(models=judged_models(results), scenarios=scenarios,
+                                  episodes=robustness_episodes, storage=storage_url)
+        extra = robustness_section(cells, robustness_episodes)
     tmp = path.with_suffix(path.suffix + ".tmp")
-    tmp.write_text(scenarios_markdown(results, storage_url, figures) + "\n")
+    tmp.write_text("\n".join([scenarios_markdown(results, storage_url, figures), *extra])
+                   + "\n")
     os.replace(tmp, path)
     return results

@@ -5,6 +5,7 @@ from __future__ import annotations
 import time
 import uuid
 import warnings
+from pathlib import Path
 from typing import Any
 
 import optuna
@@ -14,13 +15,33 @@ from linkadapt.study.storage import (
     META_KEY,
     METRIC_NAMES,
     TOKEN_KEY,
+    is_journal,
     open_storage,
     redact,
+    resolve_url,
+    sqlite_path,
     with_retries,
 )
 
 from ._config import StudyConfig, check_metadata
 from ._sampling import make_sampler
+
+
+def existing_token(cfg: StudyConfig) -> str | None:
+    """The creation token of ``cfg``'s study in its storage, read without writing anything:
+    None when the storage file or the study does not exist yet (or predates tokens). A server
+    that does not answer fails here, in one line, as it would in ``open_study``."""
+    url = resolve_url(cfg.storage)
+    path = Path(url) if is_journal(url) else sqlite_path(url)
+    if path is not None and not path.is_file():
+        return None
+    storage = open_storage(cfg.storage, cfg.heartbeat_interval, cfg.grace_period, create=False)
+    try:
+        sid = storage.get_study_id_from_name(cfg.study_name)
+    except KeyError:
+        return None
+    token = storage.get_study_user_attrs(sid).get(TOKEN_KEY)
+    return str(token) if token else None
 
 
 def open_study(cfg: StudyConfig, create: bool = True) -> optuna.Study:

@@ -16,10 +16,10 @@ from pathlib import Path
 
 from linkadapt.study.artifacts import claim_folder
 from linkadapt.study.core import LinkadaptError
-from linkadapt.study.storage import AVAILABILITY, count_states, storage_identity
+from linkadapt.study.storage import AVAILABILITY, count_states, storage_identity, study_token
 
 from ._config import StudyConfig, check_study_name
-from ._open import open_study
+from ._open import existing_token, open_study
 from ._parallel import run_parallel
 from ._progress import ProgressBar
 from ._recovery import recover
@@ -86,8 +86,10 @@ def run_study(cfg: StudyConfig) -> StudyResult:
     folder = Path(cfg.results) / cfg.study_name
     # Before the study is opened (or created): a folder of another storage's study is refused
     # with nothing written, in either storage.
-    claim_folder(folder, cfg.study_name, storage_identity(cfg.storage))
+    identity = storage_identity(cfg.storage)
+    claim_folder(folder, cfg.study_name, identity, existing_token(cfg))
     study = open_study(cfg)
+    claim_folder(folder, cfg.study_name, identity, study_token(study))  # its token, once made
     recover(study, folder, cfg.grace_period)
     left = cfg.target - count_states(study)["complete"]
     if cfg.agent == "conditioned" and left > 0:

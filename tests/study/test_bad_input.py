@@ -244,7 +244,8 @@ def test_disk_full_while_saving_artifacts(tiny_fs, tmp_path, run_cli, load_trial
     (waiting,) = [t for t in trials if t.state == TrialState.WAITING]
     assert waiting.params == failed.params
     assert {p: p.read_bytes() for p in folder.rglob("*") if p.is_file()} == kept
-    assert sorted(p.name for p in folder.iterdir()) == ["trial-0", "trial-1"]  # no partial
+    # no partial folder: only the owner file and the two trials
+    assert sorted(p.name for p in folder.iterdir()) == [".owner.json", "trial-0", "trial-1"]
 
     (tiny_fs / "filler").unlink()
     rc, out, err = run_cli(*args, "--trials", "4")

@@ -381,3 +381,19 @@ def test_joblib_folders_of_dead_runs_are_removed_and_live_ones_kept(tmp_path: Pa
     clean_joblib_folders(tmp_path)
     assert [p.name for p in scratch.iterdir()] == \
         [f"joblib_memmapping_folder_{os.getpid()}_abc_def"]
+
+
+def test_a_storage_moved_with_its_results_is_still_its_study(run_cli, tmp_path: Path) -> None:
+    """The study token, not the path, says whose a folder is: move both and resume."""
+    import shutil
+
+    old, new = tmp_path / "old", tmp_path / "new"
+    old.mkdir()
+    rc, _, err = run_cli("run", "--storage", f"sqlite:///{old / 's.db'}", "--study", "m",
+                         "--results", str(old / "res"), "--trials", "1", *REF)
+    assert rc == 0, err
+    shutil.move(old, new)
+    rc, out, err = run_cli("run", "--storage", f"sqlite:///{new / 's.db'}", "--study", "m",
+                           "--results", str(new / "res"), "--trials", "2", *REF)
+    assert rc == 0, err
+    assert "2/2 complete" in out

@@ -72,7 +72,7 @@ def test_results_cli_writes_markdown_csv_and_figure(seeded: tuple[str, Path], cl
     url, root = seeded
     out = root / "docs" / "scenarios.md"
     rc, so, se = cli_in(root, "results", "--plan", "scenarios", "--storage", url,
-                        "--out", str(out), timeout=900)
+                        "--out", str(out), "--robustness-episodes", "5", timeout=900)
     assert rc == 0, se
     assert "1 of 6 scenarios trained" in so
     text = out.read_text()
@@ -81,6 +81,10 @@ def test_results_cli_writes_markdown_csv_and_figure(seeded: tuple[str, Path], cl
     assert "Do not edit" in text and "95 % stratified bootstrap" in text
     assert (root / "docs" / "img" / "scenario-block.png").stat().st_size > 1000
     assert "](img/scenario-block.png)" in text
+    robust = text[text.index("## Robustness"):]
+    assert "### fbl-la" in robust and "### causal" in robust
+    assert robust.count("| block |") >= 2  # a row trained on block for each reference
+    assert "| trained on ↓ / run on → | block | ar1-100 |" in robust
     table = pd.read_csv(out.with_suffix(".csv"))
     sac = table[table["policy"] == "sac"]
     assert list(sac["agent_seed"]) == [0, 1] and set(table["scenario"]) == {"block"}
