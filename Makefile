@@ -22,12 +22,14 @@ demo: install
 lint: install
 	$(VENV)/bin/ruff check .
 
+# Two worker processes (pytest-xdist); --dist loadscope keeps a module on one worker, so its
+# module-scoped fixtures (real studies) are built once, not once per worker.
 test: install
 	$(VENV)/bin/ruff check .
-	$(PY) -m pytest -q
+	$(PY) -m pytest -q -n 2 --dist loadscope
 
 test-slow: install
-	$(PY) -m pytest -q -m slow
+	$(PY) -m pytest -q -m slow -n 2 --dist loadscope
 
 bench: install
 	$(PY) -m bench

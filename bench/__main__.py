@@ -61,6 +61,13 @@ SUMMARY: dict[str, tuple[str, str]] = {
 
 RESULTS = Path("results") / "bench.json"
 
+#: Left out of ``--quick``, and why: the quick bench's trials would be too short to show it.
+NOT_QUICK = {
+    "parallel": "its quick trials (about 1 s each) measure worker start-up, not --jobs 2 "
+                "(they gave 1.00×); run `python -m bench --only parallel` (12 trials of about "
+                "10 s each)",
+}
+
 
 def _rows(data: dict) -> list[tuple[str, str, str, str, str]]:
     """(figure, value, target, met, load) for the summary table."""
@@ -94,7 +101,7 @@ def _rows(data: dict) -> list[tuple[str, str, str, str, str]]:
             s = r["seconds"][name]
             rows.append((f"reference {name}, 1000 × 500", f"{s:.3f} s", "≤ 1 s", _met(s <= 1.0),
                          str(r["load"][name])))
-    if (r := get("parallel")) is not None:
+    if (r := get("parallel")) is not None and not r.get("quick"):
         rows.append(("parallel speedup, --jobs 2 vs 1 (end to end)", f"{r['speedup']:.2f}×",
                      "≥ 1.8×", _met(r["speedup"] >= 1.8),
                      f"{r['jobs1']['load']}/{r['jobs2']['load']}"))
@@ -148,6 +155,10 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--out", type=Path, default=RESULTS, help="JSON file to merge results into")
     a = p.parse_args(argv)
     names = a.only or list(MEASUREMENTS)
+    if a.quick and not a.only:
+        for name, why in NOT_QUICK.items():
+            print(f"== {name}: left out of --quick: {why} ==")
+        names = [n for n in names if n not in NOT_QUICK]
     data: dict = {}
     if a.out.exists():
         try:

@@ -49,6 +49,9 @@ def _pointers_match(folder: Path, trials: list) -> None:
             assert t.user_attrs["shared_agent_steps"] == 300
 
 
+# Slow (40 s): two processes sharing one agent are also covered, faster, by
+# test_a_waiting_worker_takes_over_from_a_dead_builder; this adds --jobs 2 and the resume.
+@pytest.mark.slow
 def test_two_workers_exact_n_and_resume_reuses_the_agent(
     tmp_path, study_name, run_cli, load_trials, check_exact
 ):

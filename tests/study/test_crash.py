@@ -92,6 +92,8 @@ def test_sigkill_at_precise_point_then_resume(
     assert 0 <= json.loads(out)["energy_fraction"] <= 1
 
 
+# Slow (30 s): the same guarantee as test_runner's QL SIGKILL-and-resume, with an SB3 learner.
+@pytest.mark.slow
 def test_sigkill_during_sb3_training_then_resume(
     tmp_path, study_name, start_cli, run_cli, load_trials, check_exact, stall
 ):
