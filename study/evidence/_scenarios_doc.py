@@ -53,6 +53,7 @@ class SeedScore:
     trials: int
     feasible_trials: int
     judged: dict[str, Any] | None  # its judged trial (None: the study has no complete trial)
+    cpu_seconds: float = 0.0  # its agent's training plus every trial's evaluation (wall, 1 core)
 
     @property
     def edge(self) -> float | None:
@@ -148,8 +149,10 @@ def scenario_result(storage_url: str, scenario: str, results: str = "") -> Scena
             raise LinkadaptError(f"study '{name}' is not the plan's (scenario {scenario}, "
                                  "aligned, study seed 0): its test slots differ; rename it")
         test_episodes = int(ls.meta["preset"]["test_episodes"])
+        cpu = float(rows[0].get("shared_agent_seconds") or 0.0) + sum(
+            float(r.get("wall_seconds") or 0.0) for r in rows)
         per_algo[algo].append(SeedScore(name, i, len(rows), sum(r["feasible"] for r in rows),
-                                        judged_trial(rows)))
+                                        judged_trial(rows), cpu))
         points += [{"algo": algo, "seed": i, "energy_fraction": r["energy_fraction"],
                     "f1": r["f1"], "feasible": r["feasible"]} for r in rows]
     # No seed trained yet: no test slots to measure the bars on (and nothing to compare).
@@ -238,6 +241,9 @@ def scenario_section(r: ScenarioResult, figure: str | None = None) -> list[str]:
 def scenarios_markdown(results: list[ScenarioResult], storage: str,
                        figures: dict[str, str] | None = None) -> str:
     figures = figures or {}
+    seeds = [s for r in results for lr in r.learners for s in lr.seeds]
+    cpu_h = sum(s.cpu_seconds for s in seeds) / 3600
+    planned = len(SCENARIO_ORDER) * len(SCENARIO_LEARNERS) * SCENARIO_SEEDS
     head = [
         "# Where does learning pay? The scenario suite",
         "",
@@ -260,6 +266,11 @@ def scenarios_markdown(results: list[ScenarioResult], storage: str,
         "their feasibility edges on the same test slots. A learner counts only if its best "
         "seed is also feasible, beats `const` and fbl-la, and its power moves by more than "
         f"{DEPENDENCE_DB:g} dB across the deciles of what it observes.",
+        "",
+        f"Trained so far: {len(seeds)} of {planned} planned seed studies, {cpu_h:.1f} "
+        "core-hours (each agent's training plus its trials' evaluations, one core each). "
+        "`linkadapt evidence --plan scenarios --part K/N` resumes the plan; this file is "
+        "regenerated from whatever has landed.",
         "",
         "| scenario | answer |",
         "|---|---|",
@@ -312,6 +323,7 @@ def seed_rows(results: list[ScenarioResult]) -> list[dict[str, Any]]:
                 j = s.judged or {}
                 rows.append({"scenario": r.name, "policy": lr.algo, "agent_seed": s.agent_seed,
                              "study": s.study, "trials": s.trials,
+                             "cpu_seconds": round(s.cpu_seconds, 1),
                              "feasible_trials": s.feasible_trials,
                              "edge_energy": s.edge, "judged_trial": j.get("number"),
                              "w1": j.get("w1"), "f1": j.get("f1"),
