@@ -54,6 +54,7 @@ from ._policies import (
     SweepParam,
     least_energy,
     make_reference,
+    reference_params,
 )
 from ._scenarios import (
     DEFAULT_SCENARIO,
@@ -122,6 +123,7 @@ __all__ = [
     "link_constants",
     "link_step",
     "make_reference",
+    "reference_params",
     "mean_inrs",
     "metrics",
     "observe",

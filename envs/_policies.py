@@ -317,6 +317,14 @@ SWEEP_PARAMS: dict[str, SweepParam | None] = {
 }
 
 
+def reference_params(name: str, **params: Any) -> dict[str, Any]:
+    """The parameters reference ``name`` runs with: ``params`` over its defaults."""
+    cls = REFERENCE_POLICIES[name]
+    out = {k: p.default for k, p in inspect.signature(cls).parameters.items()
+           if k != "cfg" and p.default is not inspect.Parameter.empty}
+    return {**out, **params}
+
+
 def make_reference(name: str, cfg: ScenarioConfig, **params: Any) -> Policy:
     """Build a reference policy by name; unknown names and parameters raise ValueError."""
     if name not in REFERENCE_POLICIES:

@@ -34,7 +34,7 @@ class _Parser(argparse.ArgumentParser):
 def build_parser() -> argparse.ArgumentParser:
     from linkadapt.study.core import __version__
 
-    p = _Parser(prog="linkadapt", description=__doc__.splitlines()[0])
+    p = _Parser(prog="linkadapt", description=__doc__.splitlines()[0].replace("``", ""))
     p.add_argument("--version", action="version", version=f"linkadapt {__version__}")
     sub = p.add_subparsers(dest="cmd", required=True, parser_class=_Parser)
     for add in (_tools.add_evaluate, _tools.add_scenario, _study.add_run, _study.add_status,

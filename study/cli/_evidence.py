@@ -27,9 +27,9 @@ def cmd_report(a: argparse.Namespace) -> int:
     if bad:  # before any storage is read: a typo costs nothing
         raise LinkadaptError(f"--format {', '.join(bad)}: not a figure format (choose from "
                              f"{', '.join(FIGURE_FORMATS)})")
-    storage = open_storage(a.storage, create=False)
+    open_storage(a.storage, create=False)  # a missing storage fails here, in one line
     try:
-        res = write_study_report(storage, studies=a.studies or None, out_dir=a.out,
+        res = write_study_report(a.storage, studies=a.studies or None, out_dir=a.out,
                                  formats=formats)
     except ReportError as e:
         raise LinkadaptError(str(e)) from None

@@ -15,6 +15,7 @@ from linkadapt.envs import (
     formulation,
     make_reference,
     parse_overrides,
+    reference_params,
     scenario_config,
     scenario_of,
     simulate,
@@ -63,6 +64,7 @@ def evaluate(req: EvalRequest) -> tuple[SimResult, dict[str, Any]]:
     if req.episodes < 1:
         raise LinkadaptError("--episodes must be >= 1")
     t0 = time.perf_counter()
+    params: dict[str, Any] = dict(req.params)
     if req.model is not None:
         from linkadapt.study.agents import load_trial_policy
 
@@ -79,11 +81,12 @@ def evaluate(req: EvalRequest) -> tuple[SimResult, dict[str, Any]]:
         except (ValueError, TypeError) as e:
             raise LinkadaptError(str(e)) from None
         scenario, label = req.scenario, req.policy
+        params = reference_params(req.policy, **req.params)  # the defaults it ran with too
     else:
         raise LinkadaptError("give --policy NAME or --model PATH")
     res = simulate(policy, scenario, req.episodes, req.seed)
     out = dict(res.summary)
-    out.update(policy=label, params=req.params, scenario=scenario_of(scenario),
+    out.update(policy=label, params=params, scenario=scenario_of(scenario),
                seconds=round(time.perf_counter() - t0, 4))
     return res, out
 
@@ -102,6 +105,8 @@ def scenario_from_cli(
 ) -> ScenarioConfig:
     """The scenario of a command line: formulation ``name`` in the named ``scenario`` (the
     paper's block fading when None), then the ``--set`` overrides, then ``--steps``."""
+    if steps is not None and steps < 1:  # named as the user wrote it, not as the field
+        raise LinkadaptError(f"--steps must be >= 1, got {steps}")
     try:
         cfg = scenario_config(scenario or "block", formulation(name)).with_overrides(sets)
         return cfg.replace(episode_slots=steps) if steps is not None else cfg

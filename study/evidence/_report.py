@@ -46,7 +46,7 @@ def write_study_report(
     """
     st = _storage(storage)
     names = None if studies is None else list(studies)
-    trials = load_trials(st, names)
+    trials = load_trials(storage if isinstance(storage, str) else st, names)  # names the URL
     return write_report(trials, out_dir, formats, ref, alpha, storage_label=_storage_label(st),
                         missing=find_missing_artifacts(trials),
                         importances=param_importances(st, names))

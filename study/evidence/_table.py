@@ -142,8 +142,9 @@ def load_trials(
     Raises:
         ReportError: a requested study does not exist.
     """
-    try:
-        opened = open_studies(_storage(storage), studies)
+    try:  # a URL is opened by open_studies itself, which then names it in its messages
+        opened = open_studies(storage if isinstance(storage, str) else _storage(storage),
+                              studies)
     except LinkadaptError as e:
         raise ReportError(str(e)) from None
     rows: list[dict] = []

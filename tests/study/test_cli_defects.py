@@ -57,3 +57,35 @@ def test_a_refused_resume_never_says_none(tmp_path: Path) -> None:
     r = _cli(["run", *common, "--w1", "0.3"], tmp_path)
     assert r.returncode == 2 and "fixed_w1 (unset -> 0.3)" in r.stderr, r.stderr
     assert "None" not in r.stderr
+
+
+def test_evaluate_steps_zero_names_the_flag_not_the_field(tmp_path: Path) -> None:
+    r = _cli(["evaluate", "--policy", "fbl-la", "--steps", "0"], tmp_path)
+    assert r.returncode == 2 and r.stderr.strip() == \
+        "linkadapt: error: --steps must be >= 1, got 0"
+
+
+def test_evaluate_prints_the_parameters_a_reference_ran_with(tmp_path: Path) -> None:
+    import json
+
+    r = _cli(["evaluate", "--policy", "fbl-la", "--episodes", "2", "--steps", "20", "--json"],
+             tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert json.loads(r.stdout)["params"] == {"margin_db": 3.0}  # its default, not {}
+
+
+def test_a_missing_study_is_worded_alike_by_every_command(tmp_path: Path) -> None:
+    db = f"sqlite:///{tmp_path / 's.db'}"
+    r = _cli(["run", "--storage", db, "--algo", "ra", "--study", "x", "--trials", "1",
+              "--test-episodes", "2", "--set", "episode_slots=20", "--no-progress"], tmp_path)
+    assert r.returncode == 0, r.stderr
+    want = f"linkadapt: error: no study 'nope' in {db}"
+    for cmd in (["status", "--study", "nope"], ["report", "--studies", "nope"],
+                ["judge", "--study", "nope"], ["delete", "--study", "nope", "--yes"]):
+        r = _cli([*cmd, "--storage", db], tmp_path)
+        assert r.returncode == 2 and r.stderr.strip() == want, (cmd, r.stderr)
+
+
+def test_the_top_level_help_has_no_markup(tmp_path: Path) -> None:
+    r = _cli(["--help"], tmp_path)
+    assert r.returncode == 0 and "``" not in r.stdout
