@@ -51,10 +51,17 @@ class StepReporter:
             pass
 
     def close(self) -> None:
-        try:
-            self.path.unlink()
-        except OSError:
-            pass
+        """The trial's training is over. Its file stays until the trial is finished in the
+        storage (``discard_progress``): removed now, its steps would vanish from the bar for
+        the test phase and the storage writes, and the bar would run backwards."""
+
+
+def discard_progress(folder: Path, number: int) -> None:
+    """Remove trial ``number``'s progress file once the storage holds it finished."""
+    try:
+        (folder / PROGRESS_DIR / f"trial-{number}.json").unlink()
+    except OSError:
+        pass
 
 
 def steps_in_flight(folder: Path, running: set[int]) -> int:
@@ -86,10 +93,14 @@ class ProgressBar:
         self.per_trial = preset.train_episodes * cfg.scenario.episode_slots if trains else 0
         c = count_states(study)
         total = self.target * (self.per_trial or 1)
+        import sys
+
+        # Not a terminal (a log file, CI): a line a minute, not a refresh every 0.1 s.
+        tty = sys.stderr.isatty()
         self.bar = tqdm(total=total, initial=min(self._n(c), total), desc=cfg.study_name,
                         unit="step" if self.per_trial else "trial",
                         unit_scale=bool(self.per_trial),
-                        dynamic_ncols=True)
+                        dynamic_ncols=True, mininterval=0.1 if tty else 60.0)
         self._lock = threading.Lock()
         self._show(c)
 
@@ -109,7 +120,7 @@ class ProgressBar:
                     deepcopy=False, states=(TrialState.RUNNING,)))}
                 in_flight = steps_in_flight(self.folder, running)
             n = min(self._n(c, in_flight), self.bar.total)
-            if n != self.bar.n:
+            if n > self.bar.n:  # never backwards: a failed trial's steps stay counted as spent
                 self.bar.update(n - self.bar.n)
             self._show(c)
 

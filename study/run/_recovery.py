@@ -108,6 +108,20 @@ def clean_partials(folder: Path, study: optuna.Study | None = None) -> None:
             shutil.rmtree(p, ignore_errors=True)
 
 
+def clean_progress(folder: Path, study: optuna.Study) -> None:
+    """Remove the progress files of trials that are no longer RUNNING (a killed worker's)."""
+    from ._progress import PROGRESS_DIR
+
+    files = list((folder / PROGRESS_DIR).glob("trial-*.json"))
+    if not files:
+        return
+    running = {t.number for t in study.get_trials(deepcopy=False, states=(TrialState.RUNNING,))}
+    for p in files:
+        number = p.stem[len("trial-"):]
+        if number.isdigit() and int(number) not in running:
+            p.unlink(missing_ok=True)
+
+
 def joblib_folder(folder: Path) -> Path:
     """Where ``--jobs N`` runs of this host keep joblib's temporary folders (PIDs are per host,
     and a results folder may be shared between hosts)."""
@@ -151,4 +165,5 @@ def recover(study: optuna.Study, folder: Path, grace_period: float) -> None:
     requeue_lost_retries(study)
     clean_partials(folder, study)
     clean_joblib_folders(folder)
+    clean_progress(folder, study)
     seal_folders(study, folder)

@@ -38,6 +38,7 @@ from linkadapt.study.storage import (
 
 from ._config import StudyConfig
 from ._open import open_study
+from ._progress import discard_progress
 from ._recovery import fail_stale, reap_dead_workers
 from ._trial import TrialOutcome, TrialSpec, run_trial
 
@@ -249,6 +250,7 @@ def run_worker(cfg: StudyConfig, on_trial: Any = None) -> WorkerReport:
         last = finished[-1]
         if last.state in (TrialState.COMPLETE, TrialState.FAIL):
             seal(objective.folder / f"trial-{last.number}", last.state == TrialState.COMPLETE)
+            discard_progress(objective.folder, last.number)
         if last.state == TrialState.COMPLETE:
             report.completed += 1
             consecutive_failures = 0
