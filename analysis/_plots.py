@@ -279,18 +279,28 @@ def plot_train_reward(curves: Mapping[str, pd.DataFrame], colors: Mapping[str, s
     return fig
 
 
-def plot_seed_fronts(points: pd.DataFrame, refs: pd.DataFrame, title: str = "") -> Figure:
-    """Every training seed's front of every learner, with the references as single points.
+def plot_seed_fronts(points: pd.DataFrame, refs: pd.DataFrame, title: str = "",
+                     edges: pd.DataFrame | None = None) -> Figure:
+    """Two panels, two columns wide. Left: every training seed's front of every learner (its
+    feasible non-dominated trials joined, one line per seed; infeasible trials as small
+    crosses) with the references as single points. Right: each seed's edge energy (its
+    least-energy feasible trial) per learner, with the IQM and its interval, and the
+    references' edge energies as horizontal lines: where learning pays, or does not.
 
-    ``points``: columns algo, seed, f1, energy_fraction, feasible (one row per trial); each
-    seed's non-dominated feasible trials are joined by a thin line, its infeasible trials drawn
-    as small crosses. ``refs``: columns name, f1, energy_fraction (one row per reference at its
-    edge; the genie as the limit). Energy on a log axis: the references span a decade.
+    ``points``: algo, seed, f1, energy_fraction, feasible (one row per trial). ``refs``: name,
+    f1, energy_fraction (one row per reference at its edge; the genie as the limit).
+    ``edges``: algo, seed, edge (NaN: that seed never feasible), and optionally iqm, low, high.
     """
+    from ._pareto import non_dominated
+
     algos = list(pd.unique(points["algo"])) if len(points) else []
     colors = algo_colors(algos)
+    ref_marks = {"genie": "*", "fbl-la": "s", "causal": "D", "const": "^"}
+    ref_dash = {"genie": ":", "fbl-la": "--", "causal": "-.", "const": (0, (1, 3))}
     with _rc():
-        fig, ax = _figure(3.2)
+        fig = Figure(figsize=(2 * COLUMN_WIDTH_IN, 2.9), layout="constrained")
+        FigureCanvasAgg(fig)
+        ax, bx = fig.subplots(1, 2, width_ratios=(3, 2))
         for algo in algos:
             g = points[points["algo"] == algo]
             c = colors[algo]
@@ -301,32 +311,61 @@ def plot_seed_fronts(points: pd.DataFrame, refs: pd.DataFrame, title: str = "") 
                            alpha=0.35, linewidths=0.5)  # fmt: skip
                 if feas.empty:
                     continue
-                pts = feas[["f1", "energy_fraction"]].to_numpy(dtype=float)
-                from ._pareto import non_dominated
-
-                nd = feas[non_dominated(pts)].sort_values("f1")
+                ax.scatter(feas["f1"], feas["energy_fraction"], s=8, facecolors="none",
+                           edgecolors=c, linewidths=0.5, alpha=0.6)  # dominated ones too
+                nd = feas[non_dominated(feas[["f1", "energy_fraction"]].to_numpy(float))]
+                nd = nd.sort_values("f1")
                 ax.plot(nd["f1"], nd["energy_fraction"], "-", marker="o", ms=2.5, lw=0.7,
-                        color=c, alpha=0.8,
-                        label=f"{algo} (one line per seed)" if k == 0 else None)
-        ref_marks = {"genie": "*", "fbl-la": "s", "causal": "D", "const": "^"}
+                        color=c, alpha=0.8, label=f"{algo} (a line per seed)" if k == 0 else None)
         for r in refs.itertuples(index=False):
-            ax.scatter([r.f1], [r.energy_fraction], s=40, marker=ref_marks.get(r.name, "P"),
-                       color="black" if r.name != "genie" else "0.5", zorder=4,
-                       label=f"{r.name} (edge)" if r.name != "genie" else "genie (limit)")
+            ax.scatter([r.f1], [r.energy_fraction], s=36, marker=ref_marks.get(r.name, "P"),
+                       color="0.5" if r.name == "genie" else "black", zorder=4,
+                       label="genie (limit)" if r.name == "genie" else f"{r.name} (edge)")
         if points.empty and refs.empty:
             _no_data(ax, "trial")
+        ax.set_xscale("log")
         ax.set_yscale("log")
         ax.set_xlabel(r"$f_1 = \Pr\{C > L_{th}\}$ (fraction of slots)")
         ax.set_ylabel(r"energy fraction $\overline{\zeta m}/(\zeta_{max} M_{max})$")
         ax.grid(True, which="major", alpha=0.3)
+        ax.legend(loc="upper right", frameon=False, fontsize=6)
+        # right: the seeds' edges against the bars
+        if edges is not None and len(edges):
+            for i, algo in enumerate(algos):
+                g = edges[edges["algo"] == algo]
+                ok = g[np.isfinite(g["edge"].to_numpy(float))]
+                x = i + np.linspace(-0.12, 0.12, max(len(ok), 1))[:len(ok)]
+                bx.scatter(x, ok["edge"], s=14, color=colors[algo], zorder=3,
+                           edgecolors="black", linewidths=0.3)
+                n_bad = len(g) - len(ok)
+                if n_bad:
+                    bx.annotate(f"{n_bad} seed(s) never feasible", (i, 0.02),
+                                xycoords=("data", "axes fraction"), ha="center", fontsize=6)
+                if "iqm" in g and np.isfinite(g["iqm"].to_numpy(float)).any():
+                    q = g.iloc[0]
+                    bx.errorbar([i + 0.3], [q["iqm"]],
+                                yerr=[[q["iqm"] - q["low"]], [q["high"] - q["iqm"]]],
+                                fmt="_", color=colors[algo], capsize=3, lw=1.2)
+            for r in refs.itertuples(index=False):
+                bx.axhline(r.energy_fraction, color="0.5" if r.name == "genie" else "black",
+                           ls=ref_dash.get(r.name, "-"), lw=0.8,
+                           label="genie (limit)" if r.name == "genie" else r.name)
+            bx.set_xticks(range(len(algos)), [f"{a}\n(IQM, 95 % CI →)" for a in algos])
+            bx.set_xlim(-0.5, len(algos) - 0.3)
+            bx.set_yscale("log")
+            bx.set_ylabel("edge energy of each seed")
+            bx.grid(True, axis="y", which="major", alpha=0.3)
+            bx.legend(loc="center right", frameon=False, fontsize=6)
+        else:
+            _no_data(bx, "seed")
         if title:
-            ax.set_title(title)
-        _legend(fig, ax, "upper right", force_outside=True)
+            fig.suptitle(title)
     return fig
 
 
 def write_seed_fronts(points: pd.DataFrame, refs: pd.DataFrame, out_dir: Path, stem: str,
-                      title: str = "", formats: Sequence[str] = ("png",)) -> list[Path]:
+                      title: str = "", formats: Sequence[str] = ("png",),
+                      edges: pd.DataFrame | None = None) -> list[Path]:
     """:func:`plot_seed_fronts` written as ``out_dir/stem.<fmt>``; returns the paths."""
     out_dir.mkdir(parents=True, exist_ok=True)
-    return save_figure(plot_seed_fronts(points, refs, title), out_dir, stem, formats)
+    return save_figure(plot_seed_fronts(points, refs, title, edges), out_dir, stem, formats)

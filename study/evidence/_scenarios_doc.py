@@ -360,8 +360,15 @@ def write_scenarios(storage_url: str, out: str = "docs/scenarios.md",
         refs = pd.DataFrame([{"name": n, "f1": x.summary["f1"],
                               "energy_fraction": x.summary["energy_fraction"]}
                              for n, x in r.refs.items()])
+        edges = pd.DataFrame([
+            {"algo": lr.algo, "seed": s.agent_seed,
+             "edge": s.edge if s.edge is not None else np.nan,
+             "iqm": lr.iqm.point if lr.iqm else np.nan, "low": lr.iqm.low if lr.iqm else np.nan,
+             "high": lr.iqm.high if lr.iqm else np.nan}
+            for lr in r.learners for s in lr.seeds])
         write_seed_fronts(pd.DataFrame(r.points), refs, img, f"scenario-{r.name}",
-                          f"{r.name}: every seed's front (feasible trials joined)")
+                          f"{r.name}: every training seed's front, and its edge against the bars",
+                          edges=edges)
         figures[r.name] = os.path.relpath(img / f"scenario-{r.name}.png", path.parent)
     path.parent.mkdir(parents=True, exist_ok=True)
     csv = path.with_suffix(".csv")
