@@ -204,14 +204,18 @@ def scenario_section(r: ScenarioResult, figure: str | None = None) -> list[str]:
               "| verdict |", "|---|---|---|---|---|---|---|---|---|"]
     for lr in r.learners:
         n, k = len(lr.seeds), len(lr.edges)
-        x_fbl = f"{lr.iqm.point / fbl:.2f}" if lr.iqm is not None and fbl else "–"
-        x_c = f"{lr.iqm.point / causal:.2f}" if lr.iqm is not None and causal else "–"
+        point = lr.iqm.point if lr.iqm is not None else (float(lr.edges[0]) if k == 1 == n
+                                                          else None)
+        x_fbl = f"{point / fbl:.2f}" if point is not None and fbl else "–"
+        x_c = f"{point / causal:.2f}" if point is not None and causal else "–"
+        shown = _iv(lr.iqm) if lr.iqm is not None else (
+            f"{point:.4f} (one seed: no interval)" if point is not None else "–")
         words = ("; ".join(_said(lr.verdicts.get(b), b) for b in ("fbl-la", "causal"))
                  if lr.iqm is not None else
                  ("needs ≥ 2 seeds" if n < 2 else f"{n - k} of {n} seeds never feasible"))
         if lr.fails:
             words += "; best seed fails: " + ", ".join(lr.fails)
-        lines.append(f"| {lr.algo} | {n} ({k}) | {_iv(lr.iqm)} | {_iv(lr.mean)} | {x_fbl} | "
+        lines.append(f"| {lr.algo} | {n} ({k}) | {shown} | {_iv(lr.mean)} | {x_fbl} | "
                      f"{x_c} | {_poi(lr.poi.get('fbl-la'))} | {_poi(lr.poi.get('causal'))} | "
                      f"{words} |")
     for name in REFS:
