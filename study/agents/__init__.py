@@ -14,7 +14,16 @@ from ._conditioned import (
     read_agent,
 )
 from ._ql import QLearner
-from ._registry import ALGORITHMS, LEARNERS, SPACES, AlgoSpec, get_algo, hyperparameters
+from ._registry import (
+    ALGORITHMS,
+    LEARNERS,
+    SPACES,
+    AlgoSpec,
+    get_algo,
+    hyperparameter_names,
+    hyperparameters,
+    parse_hyperparams,
+)
 from ._saved import load_trial_policy, verify_model
 
 #: Names of the SB3 module, loaded on first use: importing linkadapt must not import torch.
@@ -45,7 +54,9 @@ __all__ = [
     "ensure_shared_agent",
     "find_shared_agent",
     "get_algo",
+    "hyperparameter_names",
     "hyperparameters",
+    "parse_hyperparams",
     "load_agent_model",
     "load_trial_policy",
     "read_agent",

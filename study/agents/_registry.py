@@ -8,7 +8,7 @@ hyperparameters over an Optuna trial. Learners sweep ω1; references sweep their
 from __future__ import annotations
 
 import difflib
-from collections.abc import Callable
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
@@ -149,11 +149,61 @@ def get_algo(name: str) -> AlgoSpec:
 SPACES = ("paper", "tune", "aligned")
 
 
-def hyperparameters(spec: AlgoSpec, space: str, trial: optuna.Trial | None
-                    ) -> dict[str, Any]:
+def hyperparameters(spec: AlgoSpec, space: str, trial: optuna.Trial | None,
+                    overrides: Mapping[str, Any] | None = None) -> dict[str, Any]:
     """The trial's hyperparameters: Table I (``paper``), sampled over Table I (``tune``), or
-    the aligned formulation's settings (``aligned``)."""
+    the aligned formulation's settings (``aligned``); ``overrides`` (``--hyperparams``) last."""
     hp = dict(spec.aligned if space == "aligned" else spec.paper)
     if space == "tune" and spec.space is not None and trial is not None:
         hp.update(spec.space(trial))
+    hp.update(overrides or {})
     return hp
+
+
+#: Keys of ours that SB3's constructors do not take (build_model turns them into theirs).
+_OWN_KEYS = {"net", "ent_auto", "action_noise"}
+
+
+def hyperparameter_names(spec: AlgoSpec) -> set[str]:
+    """Every hyperparameter ``--hyperparams`` may set for ``spec``: what its spaces set, and
+    for SB3 learners every argument of the SB3 class's constructor (SB3 is imported here)."""
+    names = set(spec.paper) | set(spec.aligned)
+    if spec.kind == "sb3":
+        import inspect
+
+        from ._sb3 import SB3_CLASSES
+
+        params = inspect.signature(SB3_CLASSES[spec.name].__init__).parameters
+        names |= set(params) - {"self", "policy", "env", "seed", "device", "verbose",
+                                "_init_setup_model", "tensorboard_log", "policy_kwargs"}
+        names |= _OWN_KEYS
+    elif spec.kind == "ql":
+        names |= {"alpha", "gamma", "explore_fraction", "sinr_bins", "eps_final"}
+    return names
+
+
+def parse_hyperparams(spec: AlgoSpec, items: Sequence[str]) -> dict[str, Any]:
+    """``KEY=VALUE`` overrides, checked against :func:`hyperparameter_names`; values are Python
+    literals (``1e-3``, ``128``, ``[64, 64]``, ``True``) or else plain strings (``auto``)."""
+    import ast
+
+    if not items:
+        return {}
+    if spec.kind == "reference":
+        raise LinkadaptError(f"--hyperparams applies to learners; '{spec.name}' trains nothing")
+    known = hyperparameter_names(spec)
+    out: dict[str, Any] = {}
+    for item in items:
+        key, sep, text = item.partition("=")
+        key = key.strip()
+        if not sep or not key:
+            raise LinkadaptError(f"--hyperparams expects KEY=VALUE, got '{item}'")
+        if key not in known:
+            close = difflib.get_close_matches(key, sorted(known), n=1)
+            hint = f"; did you mean '{close[0]}'?" if close else ""
+            raise LinkadaptError(f"{spec.name} has no hyperparameter '{key}'{hint}")
+        try:
+            out[key] = ast.literal_eval(text.strip())
+        except (ValueError, SyntaxError):
+            out[key] = text.strip()
+    return out

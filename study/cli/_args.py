@@ -9,7 +9,7 @@ import dataclasses
 import typing
 from typing import Any
 
-_SKIP = {"scenario", "progress"}
+_SKIP = {"scenario", "progress", "hyperparams"}
 
 
 _ALIASES = {"results": ["--artifacts"], "w1": [], "storage": []}
@@ -73,6 +73,9 @@ def add_study_config_args(p: argparse.ArgumentParser) -> None:
             kw["metavar"] = "{" + ",".join(_CHOICES[f.name]()) + "}"
         p.add_argument(*flags, dest=f.name, type=_arg_type(hints[f.name]), default=default,
                        help=doc, **kw)
+    hp = next(f for f in dataclasses.fields(StudyConfig) if f.name == "hyperparams")
+    p.add_argument("--hyperparams", dest="hyperparams", action="append", default=[],
+                   metavar="KEY=VALUE", help=hp.metadata["doc"])
 
 
 def add_scenario_args(p: argparse.ArgumentParser, model: bool = False) -> None:
@@ -98,7 +101,7 @@ def study_config(a: argparse.Namespace) -> Any:
     kw = {f.name: getattr(a, f.name) for f in dataclasses.fields(StudyConfig)
           if f.name not in _SKIP}
     return StudyConfig(scenario=scenario_from_cli(a.sets, None, a.formulation, a.scenario),
-                       progress=not a.no_progress, **kw)
+                       progress=not a.no_progress, hyperparams=tuple(a.hyperparams), **kw)
 
 
 EVIDENCE_STORAGE = "sqlite:///results/evidence.db"

@@ -7,7 +7,7 @@ from pathlib import Path
 from typing import Any
 
 from linkadapt.envs import DEFAULT_SCENARIO, ScenarioConfig, scenario_of
-from linkadapt.study.agents import SPACES, get_algo
+from linkadapt.study.agents import SPACES, get_algo, parse_hyperparams
 from linkadapt.study.core import LinkadaptError, has_control
 from linkadapt.study.storage import DEFAULT_STORAGE, StudyMeta, check_heartbeat, check_url
 
@@ -41,6 +41,9 @@ class StudyConfig:
     space: str = _opt(
         "paper", "hyperparameters: paper (Table I), tune (sampled) or aligned (docs/model.md)"
     )
+    hyperparams: tuple[str, ...] = _opt(
+        (), "KEY=VALUE: set one hyperparameter on top of --space, for every trial (repeat "
+        "the flag; values are Python literals: 5e-4, 128, [64, 64], True; default: none)")
     seed: int = _opt(0, "study seed: ω1 sequence, training and test seeds derive from it")
     agent_seed: int = _opt(
         0, "training-seed index: studies that differ only in it share their ω1 sequence and "
@@ -91,6 +94,10 @@ class StudyConfig:
             return self.shared_episodes
         return 4 * self.resolved_preset().train_episodes
 
+    def hp_overrides(self) -> dict[str, Any]:
+        """``--hyperparams`` as a dict (checked against the algorithm's hyperparameters)."""
+        return parse_hyperparams(get_algo(self.algo), list(self.hyperparams))
+
     def validate(self) -> None:
         spec = get_algo(self.algo)
         check_url(self.storage)  # before anything is written (a typo once made ./results/)
@@ -103,6 +110,7 @@ class StudyConfig:
             raise LinkadaptError(
                 f"unknown space '{self.space}' (choose from {', '.join(SPACES)})"
             )
+        self.hp_overrides()  # an unknown name or a malformed item is refused here
         if self.w1 is not None:
             if not 0.0 < self.w1 < 1.0:
                 raise LinkadaptError(f"--w1 must lie in (0, 1), got {self.w1:g}")
@@ -149,6 +157,7 @@ class StudyConfig:
             "kind": spec.kind,
             "preset": self.resolved_preset().to_dict(),
             "space": self.space if spec.kind != "reference" else None,
+            "hyperparams": self.hp_overrides(),
             "scenario": self.scenario.to_dict(),
             "scenario_name": scenario_of(self.scenario),
             "fixed_w1": self.w1,
@@ -193,10 +202,10 @@ def check_study_name(name: str, results: str) -> None:
 #: Keys whose change would mix incomparable trials in one study.
 #: The sampler is locked too: a resume with another sampler would silently change how the
 #: remaining trials are drawn, and ``random`` promises trial n's parameters from (seed, n).
-_LOCKED = ("algo", "preset", "space", "scenario", "fixed_w1", "seed", "agent_seed", "sampler",
-           "agent", "shared_episodes")
+_LOCKED = ("algo", "preset", "space", "hyperparams", "scenario", "fixed_w1", "seed",
+           "agent_seed", "sampler", "agent", "shared_episodes")
 #: The value of a locked key in a study made before the key existed.
-_BEFORE = {"agent": "per-trial", "shared_episodes": None, "agent_seed": 0}
+_BEFORE = {"agent": "per-trial", "shared_episodes": None, "agent_seed": 0, "hyperparams": {}}
 
 
 def _said(v: Any) -> str:

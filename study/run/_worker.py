@@ -74,6 +74,7 @@ class _Objective:
         self.current: int | None = None  # number of the trial being run
         self.store = artifact_store(cfg.results)
         self.token = study_token(study)
+        self.overrides = cfg.hp_overrides()
         self.shared = None
         if cfg.agent == "conditioned":  # run_study built it before any worker started
             from linkadapt.study.agents import find_shared_agent
@@ -141,7 +142,7 @@ class _Objective:
                 params[sw.name] = trial.suggest_float(sw.name, sw.low, sw.high, log=sw.log)
         else:
             w1 = cfg.w1 if cfg.w1 is not None else trial.suggest_float("w1", sw.low, sw.high)
-        hp = hyperparameters(spec, cfg.space, trial)
+        hp = hyperparameters(spec, cfg.space, trial, self.overrides)
         return w1, params, hp, train_seed(cfg.seed, trial.number, cfg.agent_seed)
 
     def _record(self, trial: optuna.Trial, out: TrialOutcome, w1: float, train_seed: int,

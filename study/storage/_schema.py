@@ -36,10 +36,12 @@ class StudyMeta(TypedDict):
     kind: str  # "sb3" | "ql" | "reference"
     preset: dict[str, Any]
     space: str | None
+    hyperparams: dict[str, Any]  # --hyperparams overrides on top of the space ({}: none)
     scenario: dict[str, Any]
     scenario_name: str | None  # its name in the suite (envs.SCENARIOS), None for none of them
     fixed_w1: float | None
     seed: int
+    agent_seed: int  # training-seed index: same test slots, independent training seeds
     sweep_param: str | None
     sampler: str
     agent: str  # "per-trial" | "conditioned" (absent in studies made before: per-trial)

@@ -1,0 +1,44 @@
+"""``--hyperparams KEY=VALUE`` (rl-zoo's ``--hyperparams``): set on top of the space, stored
+with the study, locked on resume, and what the trained model really used (real SB3 training)."""
+
+from __future__ import annotations
+
+import json
+import zipfile
+from pathlib import Path
+
+ARGS = ["--train-episodes", "1", "--test-episodes", "3", "--set", "episode_slots=200",
+        "--no-progress"]
+
+
+def test_overrides_reach_the_model_and_are_locked(run_cli, tmp_path: Path) -> None:
+    db, res = f"sqlite:///{tmp_path / 's.db'}", tmp_path / "res"
+    base = ["run", "--algo", "sac", "--storage", db, "--study", "h", "--results", str(res),
+            *ARGS]
+    rc, out, err = run_cli(*base, "--trials", "1", "--hyperparams", "learning_rate=5e-4",
+                           "--hyperparams", "batch_size=32", "--hyperparams", "net=[32, 32]",
+                           timeout=300)
+    assert rc == 0, err
+    trial = json.loads((res / "h" / "trial-0" / "trial.json").read_text())
+    hp = trial["hyperparameters"]
+    assert hp["learning_rate"] == 5e-4 and hp["batch_size"] == 32 and hp["net"] == [32, 32]
+    with zipfile.ZipFile(res / "h" / "trial-0" / "model.zip") as z:
+        data = json.loads(z.read("data"))
+    assert data["batch_size"] == 32 and data["learning_rate"] == 5e-4
+    assert data["policy_kwargs"]["net_arch"]["pi"] == [32, 32]
+    # a resume with other overrides would mix two settings in one study
+    rc, out, err = run_cli(*base, "--trials", "2", "--hyperparams", "learning_rate=1e-3")
+    assert rc == 2 and "different hyperparams" in err and len(err.strip().splitlines()) == 1
+    # the same overrides resume
+    rc, out, err = run_cli(*base, "--trials", "2", "--hyperparams", "learning_rate=5e-4",
+                           "--hyperparams", "batch_size=32", "--hyperparams", "net=[32, 32]",
+                           timeout=300)
+    assert rc == 0, err
+
+
+def test_an_unknown_hyperparameter_is_refused_with_the_closest_name(run_cli,
+                                                                   tmp_path: Path) -> None:
+    rc, out, err = run_cli("run", "--algo", "ql", "--hyperparams", "alhpa=0.2", *ARGS)
+    assert rc == 2 and err.strip() == \
+        "linkadapt: error: ql has no hyperparameter 'alhpa'; did you mean 'alpha'?"
+    assert not (tmp_path / "results").exists()
