@@ -55,7 +55,9 @@ def cmd_scenario(a: argparse.Namespace) -> int:
         return 0
     docs = field_docs()
     width = max(map(len, docs))
-    for k, v in cfg.to_dict().items():
+    # every field, the sparse ones (stored only when set, e.g. obs_history) included
+    for k in docs:
+        v = getattr(cfg, k)
         print(f"{k.ljust(width)}  {str(v).ljust(10)}  {docs[k]}")
     print()
     print(suite_text())

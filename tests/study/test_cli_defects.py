@@ -89,3 +89,17 @@ def test_a_missing_study_is_worded_alike_by_every_command(tmp_path: Path) -> Non
 def test_the_top_level_help_has_no_markup(tmp_path: Path) -> None:
     r = _cli(["--help"], tmp_path)
     assert r.returncode == 0 and "``" not in r.stdout
+
+
+def test_scenario_lists_every_setting_the_sparse_ones_too(tmp_path: Path) -> None:
+    import dataclasses
+
+    from linkadapt.envs import ScenarioConfig
+
+    r = _cli(["scenario"], tmp_path)
+    assert r.returncode == 0, r.stderr
+    listed = {line.split()[0] for line in r.stdout.splitlines()
+              if line and not line.startswith(" ") and "named scenarios" not in line}
+    assert {f.name for f in dataclasses.fields(ScenarioConfig)} <= listed
+    assert any(line.startswith("obs_history ") and " 0 " in line
+               for line in r.stdout.splitlines())
