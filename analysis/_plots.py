@@ -350,7 +350,11 @@ def plot_seed_fronts(points: pd.DataFrame, refs: pd.DataFrame, title: str = "",
                 bx.axhline(r.energy_fraction, color="0.5" if r.name == "genie" else "black",
                            ls=ref_dash.get(r.name, "-"), lw=0.8,
                            label="genie (limit)" if r.name == "genie" else r.name)
-            bx.set_xticks(range(len(algos)), [f"{a}\n(IQM, 95 % CI →)" for a in algos])
+            has_iv = {a: bool(np.isfinite(edges.loc[edges["algo"] == a, "iqm"]
+                                          .to_numpy(float)).any()) if "iqm" in edges else False
+                      for a in algos}
+            bx.set_xticks(range(len(algos)), [f"{a}\n(IQM, 95 % CI →)" if has_iv[a]
+                                              else f"{a}\n(no interval)" for a in algos])
             bx.set_xlim(-0.5, len(algos) - 0.3)
             bx.set_yscale("log")
             bx.set_ylabel("edge energy of each seed")

@@ -21,7 +21,7 @@ import time
 import uuid
 from pathlib import Path
 
-ARGS = ["--algo", "fbl-la", "--test-episodes", "20", "--set", "episode_slots=100",
+ARGS = ["--algo", "fbl-la", "--test-episodes", "200", "--set", "episode_slots=200",
         "--no-progress"]
 
 
@@ -45,6 +45,17 @@ def _pg_url() -> str | None:
         cur.execute(f'CREATE DATABASE "{db}"')
     con.close()
     return f"{server.rsplit('/', 1)[0]}/{db}"
+
+
+def _drop(url: str) -> None:
+    import psycopg2
+
+    server, db = url.rsplit("/", 1)
+    con = psycopg2.connect(f"{server}/postgres", connect_timeout=3)
+    con.autocommit = True
+    with con.cursor() as cur:
+        cur.execute(f'DROP DATABASE IF EXISTS "{db}" WITH (FORCE)')
+    con.close()
 
 
 def loop(storage: str, jobs: int, trials: int, kills: int, root: Path, rng: random.Random
@@ -80,7 +91,7 @@ def loop(storage: str, jobs: int, trials: int, kills: int, root: Path, rng: rand
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--trials", type=int, default=12)
+    ap.add_argument("--trials", type=int, default=30)
     ap.add_argument("--kills", type=int, default=5)
     ap.add_argument("--seed", type=int, default=0)
     a = ap.parse_args()
@@ -96,7 +107,11 @@ def main() -> int:
                 if url is None:
                     print(f"{kind}: no server answers; skipped", flush=True)
                     continue
-                r = loop(url, jobs, a.trials, a.kills, root, rng)
+                try:
+                    r = loop(url, jobs, a.trials, a.kills, root, rng)
+                finally:
+                    if kind == "postgres":
+                        _drop(url)
                 ok = (r["complete"] == r["target"] == r["distinct"] and not r["missing_folders"]
                       and r["resume_rc"] == 0 and r["verify_rc"] == 0)
                 rows.append((kind, jobs, r, ok))

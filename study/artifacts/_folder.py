@@ -103,16 +103,35 @@ def _written_by(folder: Path) -> dict[str, Any] | None:
     return None
 
 
-def claim_folder(folder: Path, study: str, storage: str, token: str | None) -> None:
+def _same_trials(folder: Path, stored: dict[int, dict[str, Any]]) -> bool:
+    """Whether the folder's trial files are trials of the stored study (same number, training
+    seed and parameters): how a study from before tokens is recognised under another URL."""
+    files = sorted(folder.glob("trial-*/trial.json"))[:5]
+    if not files or not stored:
+        return False
+    for p in files:
+        d = _read_json(p)
+        t = stored.get(d.get("number"))  # type: ignore[arg-type]
+        if t is None or t["seed"] != d.get("train_seed"):
+            return False
+        if any(t["params"].get(k) != v for k, v in (d.get("params") or {}).items()):
+            return False
+    return True
+
+
+def claim_folder(folder: Path, study: str, storage: str, token: str | None,
+                 stored: dict[int, dict[str, Any]] | None = None) -> None:
     """Make ``folder`` this study's, or refuse it in one line, before anything is written.
 
     A results folder holds the trials of one study of one storage. The same study name in
     another storage (``--storage B.log`` beside ``sqlite:///A.db``, one ``--results``) would
     otherwise take A's trial folders for its own. ``storage`` is the run's
     ``storage_identity``; ``token`` the study's creation token in that storage (None when the
-    study is not there yet). The folder is the study's when the tokens agree (a storage and
-    its results moved elsewhere together stay one study), or when it was written through this
-    same storage (a study deleted and made again there, or one from before tokens). The owner
+    study is not there yet); ``stored``: that study's trials (number → training seed and
+    parameters). The folder is the study's when the tokens agree (a storage and its results
+    moved elsewhere together stay one study), when it was written through this same storage
+    (a study deleted and made again there, or one from before tokens), or, for a study from
+    before tokens, when its trial files are the stored study's trials. The owner
     is recorded in :data:`OWNER_FILE`; a folder made before owner files is judged by what its
     trial files recorded.
     """
@@ -120,6 +139,8 @@ def claim_folder(folder: Path, study: str, storage: str, token: str | None) -> N
     if owner:
         same_study = bool(token) and owner.get("token") == token
         same_storage = owner.get("storage") == storage and owner.get("study") == study
+        if not (same_study or same_storage) and not owner.get("token") and not token:
+            same_study = _same_trials(folder, stored or {})  # both from before tokens
         if not (same_study or same_storage):
             raise LinkadaptError(
                 f"results folder {folder} holds study '{owner.get('study')}' of storage "
@@ -128,9 +149,19 @@ def claim_folder(folder: Path, study: str, storage: str, token: str | None) -> N
         if (folder / OWNER_FILE).is_file() and (same_study or token is None):
             return  # recorded already (a moved folder keeps its file: nothing is rewritten)
     folder.mkdir(parents=True, exist_ok=True)
+    path = folder / OWNER_FILE
     tmp = folder / f"{OWNER_FILE}.{os.getpid()}-{uuid.uuid4().hex[:8]}"
     tmp.write_text(json.dumps({"study": study, "storage": storage, "token": token}) + "\n")
-    os.replace(tmp, folder / OWNER_FILE)
+    try:
+        if path.is_file():  # this study's, recorded before its token existed: add the token
+            os.replace(tmp, path)
+            return
+        try:
+            os.link(tmp, path)  # first owner wins: two storages starting at once cannot both
+        except FileExistsError:
+            claim_folder(folder, study, storage, token, stored)  # judged by the winner's file
+    finally:
+        tmp.unlink(missing_ok=True)
 
 
 def check_owner(folder: Path, meta: dict[str, Any]) -> None:

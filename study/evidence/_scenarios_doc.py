@@ -41,6 +41,8 @@ from ._plan import (
 
 #: The references shown on each scenario: the limit, the two classical bars and const.
 REFS = ("genie", "fbl-la", "causal", "const")
+#: Seeds a learner needs before a verdict is drawn from its interval (the plan's count).
+MIN_SEEDS = SCENARIO_SEEDS
 #: Bootstrap settings (one seed: the same evidence gives the same intervals).
 N_RESAMPLES = 10_000
 BOOT_SEED = 0
@@ -80,6 +82,12 @@ class LearnerResult:
     def all_feasible(self) -> bool:
         return bool(self.seeds) and all(s.edge is not None for s in self.seeds)
 
+    @property
+    def preliminary(self) -> bool:
+        """Fewer seeds than planned: intervals are shown, verdicts withheld (with two seeds a
+        percentile interval lies inside their range, so it says little)."""
+        return len(self.seeds) < MIN_SEEDS
+
 
 @dataclass
 class ScenarioResult:
@@ -102,7 +110,7 @@ class ScenarioResult:
         seed counts by the four rules."""
         return [lr.algo for lr in self.learners
                 if lr.verdicts.get("fbl-la") == "better" and lr.verdicts.get("causal") == "better"
-                and not lr.fails]
+                and not lr.fails and not lr.preliminary]
 
 
 def _learner(algo: str, scores: list[SeedScore], refs: dict[str, RefRow]) -> LearnerResult:
@@ -141,14 +149,26 @@ def scenario_result(storage_url: str, scenario: str, results: str = "") -> Scena
         ls = opened.get(name)
         if ls is None:
             continue
-        rows = [trial_row(t) for t in ls.study.get_trials(
-            deepcopy=False, states=(TrialState.COMPLETE,))]
-        if not rows:
+        m = ls.meta
+        if (m.get("scenario") != cfg.to_dict() or m.get("seed") != 0 or m.get("algo") != algo
+                or m.get("agent") != "conditioned" or int(m.get("agent_seed", 0)) != i):
+            raise LinkadaptError(f"study '{name}' is not the plan's ({algo}, conditioned, "
+                                 f"scenario {scenario}, aligned, study seed 0, agent seed {i}); "
+                                 "rename it")
+        every = ls.study.get_trials(deepcopy=False)
+        rows = [trial_row(t) for t in every if t.state == TrialState.COMPLETE]
+        if not rows and not any(t.state == TrialState.FAIL for t in every):
+            continue  # not evaluated yet (its agent may still be training)
+        n = int(m["preset"]["test_episodes"])
+        if points and n != test_episodes:
+            raise LinkadaptError(f"study '{name}' tests on {n} episodes, the others of "
+                                 f"{scenario} on {test_episodes}: its seeds are not comparable")
+        test_episodes = n
+        if not rows:  # every trial failed: a seed that reached no edge, never left out
+            per_algo[algo].append(SeedScore(name, i, len(every), 0, None))
+            points.append({"algo": algo, "seed": i, "energy_fraction": np.nan, "f1": np.nan,
+                           "feasible": False})
             continue
-        if ls.meta.get("scenario") != cfg.to_dict() or ls.meta.get("seed") != 0:
-            raise LinkadaptError(f"study '{name}' is not the plan's (scenario {scenario}, "
-                                 "aligned, study seed 0): its test slots differ; rename it")
-        test_episodes = int(ls.meta["preset"]["test_episodes"])
         cpu = float(rows[0].get("shared_agent_seconds") or 0.0) + sum(
             float(r.get("wall_seconds") or 0.0) for r in rows)
         per_algo[algo].append(SeedScore(name, i, len(rows), sum(r["feasible"] for r in rows),
@@ -197,6 +217,9 @@ def scenario_section(r: ScenarioResult, figure: str | None = None) -> list[str]:
     if r.winners:
         lines.append(f"**Yes: {', '.join(r.winners)} beat{'s' if len(r.winners) == 1 else ''} "
                      "both fbl-la and `causal` with 95 % confidence.**")
+    elif any(lr.preliminary for lr in r.learners):
+        lines.append(f"**Not answered yet: fewer than {MIN_SEEDS} seeds of a learner have "
+                     "landed; the intervals below are preliminary and no verdict is drawn.**")
     else:
         lines.append("**No learner beats both fbl-la and `causal` with 95 % confidence here.**")
     lines += ["", "| policy | seeds (feasible) | edge energy IQM [95 % CI] | mean [95 % CI] | "
@@ -213,6 +236,8 @@ def scenario_section(r: ScenarioResult, figure: str | None = None) -> list[str]:
         words = ("; ".join(_said(lr.verdicts.get(b), b) for b in ("fbl-la", "causal"))
                  if lr.iqm is not None else
                  ("needs ≥ 2 seeds" if n < 2 else f"{n - k} of {n} seeds never feasible"))
+        if lr.preliminary and lr.iqm is not None:
+            words = f"preliminary ({n} of {MIN_SEEDS} seeds): {words}"
         if lr.fails:
             words += "; best seed fails: " + ", ".join(lr.fails)
         lines.append(f"| {lr.algo} | {n} ({k}) | {shown} | {_iv(lr.mean)} | {x_fbl} | "
@@ -284,6 +309,8 @@ def scenarios_markdown(results: list[ScenarioResult], storage: str,
             ans = "not trained yet"
         elif r.winners:
             ans = f"yes: {', '.join(r.winners)}"
+        elif any(lr.preliminary for lr in r.learners):
+            ans = "not answered yet (preliminary)"
         else:
             ans = "no"
         seeds = ", ".join(f"{lr.algo} {len(lr.seeds)}" for lr in r.learners) or "0"

@@ -27,21 +27,24 @@ from ._config import StudyConfig, check_metadata
 from ._sampling import make_sampler
 
 
-def existing_token(cfg: StudyConfig) -> str | None:
-    """The creation token of ``cfg``'s study in its storage, read without writing anything:
-    None when the storage file or the study does not exist yet (or predates tokens). A server
-    that does not answer fails here, in one line, as it would in ``open_study``."""
+def existing_study(cfg: StudyConfig) -> tuple[str | None, dict[int, dict[str, Any]]]:
+    """``cfg``'s study as its storage holds it, read without writing anything: its creation
+    token (None when the storage file or the study does not exist yet, or predates tokens)
+    and, per trial number, the training seed and parameters each trial recorded. A server that
+    does not answer fails here, in one line, as it would in ``open_study``."""
     url = resolve_url(cfg.storage)
     path = Path(url) if is_journal(url) else sqlite_path(url)
     if path is not None and not path.is_file():
-        return None
+        return None, {}
     storage = open_storage(cfg.storage, cfg.heartbeat_interval, cfg.grace_period, create=False)
     try:
         sid = storage.get_study_id_from_name(cfg.study_name)
     except KeyError:
-        return None
+        return None, {}
     token = storage.get_study_user_attrs(sid).get(TOKEN_KEY)
-    return str(token) if token else None
+    trials = {t.number: {"seed": t.user_attrs.get("seed"), "params": dict(t.params)}
+              for t in storage.get_all_trials(sid, deepcopy=False)}
+    return (str(token) if token else None), trials
 
 
 def open_study(cfg: StudyConfig, create: bool = True) -> optuna.Study:
@@ -51,32 +54,42 @@ def open_study(cfg: StudyConfig, create: bool = True) -> optuna.Study:
     sampler = make_sampler(cfg.sampler, cfg.seed)
     existing = {s.study_name for s in optuna.get_all_study_summaries(storage)}
     if name in existing:
-        study = optuna.load_study(study_name=name, storage=storage, sampler=sampler)
-        stored = study.user_attrs.get(META_KEY)
-        deadline = time.monotonic() + 2
-        while stored is None and time.monotonic() < deadline:  # its creator may be mid-way
-            time.sleep(0.2)
-            stored = study.user_attrs.get(META_KEY)
-        if stored is None:
-            if study.get_trials(deepcopy=False):
-                raise LinkadaptError(
-                    f"study '{name}' in {redact(cfg.storage)} is not a linkadapt study; "
-                    f"choose another --study or remove it with `linkadapt delete --study {name}`"
-                )
-            # Half-made: created by a run killed before it wrote the metadata. Complete it.
-            _write_metadata(study, wanted)
-            stored = study.user_attrs.get(META_KEY)
-        check_metadata(stored, wanted, name)
-        return study
+        return _load_existing(cfg, storage, sampler, wanted)
     if not create:
         raise LinkadaptError(f"no study '{name}' in {redact(cfg.storage)}")
-    study = with_retries(lambda: optuna.create_study(
-        study_name=name, storage=storage, sampler=sampler,
-        directions=["minimize", "minimize"], load_if_exists=True,
-    ))
-    if META_KEY not in study.user_attrs:
-        _write_metadata(study, wanted)
+    try:  # only the process that really creates the study writes its token and metadata
+        study = with_retries(lambda: optuna.create_study(
+            study_name=name, storage=storage, sampler=sampler,
+            directions=["minimize", "minimize"], load_if_exists=False,
+        ))
+    except optuna.exceptions.DuplicatedStudyError:  # another host created it meanwhile
+        return _load_existing(cfg, storage, sampler, wanted)
+    _write_metadata(study, wanted)
     check_metadata(study.user_attrs[META_KEY], wanted, name)
+    return study
+
+
+def _load_existing(cfg: StudyConfig, storage: Any, sampler: Any, wanted: dict[str, Any]
+                   ) -> optuna.Study:
+    """An existing study, once its creator has written its metadata (or completed here if
+    that creator died first); a mismatch with ``wanted`` is refused."""
+    name = cfg.study_name
+    study = optuna.load_study(study_name=name, storage=storage, sampler=sampler)
+    stored = study.user_attrs.get(META_KEY)
+    deadline = time.monotonic() + 2
+    while stored is None and time.monotonic() < deadline:  # its creator may be mid-way
+        time.sleep(0.2)
+        stored = study.user_attrs.get(META_KEY)
+    if stored is None:
+        if study.get_trials(deepcopy=False):
+            raise LinkadaptError(
+                f"study '{name}' in {redact(cfg.storage)} is not a linkadapt study; "
+                f"choose another --study or remove it with `linkadapt delete --study {name}`"
+            )
+        # Half-made: created by a run killed before it wrote the metadata. Complete it.
+        _write_metadata(study, wanted)
+        stored = study.user_attrs.get(META_KEY)
+    check_metadata(stored, wanted, name)
     return study
 
 

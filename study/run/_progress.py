@@ -108,8 +108,10 @@ class ProgressBar:
         return min(c["complete"], self.target) * (self.per_trial or 1) + in_flight
 
     def _show(self, c: dict[str, int]) -> None:
+        # refresh=False: the bar draws at its own pace (mininterval), not at every update
         self.bar.set_postfix(trials=f"{min(c['complete'], self.target)}/{self.target}",
-                             feasible=c["feasible"], running=c["running"], failed=c["fail"])
+                             feasible=c["feasible"], running=c["running"], failed=c["fail"],
+                             refresh=False)
 
     def update(self, *_: Any) -> None:
         with self._lock:
@@ -120,7 +122,7 @@ class ProgressBar:
                     deepcopy=False, states=(TrialState.RUNNING,)))}
                 in_flight = steps_in_flight(self.folder, running)
             n = min(self._n(c, in_flight), self.bar.total)
-            if n > self.bar.n:  # never backwards: a failed trial's steps stay counted as spent
+            if n > self.bar.n:  # never backwards (a failed trial's steps: held until passed)
                 self.bar.update(n - self.bar.n)
             self._show(c)
 

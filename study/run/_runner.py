@@ -19,7 +19,7 @@ from linkadapt.study.core import LinkadaptError
 from linkadapt.study.storage import AVAILABILITY, count_states, storage_identity, study_token
 
 from ._config import StudyConfig, check_study_name
-from ._open import existing_token, open_study
+from ._open import existing_study, open_study
 from ._parallel import run_parallel
 from ._progress import ProgressBar
 from ._recovery import recover
@@ -87,7 +87,8 @@ def run_study(cfg: StudyConfig) -> StudyResult:
     # Before the study is opened (or created): a folder of another storage's study is refused
     # with nothing written, in either storage.
     identity = storage_identity(cfg.storage)
-    claim_folder(folder, cfg.study_name, identity, existing_token(cfg))
+    token, stored = existing_study(cfg)
+    claim_folder(folder, cfg.study_name, identity, token, stored)
     study = open_study(cfg)
     claim_folder(folder, cfg.study_name, identity, study_token(study))  # its token, once made
     recover(study, folder, cfg.grace_period)

@@ -223,6 +223,7 @@ def run_worker(cfg: StudyConfig, on_trial: Any = None) -> WorkerReport:
             time.sleep(0.2)
             continue
         finished: list[optuna.trial.FrozenTrial] = []
+        objective.current = None  # set by the objective once its trial runs
         try:
             study.optimize(objective, n_trials=1, catch=(Exception,), gc_after_trial=False,
                            callbacks=[_Collect(finished)])
@@ -236,11 +237,12 @@ def run_worker(cfg: StudyConfig, on_trial: Any = None) -> WorkerReport:
             _check_study_still_there(cfg, study, objective.token, objective.current)
             disk = _machine_error(e)
             if disk is not None:  # Optuna masks it ("Should not reach."): name the real cause
+                which = (f"; trial {objective.current} is re-queued then"
+                         if objective.current is not None else "")
                 raise LinkadaptError(
                     f"the storage could not be written ({disk.strerror or disk}): free space "
-                    f"(or make it writable) and run the same command; trial "
-                    f"{objective.current} is re-queued then") from None
-            if not _finished_elsewhere(study, objective.current):
+                    f"(or make it writable) and run the same command{which}") from None
+            if objective.current is None or not _finished_elsewhere(study, objective.current):
                 raise
             print(f"linkadapt: trial {objective.current} of study '{cfg.study_name}' was "
                   "failed by another process (its heartbeat looked stale); going on",
@@ -297,6 +299,13 @@ def _machine_error(e: BaseException) -> OSError | None:
         seen.add(id(x))
         if isinstance(x, OSError) and x.errno in _FATAL_ERRNOS:
             return x
+        # SQLite reports a full disk as sqlite3.OperationalError, which is no OSError
+        text = str(x).lower()
+        if type(x).__name__ == "OperationalError" and (
+                "disk is full" in text or "readonly database" in text):
+            return OSError(errno.ENOSPC if "full" in text else errno.EROFS,
+                           "database or disk is full" if "full" in text
+                           else "read-only database")
         x = x.__cause__ or x.__context__
     return None
 

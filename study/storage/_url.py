@@ -67,8 +67,15 @@ def redact(text: str) -> str:
             if len(secret) >= _MIN_SECRET_ANYWHERE:
                 text = text.replace(secret, "***")
             url = hidden
+    text = _SEVERAL_AT.sub(lambda m: f"{m['head']}***@", text)
     text = _PASSWORD.sub(lambda m: f"{m['head']}***{m['tail']}", text)
     return _QUERY_PASSWORD.sub(lambda m: f"{m['head']}***", text)
+
+
+#: ``scheme://user:pa@ss/x@host``: with several "@" before the query no parser can tell where
+#: the password ends (such a URL is refused); all up to the last "@" is hidden.
+_SEVERAL_AT = re.compile(r"(?P<head>[A-Za-z][\w+.-]*://[^:/@\s]*:)[^?\s]*@(?=[^@?\s]*$|"
+                         r"[^@?\s]*[?\s])")
 
 
 def check_url(url: str) -> None:
@@ -95,7 +102,7 @@ def check_url(url: str) -> None:
             f"unknown storage scheme '{scheme}' in '{redact(url)}' (expected sqlite:///PATH, "
             "postgresql://user@host/db, mysql://user@host/db or a path ending in .log)"
         ) from None
-    if u.host and "@" in u.host:
+    if u.host and "@" in u.host or url.partition("?")[0].count("@") > 1:
         raise LinkadaptError(
             f"storage URL '{redact(url)}': the password holds an unencoded '@'; write it as "
             "%40 (SQLAlchemy would read what follows as the host name)")
@@ -158,20 +165,24 @@ def storage_identity(url: str) -> str:
     the driver dropped (``postgresql+psycopg2`` is ``postgresql``) and no password."""
     url = resolve_url(url)
     if is_journal(url):
-        return str(Path(url).absolute())
+        return str(Path(url).resolve())
     db = sqlite_path(url) if url.startswith("sqlite:") else None
     if db is not None:
-        return f"sqlite:///{db.absolute()}"
+        return f"sqlite:///{db.resolve()}"
     from sqlalchemy.engine import make_url
 
     try:
         u = make_url(url)
     except Exception:  # noqa: BLE001 - check_url has refused what does not parse
         return redact(url)
-    backend = u.get_backend_name()
-    port = f":{u.port}" if u.port else ""
+    backend = {"postgres": "postgresql"}.get(u.get_backend_name(), u.get_backend_name())
+    port = u.port or _DEFAULT_PORTS.get(backend)
     user = f"{u.username}@" if u.username else ""
-    return f"{backend}://{user}{u.host or ''}{port}/{u.database or ''}"
+    host = (u.host or "").lower()
+    return f"{backend}://{user}{host}{f':{port}' if port else ''}/{u.database or ''}"
+
+
+_DEFAULT_PORTS = {"postgresql": 5432, "mysql": 3306, "mariadb": 3306}
 
 
 def sqlite_path(url: str) -> Path | None:

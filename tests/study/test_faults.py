@@ -397,3 +397,53 @@ def test_a_storage_moved_with_its_results_is_still_its_study(run_cli, tmp_path: 
                            "--results", str(new / "res"), "--trials", "2", *REF)
     assert rc == 0, err
     assert "2/2 complete" in out
+
+
+def test_a_study_from_before_tokens_moved_with_its_results_still_resumes(
+        run_cli, tmp_path: Path) -> None:
+    """No token on either side: its trial files are matched against the stored trials."""
+    import shutil
+
+    import optuna
+
+    from linkadapt.study.storage import TOKEN_KEY
+    from linkadapt.study.storage._open import open_storage
+
+    old, new = tmp_path / "old", tmp_path / "new"
+    old.mkdir()
+    rc, _, err = run_cli("run", "--storage", f"sqlite:///{old / 's.db'}", "--study", "m",
+                         "--results", str(old / "res"), "--trials", "2", *REF)
+    assert rc == 0, err
+    # make it look as a study made before tokens and owner files
+    study = optuna.load_study(study_name="m", storage=open_storage(f"sqlite:///{old / 's.db'}"))
+    study.set_user_attr(TOKEN_KEY, None)
+    (old / "res" / "m" / ".owner.json").unlink()
+    for p in (old / "res" / "m").glob("trial-*/trial.json"):
+        d = json.loads(p.read_text())
+        d.pop("study_token")
+        p.write_text(json.dumps(d))
+    shutil.move(old, new)
+    rc, out, err = run_cli("run", "--storage", f"sqlite:///{new / 's.db'}", "--study", "m",
+                           "--results", str(new / "res"), "--trials", "3", *REF)
+    assert rc == 0, err
+    # and another storage's study of that name is still refused
+    rc, out, err = run_cli("run", "--storage", str(tmp_path / "other.log"), "--study", "m",
+                           "--results", str(new / "res"), "--trials", "3", *REF)
+    assert rc == 2 and "holds study 'm'" in err, err
+
+
+def test_one_storage_spelt_two_ways_has_one_identity() -> None:
+    from linkadapt.study.storage import storage_identity
+
+    assert storage_identity("postgres://U@DB.example/x") == \
+        storage_identity("postgresql+psycopg2://U@db.example:5432/x")
+    assert storage_identity("sqlite:///a/../x.db?timeout=5") == storage_identity("sqlite:///x.db")
+    assert storage_identity("postgresql://u@h/x") != storage_identity("postgresql://u@h/y")
+
+
+def test_a_password_with_two_unencoded_ats_is_refused_and_hidden(run_cli,
+                                                                 tmp_path: Path) -> None:
+    rc, out, err = run_cli("run", "--storage", "postgresql://u:p@ss/x@127.0.0.1:5432/db",
+                           "--results", str(tmp_path / "res"), *REF)
+    assert rc == 2 and len(err.strip().splitlines()) == 1, err
+    assert "%40" in err and "ss/x" not in err and "p@ss" not in err

@@ -11,10 +11,9 @@ import pandas as pd
 import pytest
 from scipy import stats
 
-from linkadapt.envs import episode_seeds, formulation, scenario_config
-from linkadapt.study.evidence import scenarios_info
+from linkadapt.envs import formulation, scenario_config
 from linkadapt.study.evidence._plan import scenario_plan, scenario_study_name
-from linkadapt.study.evidence._scenarios_doc import N_RESAMPLES, REFS
+from linkadapt.study.evidence._scenarios_doc import N_RESAMPLES
 from linkadapt.study.run import StudyConfig, run_study
 
 
@@ -46,26 +45,52 @@ def seeded(tmp_path_factory: pytest.TempPathFactory) -> tuple[str, Path]:
     return url, root
 
 
-def test_intervals_are_scipy_bootstrap_over_the_seeds(seeded: tuple[str, Path]) -> None:
-    url, _ = seeded
-    (res,) = scenarios_info(url, ("block",))
-    (sac,) = res.learners
-    assert [s.agent_seed for s in sac.seeds] == [0, 1]
-    assert set(res.refs) <= set(REFS) and "genie" in res.refs
-    # references are measured on the studies' own test slots
-    fbl = res.refs.get("fbl-la")
-    if fbl is not None:
-        again = fbl.run(episode_seeds(0, 20))
-        assert again["energy_fraction"] == fbl.summary["energy_fraction"]
-    e = sac.edges
-    if sac.iqm is None:  # a seed never feasible at this budget: no interval, said so
-        assert not sac.all_feasible
-        return
-    ci = stats.bootstrap((e,), np.mean, n_resamples=N_RESAMPLES, method="percentile",
+def _scores(edges: list[float | None]) -> list:
+    from linkadapt.study.evidence._scenarios_doc import SeedScore
+
+    return [SeedScore(f"s{i}", i, 20, 0 if e is None else 5,
+                      {"number": 0, "feasible": e is not None,
+                       "energy_fraction": 0.5 if e is None else e, "f1": 1e-3,
+                       "feasible_episode_fraction": 0.95 if e is not None else 0.5,
+                       "obs_dependence_db": 5.0})
+            for i, e in enumerate(edges)]
+
+
+def _refs(**energies: float) -> dict:
+    from linkadapt.study.evidence._judge import RefRow
+
+    cfg = scenario_config("block", formulation("aligned"))
+    return {k.replace("_", "-"): RefRow(k, k, cfg, {}, {"energy_fraction": v, "f1": 1e-3})
+            for k, v in energies.items()}
+
+
+def test_intervals_are_scipy_bootstrap_over_fixed_seed_scores() -> None:
+    from linkadapt.study.evidence._scenarios_doc import _learner
+
+    e = [0.031, 0.036, 0.029, 0.040, 0.033]
+    lr = _learner("sac", _scores(e), _refs(fbl_la=0.072, causal=0.0313, const=0.24))
+    # analysis._seedstats resamples each task's seeds in sorted order (its module docstring)
+    ci = stats.bootstrap((np.sort(e),), np.mean, n_resamples=N_RESAMPLES, method="percentile",
                          random_state=np.random.default_rng(0)).confidence_interval
-    assert sac.mean.point == pytest.approx(e.mean())
-    assert sac.mean.low == pytest.approx(ci.low, rel=0.05)
-    assert sac.mean.high == pytest.approx(ci.high, rel=0.05)
+    assert lr.mean.point == pytest.approx(np.mean(e))
+    assert (lr.mean.low, lr.mean.high) == pytest.approx((ci.low, ci.high), rel=1e-12)
+    assert lr.iqm.point == pytest.approx(stats.trim_mean(e, 0.25))
+    assert lr.verdicts == {"fbl-la": "better", "causal": "tie"}  # causal lies inside
+    assert lr.poi["fbl-la"].point == 1.0 and not lr.preliminary
+
+
+def test_fewer_seeds_than_planned_give_no_verdict_and_a_failed_seed_counts() -> None:
+    from linkadapt.study.evidence._scenarios_doc import ScenarioResult, _learner
+
+    refs = _refs(fbl_la=0.072, causal=0.0313, const=0.24)
+    two = _learner("sac", _scores([0.020, 0.021]), refs)  # both far below both bars
+    assert two.preliminary and two.verdicts["causal"] == "better"
+    res = ScenarioResult("block", "", 1000, 500, refs, [two])
+    assert res.winners == []  # withheld: 2 of 5 seeds
+    five = _learner("sac", _scores([0.020, 0.021, 0.019, 0.022, 0.020]), refs)
+    assert ScenarioResult("block", "", 1000, 500, refs, [five]).winners == ["sac"]
+    failed = _learner("sac", _scores([0.020, 0.021, None, 0.022, 0.020]), refs)
+    assert failed.iqm is None and not failed.all_feasible  # no flattering interval
 
 
 def test_results_cli_writes_markdown_csv_and_figure(seeded: tuple[str, Path], cli_in) -> None:
