@@ -111,12 +111,19 @@ class SB3Adapter(Adapter):
         from ._sb3 import SB3Policy, StepsCallback, build_model, parameters_finite
 
         env = InXLinkEnv(cfg)
-        menv = Monitor(OmegaConditioned(env, *condition) if condition is not None else env)
+        # SB3's standard logs beside the model: monitor.csv (one row per training episode:
+        # reward, length, time) and progress.csv (the learner's own losses, as rl-zoo keeps)
+        menv = Monitor(OmegaConditioned(env, *condition) if condition is not None else env,
+                       filename=str(folder / "monitor.csv"))
         menv.reset(seed=seed)
-        model = build_model(name, menv, hp, seed, steps)
+        model = build_model(name, menv, hp, seed, steps, log_folder=folder)
         t0 = time.perf_counter()
-        model.learn(total_timesteps=steps, progress_bar=False,
-                    callback=StepsCallback(progress) if progress is not None else None)
+        try:
+            model.learn(total_timesteps=steps, progress_bar=False,
+                        callback=StepsCallback(progress) if progress is not None else None)
+        finally:
+            menv.close()
+            model.logger.close()
         seconds = time.perf_counter() - t0
         if not parameters_finite(model):
             raise TrialError(f"{name} diverged: non-finite policy parameters")

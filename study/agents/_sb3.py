@@ -13,7 +13,7 @@ import torch
 from stable_baselines3 import A2C, DDPG, PPO, SAC, TD3
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback
-from stable_baselines3.common.logger import Logger
+from stable_baselines3.common.logger import CSVOutputFormat, Logger
 from stable_baselines3.common.noise import NormalActionNoise
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
@@ -44,9 +44,13 @@ class SharedMlp(BaseFeaturesExtractor):
 
 
 def build_model(
-    algo: str, env: gym.Env, hp: dict[str, Any], seed: int, total_steps: int
+    algo: str, env: gym.Env, hp: dict[str, Any], seed: int, total_steps: int,
+    log_folder: Path | None = None,
 ) -> BaseAlgorithm:
-    """An untrained SB3 model of ``algo`` on ``env`` with hyperparameters ``hp`` (see _registry)."""
+    """An untrained SB3 model of ``algo`` on ``env`` with hyperparameters ``hp`` (see _registry).
+
+    ``log_folder``: SB3's logger writes its ``progress.csv`` there (else nowhere).
+    """
     hp = dict(hp)
     net = list(hp.pop("net"))
     if hp.pop("ent_auto", False):  # SAC's automatic entropy tuning (--space tune samples it)
@@ -78,8 +82,9 @@ def build_model(
     model = SB3_CLASSES[algo]("MlpPolicy", env, **kw)
     if kw.get("tensorboard_log") is None:
         # Without a logger of its own, every learn() makes an empty tempdir/SB3-<time> folder
-        # (logger.configure); a logger that writes nowhere leaves none.
-        model.set_logger(Logger(folder=None, output_formats=[]))
+        # (logger.configure); ours writes progress.csv into the trial's folder, or nowhere.
+        formats = [CSVOutputFormat(str(log_folder / "progress.csv"))] if log_folder else []
+        model.set_logger(Logger(folder=None, output_formats=formats))
     return model
 
 

@@ -42,3 +42,25 @@ def test_an_unknown_hyperparameter_is_refused_with_the_closest_name(run_cli,
     assert rc == 2 and err.strip() == \
         "linkadapt: error: ql has no hyperparameter 'alhpa'; did you mean 'alpha'?"
     assert not (tmp_path / "results").exists()
+
+
+def test_a_trial_keeps_sb3s_standard_logs(run_cli, tmp_path: Path) -> None:
+    """monitor.csv (Monitor) and progress.csv (SB3's logger), as rl-zoo users look for."""
+    import pandas as pd
+
+    res = tmp_path / "res"
+    rc, out, err = run_cli("run", "--algo", "td3", "--storage", f"sqlite:///{tmp_path / 's.db'}",
+                           "--study", "logs", "--results", str(res), "--trials", "1",
+                           "--train-episodes", "4", "--test-episodes", "3", "--set",
+                           "episode_slots=100", "--no-progress", timeout=300)
+    assert rc == 0, err
+    folder = res / "logs" / "trial-0"
+    monitor = pd.read_csv(folder / "monitor.csv", skiprows=1)  # first line: JSON header
+    assert list(monitor.columns[:3]) == ["r", "l", "t"] and len(monitor) == 4
+    assert (monitor["l"] == 100).all()
+    progress = pd.read_csv(folder / "progress.csv")
+    assert "time/total_timesteps" in progress.columns and len(progress) >= 1
+    assert int(progress["time/total_timesteps"].iloc[-1]) <= 400
+    # the curve linkadapt draws is the same episodes' mean reward per slot
+    curve = pd.read_csv(folder / "train_curve.csv")
+    assert len(curve) == 4
