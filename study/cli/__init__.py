@@ -38,6 +38,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--version", action="version", version=f"linkadapt {__version__}")
     sub = p.add_subparsers(dest="cmd", required=True, parser_class=_Parser)
     for add in (_tools.add_evaluate, _tools.add_scenario, _study.add_run, _study.add_status,
+                _study.add_trials,
                 _evidence.add_report, _study.add_delete, _evidence.add_evidence,
                 _evidence.add_results, _evidence.add_compare, _evidence.add_judge,
                 _evidence.add_robustness,

@@ -120,6 +120,55 @@ def add_status(sub: argparse._SubParsersAction) -> None:
     st.set_defaults(func=cmd_status)
 
 
+#: Columns of ``linkadapt trials`` by default (``--columns`` names any of the trials table's).
+TRIAL_COLUMNS = ("study", "number", "state", "w1", "param", "param_value", "f1",
+                 "energy_fraction", "feasible", "feasible_episode_fraction")
+
+
+def cmd_trials(a: argparse.Namespace) -> int:
+    """Every trial of the studies, one row each, as a table, CSV or JSON (``optuna trials -f``)."""
+    import math
+
+    from linkadapt.analysis import ReportError
+    from linkadapt.study.evidence import load_trials
+
+    try:
+        df = load_trials(a.storage, a.studies or None)
+    except ReportError as e:
+        raise LinkadaptError(str(e)) from None
+    cols = [c.strip() for c in a.columns.split(",") if c.strip()] if a.columns \
+        else list(TRIAL_COLUMNS)
+    unknown = [c for c in cols if c not in df.columns]
+    if unknown:
+        raise LinkadaptError(f"no column {', '.join(unknown)} in the trials table (it has: "
+                             f"{', '.join(df.columns)})")
+    df = df[cols]
+    if a.format == "csv":
+        sys.stdout.write(df.to_csv(index=False))
+        return 0
+    records = [{k: (None if isinstance(v, float) and not math.isfinite(v) else
+                    v.item() if hasattr(v, "item") else v) for k, v in r.items()}
+               for r in df.to_dict("records")]
+    if a.format == "json":
+        print(json.dumps(records, allow_nan=False, default=str))
+    else:
+        print(table(records, cols) if records else "no trials")
+    return 0
+
+
+def add_trials(sub: argparse._SubParsersAction) -> None:
+    tr = sub.add_parser("trials", help="every trial of the studies, as a table, CSV or JSON")
+    storage_arg(tr)
+    tr.add_argument("--study", dest="studies", action="append", default=[],
+                    help="a study (repeat; default: every study)")
+    tr.add_argument("--format", "-f", default="table", choices=["table", "csv", "json"],
+                    help="output format (default: %(default)s)")
+    tr.add_argument("--columns", default=None,
+                    help="comma-separated columns of the trials table (default: "
+                         + ",".join(TRIAL_COLUMNS) + ")")
+    tr.set_defaults(func=cmd_trials)
+
+
 def add_delete(sub: argparse._SubParsersAction) -> None:
     de = sub.add_parser("delete", help="remove a study and its trials from a storage")
     storage_arg(de)

@@ -103,3 +103,28 @@ def test_scenario_lists_every_setting_the_sparse_ones_too(tmp_path: Path) -> Non
     assert {f.name for f in dataclasses.fields(ScenarioConfig)} <= listed
     assert any(line.startswith("obs_history ") and " 0 " in line
                for line in r.stdout.splitlines())
+
+
+def test_trials_lists_every_trial_as_table_csv_and_json(tmp_path: Path) -> None:
+    """``optuna trials -f`` for linkadapt studies: the same rows in three formats."""
+    import io
+    import json
+
+    import pandas as pd
+
+    db = f"sqlite:///{tmp_path / 's.db'}"
+    r = _cli(["run", "--storage", db, "--algo", "fbl-la", "--study", "t", "--trials", "3",
+              "--test-episodes", "2", "--set", "episode_slots=20", "--no-progress"], tmp_path)
+    assert r.returncode == 0, r.stderr
+    js = json.loads(_cli(["trials", "--storage", db, "-f", "json"], tmp_path).stdout)
+    csv = pd.read_csv(io.StringIO(_cli(["trials", "--storage", db, "-f", "csv"],
+                                       tmp_path).stdout))
+    text = _cli(["trials", "--storage", db, "--study", "t"], tmp_path).stdout
+    assert [x["number"] for x in js] == list(csv["number"]) == [0, 1, 2]
+    assert [x["energy_fraction"] for x in js] == pytest.approx(list(csv["energy_fraction"]))
+    assert all(x["param"] == "margin_db" and x["state"] == "COMPLETE" for x in js)
+    assert len(text.strip().splitlines()) == 2 + 3 and text.startswith("study")
+    r = _cli(["trials", "--storage", db, "--columns", "number,nope"], tmp_path)
+    assert r.returncode == 2 and "no column nope" in r.stderr
+    r = _cli(["trials", "--storage", db, "--study", "missing"], tmp_path)
+    assert r.returncode == 2 and r.stderr.strip() == f"linkadapt: error: no study 'missing' in {db}"
