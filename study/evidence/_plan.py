@@ -32,14 +32,23 @@ ABLATIONS: dict[str, dict[str, object]] = {
 }
 
 
-#: The scenario plan (issue "where does learning pay?"): one ω1-conditioned agent per
-#: (learner, scenario, training seed), every seed of a scenario on that scenario's common test
-#: slots (study seed 0, ``agent_seed`` 0..4). Two phases: the first two scenarios (those the
-#: other learners are asked for too), then the rest; within a phase the seed loop is
-#: outermost, so an interrupted plan holds n seeds of each of its scenarios rather than 5 of one.
+#: The scenario plan (issue "where does learning pay?"): one study per (learner, scenario,
+#: training seed), every seed of a scenario on that scenario's common test slots (study seed 0,
+#: ``agent_seed`` 0, 1, ...). SB3 learners train one ω1-conditioned agent per seed (its front);
+#: QL, which has no conditioned mode, trains per trial over sampled ω1. Three phases, most
+#: important first: SAC and DDPG with 5 seeds on the paper's channel and on ar1 at 100 Hz; TD3,
+#: PPO, A2C and QL with 3 seeds there; SAC and DDPG with 5 seeds on the other four. Within a
+#: phase the seed loop is outermost, so an interrupted plan holds n seeds of each of its
+#: scenarios rather than all seeds of one.
 SCENARIO_LEARNERS = ("sac", "ddpg")
 SCENARIO_ORDER = ("block", "ar1-100", "block-5", "ar1-500", "half-busy", "strong-inr")
 SCENARIO_SEEDS = 5
+OTHER_LEARNERS = ("td3", "ppo", "a2c", "ql")
+OTHER_SEEDS = 3
+#: (learners, scenarios, seeds) of each phase, in order.
+SCENARIO_PHASES = ((SCENARIO_LEARNERS, SCENARIO_ORDER[:2], SCENARIO_SEEDS),
+                   (OTHER_LEARNERS, SCENARIO_ORDER[:2], OTHER_SEEDS),
+                   (SCENARIO_LEARNERS, SCENARIO_ORDER[2:], SCENARIO_SEEDS))
 #: Trials of a conditioned study: ω1 points at which the one agent is evaluated (its front).
 SCENARIO_TRIALS = 20
 PLANS = ("formulation", "scenarios")
@@ -80,22 +89,30 @@ def plan(storage: str, results: str) -> list[PlannedStudy]:
 
 
 def scenario_study_name(algo: str, scenario: str, agent_seed: int) -> str:
-    return f"{algo}-cond-{scenario}-s{agent_seed}"
+    mode = "trial" if algo == "ql" else "cond"  # QL trains per trial (no conditioned mode)
+    return f"{algo}-{mode}-{scenario}-s{agent_seed}"
 
 
 def scenario_plan(storage: str, results: str) -> list[PlannedStudy]:
-    """The scenario plan's studies, seeds outermost (see ``SCENARIO_ORDER``)."""
+    """The scenario plan's studies, phase by phase, seeds outermost (``SCENARIO_PHASES``)."""
     assert set(SCENARIO_ORDER) == set(SCENARIOS), "every scenario of the suite is planned"
     base = StudyConfig(storage=storage, results=results, progress=False, seed=0,
                        preset="aligned", space="aligned", agent="conditioned",
                        trials=SCENARIO_TRIALS)
     aligned = formulation("aligned")
-    phases = (SCENARIO_ORDER[:2], SCENARIO_ORDER[2:])
-    return [PlannedStudy(f"{algo}/{scen}", dataclasses.replace(
-                base, algo=algo, agent_seed=i, scenario=scenario_config(scen, aligned),
-                study=scenario_study_name(algo, scen, i)))
-            for phase in phases for i in range(SCENARIO_SEEDS) for scen in phase
-            for algo in SCENARIO_LEARNERS]
+    out = []
+    for learners, scenarios, seeds in SCENARIO_PHASES:
+        for i in range(seeds):
+            for scen in scenarios:
+                for algo in learners:
+                    cfg = dataclasses.replace(base, algo=algo, agent_seed=i,
+                                              scenario=scenario_config(scen, aligned),
+                                              study=scenario_study_name(algo, scen, i))
+                    if algo == "ql":  # 41 grid points per dimension, as docs/results.md's QL
+                        cfg = dataclasses.replace(cfg, agent="per-trial",
+                                                  scenario=cfg.scenario.replace(ql_bins=41))
+                    out.append(PlannedStudy(f"{algo}/{scen}", cfg))
+    return out
 
 
 def parse_part(text: str) -> tuple[int, int]:

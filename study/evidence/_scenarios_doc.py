@@ -32,17 +32,15 @@ from linkadapt.study.storage import open_studies
 from ._judge import DEPENDENCE_DB, RefRow, judged_trial, reference_rows, trial_row, verdict
 from ._judge import fmt_fixed as _f
 from ._plan import (
-    SCENARIO_LEARNERS,
+    OTHER_SEEDS,
     SCENARIO_ORDER,
     SCENARIO_SEEDS,
     SCENARIO_TRIALS,
-    scenario_study_name,
+    scenario_plan,
 )
 
 #: The references shown on each scenario: the limit, the two classical bars and const.
 REFS = ("genie", "fbl-la", "causal", "const")
-#: Seeds a learner needs before a verdict is drawn from its interval (the plan's count).
-MIN_SEEDS = SCENARIO_SEEDS
 #: Bootstrap settings (one seed: the same evidence gives the same intervals).
 N_RESAMPLES = 10_000
 BOOT_SEED = 0
@@ -73,6 +71,7 @@ class LearnerResult:
     poi: dict[str, Any] = field(default_factory=dict)  # bar -> PoiInterval
     verdicts: dict[str, str] = field(default_factory=dict)  # bar -> better/tie/worse (IQM)
     fails: list[str] = field(default_factory=list)  # the four rules the best seed fails
+    planned: int = SCENARIO_SEEDS  # seeds the plan trains (verdicts wait for all of them)
 
     @property
     def edges(self) -> np.ndarray:
@@ -86,7 +85,7 @@ class LearnerResult:
     def preliminary(self) -> bool:
         """Fewer seeds than planned: intervals are shown, verdicts withheld (with two seeds a
         percentile interval lies inside their range, so it says little)."""
-        return len(self.seeds) < MIN_SEEDS
+        return len(self.seeds) < self.planned
 
 
 @dataclass
@@ -113,8 +112,9 @@ class ScenarioResult:
                 and not lr.fails and not lr.preliminary]
 
 
-def _learner(algo: str, scores: list[SeedScore], refs: dict[str, RefRow]) -> LearnerResult:
-    lr = LearnerResult(algo, scores)
+def _learner(algo: str, scores: list[SeedScore], refs: dict[str, RefRow],
+             planned: int = SCENARIO_SEEDS) -> LearnerResult:
+    lr = LearnerResult(algo, scores, planned=planned)
     best = judged_trial([s.judged for s in scores if s.judged])
     if best is not None:
         lr.fails = verdict(best, refs)
@@ -138,21 +138,26 @@ def _learner(algo: str, scores: list[SeedScore], refs: dict[str, RefRow]) -> Lea
 def scenario_result(storage_url: str, scenario: str, results: str = "") -> ScenarioResult:
     """One scenario of the plan: its references and every seed study found in the storage."""
     cfg = scenario_config(scenario, formulation("aligned"))
-    names = {(a, i): scenario_study_name(a, scenario, i)
-             for a in SCENARIO_LEARNERS for i in range(SCENARIO_SEEDS)}
-    opened = {ls.name: ls for ls in open_studies(storage_url, list(names.values()),
+    planned = [p.config for p in scenario_plan(storage_url, results or "results")
+               if p.label == f"{p.config.algo}/{scenario}"]
+    opened = {ls.name: ls for ls in open_studies(storage_url, [c.study_name for c in planned],
                                                  missing_ok=True)}
     test_episodes = 1000
-    per_algo: dict[str, list[SeedScore]] = {a: [] for a in SCENARIO_LEARNERS}
+    per_algo: dict[str, list[SeedScore]] = {}
+    counts: dict[str, int] = {}
+    for c in planned:
+        per_algo.setdefault(c.algo, [])
+        counts[c.algo] = counts.get(c.algo, 0) + 1
     points: list[dict[str, Any]] = []
-    for (algo, i), name in names.items():
+    for c in planned:
+        algo, i, name = c.algo, c.agent_seed, c.study_name
         ls = opened.get(name)
         if ls is None:
             continue
-        m = ls.meta
-        if (m.get("scenario") != cfg.to_dict() or m.get("seed") != 0 or m.get("algo") != algo
-                or m.get("agent") != "conditioned" or int(m.get("agent_seed", 0)) != i):
-            raise LinkadaptError(f"study '{name}' is not the plan's ({algo}, conditioned, "
+        m, want = ls.meta, c.metadata()
+        if any(m.get(k, {"agent_seed": 0}.get(k)) != want[k]
+               for k in ("algo", "agent", "agent_seed", "seed", "scenario")):
+            raise LinkadaptError(f"study '{name}' is not the plan's ({algo}, {c.agent}, "
                                  f"scenario {scenario}, aligned, study seed 0, agent seed {i}); "
                                  "rename it")
         every = ls.study.get_trials(deepcopy=False)
@@ -177,7 +182,7 @@ def scenario_result(storage_url: str, scenario: str, results: str = "") -> Scena
                     "f1": r["f1"], "feasible": r["feasible"]} for r in rows]
     # No seed trained yet: no test slots to measure the bars on (and nothing to compare).
     refs = reference_rows(cfg, episode_seeds(0, test_episodes), REFS) if points else {}
-    learners = [_learner(a, s, refs) for a, s in per_algo.items() if s]
+    learners = [_learner(a, s, refs, counts[a]) for a, s in per_algo.items() if s]
     res = ScenarioResult(scenario, SCENARIOS[scenario].meaning, test_episodes,
                          cfg.episode_slots, refs, learners, points=points)
     done = [lr for lr in learners if lr.iqm is not None]
@@ -218,8 +223,8 @@ def scenario_section(r: ScenarioResult, figure: str | None = None) -> list[str]:
         lines.append(f"**Yes: {', '.join(r.winners)} beat{'s' if len(r.winners) == 1 else ''} "
                      "both fbl-la and `causal` with 95 % confidence.**")
     elif any(lr.preliminary for lr in r.learners):
-        lines.append(f"**Not answered yet: fewer than {MIN_SEEDS} seeds of a learner have "
-                     "landed; the intervals below are preliminary and no verdict is drawn.**")
+        lines.append("**Not answered yet: not every planned seed of a learner has landed; "
+                     "the intervals below are preliminary and no verdict is drawn.**")
     else:
         lines.append("**No learner beats both fbl-la and `causal` with 95 % confidence here.**")
     lines += ["", "| policy | seeds (feasible) | edge energy IQM [95 % CI] | mean [95 % CI] | "
@@ -237,7 +242,7 @@ def scenario_section(r: ScenarioResult, figure: str | None = None) -> list[str]:
                  if lr.iqm is not None else
                  ("needs ≥ 2 seeds" if n < 2 else f"{n - k} of {n} seeds never feasible"))
         if lr.preliminary and lr.iqm is not None:
-            words = f"preliminary ({n} of {MIN_SEEDS} seeds): {words}"
+            words = f"preliminary ({n} of {lr.planned} seeds): {words}"
         if lr.fails:
             words += "; best seed fails: " + ", ".join(lr.fails)
         lines.append(f"| {lr.algo} | {n} ({k}) | {shown} | {_iv(lr.mean)} | {x_fbl} | "
@@ -272,7 +277,7 @@ def scenarios_markdown(results: list[ScenarioResult], storage: str,
     figures = figures or {}
     seeds = [s for r in results for lr in r.learners for s in lr.seeds]
     cpu_h = sum(s.cpu_seconds for s in seeds) / 3600
-    planned = len(SCENARIO_ORDER) * len(SCENARIO_LEARNERS) * SCENARIO_SEEDS
+    planned = len(scenario_plan(storage, "results"))
     head = [
         "# Where does learning pay? The scenario suite",
         "",
@@ -280,9 +285,13 @@ def scenarios_markdown(results: list[ScenarioResult], storage: str,
         f"evidence --plan scenarios` (storage `{storage}`), {datetime.date.today().isoformat()},"
         f" on {platform.machine()} with {os.cpu_count()} cores. Do not edit.",
         "",
-        f"Each learner trains one ω1-conditioned agent per training seed ({SCENARIO_SEEDS} "
-        "planned, `--agent-seed 0..4`), 200,000 slots each under the aligned formulation; its "
-        f"front is the agent evaluated at {SCENARIO_TRIALS} ω1 points. A seed's score is the "
+        "Each SB3 learner trains one ω1-conditioned agent per training seed (`--agent-seed`; "
+        f"SAC and DDPG {SCENARIO_SEEDS} seeds on every scenario, TD3, PPO and A2C "
+        f"{OTHER_SEEDS} on block and ar1-100), 200,000 slots each under the aligned "
+        f"formulation; its front is the agent evaluated at {SCENARIO_TRIALS} ω1 points. QL, "
+        f"which has no conditioned mode, trains {SCENARIO_TRIALS} trials over sampled ω1 per "
+        f"seed ({OTHER_SEEDS} seeds). A learner gets a verdict once all its planned seeds have "
+        "landed; before that its interval is marked preliminary. A seed's score is the "
         "energy of its least-energy feasible point (its feasibility edge). All seeds and all "
         "references of a scenario face the same 1000 × 500 unseen test slots (study seed 0). "
         "Intervals: 95 % stratified bootstrap over seeds (scipy, "
@@ -313,8 +322,8 @@ def scenarios_markdown(results: list[ScenarioResult], storage: str,
             ans = "not answered yet (preliminary)"
         else:
             ans = "no"
-        seeds = ", ".join(f"{lr.algo} {len(lr.seeds)}" for lr in r.learners) or "0"
-        head.append(f"| {r.name} | {ans} (seeds: {seeds}) |")
+        seeds = ", ".join(f"{lr.algo} {len(lr.seeds)}/{lr.planned}" for lr in r.learners)
+        head.append(f"| {r.name} | {ans}{f' (seeds landed: {seeds})' if seeds else ''} |")
     body = [line for r in results for line in scenario_section(r, figures.get(r.name))]
     return "\n".join([*head, "", *body])
 

@@ -22,13 +22,18 @@ def test_scenario_plan_covers_the_suite_seeds_outermost() -> None:
 
     p = scenario_plan("sqlite:///x.db", "r")
     names = [x.config.study_name for x in p]
-    assert len(names) == len(set(names)) == 2 * 5 * len(SCENARIOS)
+    # SAC and DDPG: 5 seeds everywhere; TD3, PPO, A2C, QL: 3 seeds on block and ar1-100
+    assert len(names) == len(set(names)) == 2 * 5 * len(SCENARIOS) + 4 * 3 * 2
     # the first phase holds every seed of block and ar1-100 before any other scenario
     first = p[:20]
     assert {x.config.scenario.fading for x in first} == {"block", "ar1"}
+    assert {x.config.algo for x in first} == {"sac", "ddpg"}
     assert [x.config.agent_seed for x in first[::4]] == [0, 1, 2, 3, 4]
+    second = p[20:44]
+    assert {x.config.algo for x in second} == {"td3", "ppo", "a2c", "ql"}
     for x in p:  # every seed of a scenario shares its test slots
-        assert x.config.seed == 0 and x.config.agent == "conditioned"
+        assert x.config.seed == 0
+        assert x.config.agent == ("per-trial" if x.config.algo == "ql" else "conditioned")
         x.config.validate()
 
 
