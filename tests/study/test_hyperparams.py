@@ -1,5 +1,6 @@
 """``--hyperparams KEY=VALUE`` (rl-zoo's ``--hyperparams``): set on top of the space, stored
-with the study, locked on resume, and what the trained model really used (real SB3 training)."""
+with the study, locked on resume, and what the trained model really used; and SB3's standard
+logs beside it (real SB3 training)."""
 
 from __future__ import annotations
 
@@ -7,7 +8,9 @@ import json
 import zipfile
 from pathlib import Path
 
-ARGS = ["--train-episodes", "1", "--test-episodes", "3", "--set", "episode_slots=200",
+import pandas as pd
+
+ARGS = ["--train-episodes", "4", "--test-episodes", "3", "--set", "episode_slots=50",
         "--no-progress"]
 
 
@@ -26,6 +29,14 @@ def test_overrides_reach_the_model_and_are_locked(run_cli, tmp_path: Path) -> No
         data = json.loads(z.read("data"))
     assert data["batch_size"] == 32 and data["learning_rate"] == 5e-4
     assert data["policy_kwargs"]["net_arch"]["pi"] == [32, 32]
+    # SB3's standard logs beside the model, as rl-zoo users look for them: monitor.csv
+    # (Monitor: one row per training episode) and progress.csv (SB3's logger)
+    folder = res / "h" / "trial-0"
+    monitor = pd.read_csv(folder / "monitor.csv", skiprows=1)  # first line: a JSON header
+    assert list(monitor.columns[:3]) == ["r", "l", "t"] and list(monitor["l"]) == [50] * 4
+    progress = pd.read_csv(folder / "progress.csv")
+    assert int(progress["time/total_timesteps"].iloc[-1]) == 200
+    assert len(pd.read_csv(folder / "train_curve.csv")) == 4  # the same four episodes
     # a resume with other overrides would mix two settings in one study
     rc, out, err = run_cli(*base, "--trials", "2", "--hyperparams", "learning_rate=1e-3")
     assert rc == 2 and "different hyperparams" in err and len(err.strip().splitlines()) == 1
@@ -42,25 +53,3 @@ def test_an_unknown_hyperparameter_is_refused_with_the_closest_name(run_cli,
     assert rc == 2 and err.strip() == \
         "linkadapt: error: ql has no hyperparameter 'alhpa'; did you mean 'alpha'?"
     assert not (tmp_path / "results").exists()
-
-
-def test_a_trial_keeps_sb3s_standard_logs(run_cli, tmp_path: Path) -> None:
-    """monitor.csv (Monitor) and progress.csv (SB3's logger), as rl-zoo users look for."""
-    import pandas as pd
-
-    res = tmp_path / "res"
-    rc, out, err = run_cli("run", "--algo", "td3", "--storage", f"sqlite:///{tmp_path / 's.db'}",
-                           "--study", "logs", "--results", str(res), "--trials", "1",
-                           "--train-episodes", "4", "--test-episodes", "3", "--set",
-                           "episode_slots=100", "--no-progress", timeout=300)
-    assert rc == 0, err
-    folder = res / "logs" / "trial-0"
-    monitor = pd.read_csv(folder / "monitor.csv", skiprows=1)  # first line: JSON header
-    assert list(monitor.columns[:3]) == ["r", "l", "t"] and len(monitor) == 4
-    assert (monitor["l"] == 100).all()
-    progress = pd.read_csv(folder / "progress.csv")
-    assert "time/total_timesteps" in progress.columns and len(progress) >= 1
-    assert int(progress["time/total_timesteps"].iloc[-1]) <= 400
-    # the curve linkadapt draws is the same episodes' mean reward per slot
-    curve = pd.read_csv(folder / "train_curve.csv")
-    assert len(curve) == 4
