@@ -354,6 +354,37 @@ def robustness_section(cells: list[Any], episodes: int) -> list[str]:
             matrix_markdown(cells)]
 
 
+def plan_section(results: list[ScenarioResult], storage: str) -> list[str]:
+    """What the plan has cost and what it will: per learner, the measured core-seconds of a
+    seed study (its agent's training and its trials' evaluations) and the studies left."""
+    plan = scenario_plan(storage, "results")
+    done: dict[str, list[float]] = {}
+    for r in results:
+        for lr in r.learners:
+            done.setdefault(lr.algo, []).extend(s.cpu_seconds for s in lr.seeds if s.cpu_seconds)
+    landed = {s.study for r in results for lr in r.learners for s in lr.seeds}
+    lines = ["## The plan's cost", "",
+             "Core-seconds per seed study as measured here, on a 2-core machine running both "
+             "plan shares and other work (not an idle figure); the projection multiplies the "
+             "mean by the studies still to run.", "",
+             "| learner | studies landed | planned | core-hours per study (mean) | "
+             "projected core-hours left |", "|---|---|---|---|---|"]
+    total_left = 0.0
+    for algo in dict.fromkeys(p.config.algo for p in plan):
+        planned = [p for p in plan if p.config.algo == algo]
+        left = sum(p.config.study_name not in landed for p in planned)
+        secs = done.get(algo, [])
+        mean = sum(secs) / len(secs) / 3600 if secs else None
+        proj = f"{mean * left:.1f}" if mean is not None else "not measured yet"
+        if mean is not None:
+            total_left += mean * left
+        lines.append(f"| {algo} | {len(planned) - left} | {len(planned)} | "
+                     f"{f'{mean:.2f}' if mean is not None else '–'} | {proj} |")
+    lines += ["", f"Left, for the learners measured: {total_left:.1f} core-hours, about "
+              f"{total_left / 2:.1f} h on 2 cores.", ""]
+    return lines
+
+
 def seed_rows(results: list[ScenarioResult]) -> list[dict[str, Any]]:
     """One row per (scenario, learner, seed) and per reference: the CSV beside the Markdown."""
     rows: list[dict[str, Any]] = []
@@ -422,7 +453,7 @@ def write_scenarios(storage_url: str, out: str = "docs/scenarios.md",
                                   episodes=robustness_episodes, storage=storage_url)
         extra = robustness_section(cells, robustness_episodes)
     tmp = path.with_suffix(path.suffix + ".tmp")
-    tmp.write_text("\n".join([scenarios_markdown(results, storage_url, figures), *extra])
-                   + "\n")
+    tmp.write_text("\n".join([scenarios_markdown(results, storage_url, figures), *extra,
+                             *plan_section(results, storage_url)]) + "\n")
     os.replace(tmp, path)
     return results

@@ -115,6 +115,8 @@ def test_results_cli_writes_markdown_csv_and_figure(seeded: tuple[str, Path], cl
     assert "### fbl-la" in robust and "### causal" in robust
     assert robust.count("| block |") >= 2  # a row trained on block for each reference
     assert "| trained on ↓ / run on → | block | ar1-100 |" in robust
+    cost = text[text.index("## The plan's cost"):]
+    assert "| sac | 2 | 30 |" in cost and "| td3 | 0 | 6 | – | not measured yet |" in cost
     table = pd.read_csv(out.with_suffix(".csv"))
     sac = table[table["policy"] == "sac"]
     assert list(sac["agent_seed"]) == [0, 1] and set(table["scenario"]) == {"block"}
