@@ -18,7 +18,7 @@ def fmt(value: object, digits: int = 4, *, decimals: int | None = None, missing:
     """
     if isinstance(value, bool | np.bool_):
         return "yes" if value else "no"
-    if value is None:
+    if value is None or type(value).__name__ == "NAType":  # pandas' NA (an Int64 gap)
         return missing
     if isinstance(value, int | np.integer):
         return str(int(value))

@@ -182,6 +182,9 @@ def compute_fronts(
     for col in ("non_dominated", "supported", "on_hull", "representative"):
         fronts[col] = fronts[col].astype(bool)
     summary = pd.DataFrame(rows, columns=list(SUMMARY_COLUMNS))
+    # trial numbers stay integers beside an algorithm without one (NaN made them 3.0)
+    for col in ("min_energy_trial", "representative"):
+        summary[col] = pd.to_numeric(summary[col], errors="coerce").astype("Int64")
     return Fronts(fronts, summary, ref_t, scale_t, algos, frozenset(learner_algos(df)))
 
 

@@ -136,6 +136,12 @@ def test_compute_fronts(storage: tuple[str, Path]) -> None:
     s = fr.summary.set_index("algo")
     assert s.loc["ppo", "status"] == "no feasible trial" and s.loc["ppo", "feasible"] == 0
     assert s.loc["ppo", "hypervolume"] == 0.0
+    # trial numbers are written as integers beside an algorithm without one (were "3.0")
+    import io
+
+    csv = pd.read_csv(io.StringIO(fr.summary.to_csv(index=False)), dtype=str)
+    for col in ("min_energy_trial", "representative"):
+        assert all(v.isdigit() for v in csv[col].dropna()) and csv[col].isna().any()
     sac = fr.fronts[fr.fronts["algo"] == "sac"].sort_values("number")
     # feasible sac trials 0,1,2,3,4,6: (2e-3, .35) and (1e-2, .6) dominated by (1e-3, .3)
     assert sac["number"].tolist() == [0, 1, 2, 3, 4, 6]
