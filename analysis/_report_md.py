@@ -205,6 +205,10 @@ def _tail_lines(info: ReportInfo) -> list[str]:
             [[r.study, r.param, f"{r.importance:.3f}"]
              for r in info.importances.itertuples(index=False)]))
         lines.append("")
+    else:  # say why importance.csv holds only its header
+        lines += ["## Hyperparameter importance", "",
+                  "None to show: no study sampled its hyperparameters (`--space tune`), so "
+                  "importance.csv holds only its header.", ""]
     lines += ["## Training time per step (ms)", ""]
     lines.append(markdown_table(
         ["algo", "trials", "mean", "std", "train steps"],

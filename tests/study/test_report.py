@@ -190,6 +190,8 @@ def test_write_report_end_to_end(
         assert _pixel_std(out / f"{stem}.png") > 0.02, stem
     for name in ("trials.csv", "fronts.csv", "summary.csv", "train_time.csv", "REPORT.md"):
         assert (out / name).is_file(), name
+    # no tuned study: REPORT.md says why importance.csv is only a header
+    assert "no study sampled its hyperparameters" in (out / "REPORT.md").read_text()
     _check_print_ready(out / "pareto.png", out / "pareto.pdf")
 
     trials = pd.read_csv(out / "trials.csv")
