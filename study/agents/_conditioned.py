@@ -209,6 +209,7 @@ def _build(cfg: Any, study: optuna.Study, folder: Path,
     scenario = cfg.scenario
     steps = cfg.shared_train_episodes * scenario.episode_slots
     hp = hyperparameters(spec, cfg.space, None, cfg.hp_overrides())
+    train_hp = {**hp, "device": cfg.resolved_device()}  # the device is no hyperparameter
     low, high = spec.sweep.low, spec.sweep.high
     seed = shared_train_seed(cfg.seed, cfg.agent_seed)
     for p in folder.glob(f".{SHARED_DIR}.partial-*"):  # a dead builder's: we hold the lock
@@ -220,7 +221,7 @@ def _build(cfg: Any, study: optuna.Study, folder: Path,
     tmp.mkdir()
     try:
         report = (lambda n: progress(n, steps)) if progress is not None else None
-        t = spec.adapter.train(spec.name, scenario, steps, seed, hp, {}, tmp, report,
+        t = spec.adapter.train(spec.name, scenario, steps, seed, train_hp, {}, tmp, report,
                                condition=(low, high))
         if progress is not None:
             progress(t.steps, steps)

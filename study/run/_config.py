@@ -62,6 +62,9 @@ class StudyConfig:
         None, "training episodes of the conditioned agent (default: 4 × the preset's "
         "training episodes)")
     scenario: ScenarioConfig = field(default_factory=ScenarioConfig, metadata={"doc": "scenario"})
+    device: str = _opt(
+        "cpu", "torch device SB3 learners train on: cpu, cuda, cuda:N or auto (the test phase "
+        "always runs on the CPU; default: cpu)")
     tensorboard: str | None = _opt(
         None, "folder for SB3's TensorBoard logs of every trial (optional: pip install "
         "tensorboard; default: none)")
@@ -94,6 +97,32 @@ class StudyConfig:
             return self.shared_episodes
         return 4 * self.resolved_preset().train_episodes
 
+    def resolved_device(self) -> str:
+        """``device`` with ``auto`` resolved (cuda when torch sees one, else cpu)."""
+        if self.device != "auto":
+            return self.device
+        import torch
+
+        return "cuda" if torch.cuda.is_available() else "cpu"
+
+    def _check_device(self) -> None:
+        d = self.device
+        if d in ("cpu", "auto"):
+            return
+        if not (d == "cuda" or (d.startswith("cuda:") and d[5:].isdigit())):
+            raise LinkadaptError(f"unknown --device '{d}' (choose cpu, cuda, cuda:N or auto)")
+        if get_algo(self.algo).kind != "sb3":
+            raise LinkadaptError(f"--device applies to SB3 learners; '{self.algo}' has no torch "
+                                 "model")
+        import torch
+
+        if not torch.cuda.is_available():
+            raise LinkadaptError(f"--device {d}: torch {torch.__version__} sees no CUDA device "
+                                 "here; use --device cpu (or auto)")
+        if ":" in d and int(d[5:]) >= torch.cuda.device_count():
+            raise LinkadaptError(f"--device {d}: only {torch.cuda.device_count()} CUDA "
+                                 "device(s) here")
+
     def hp_overrides(self) -> dict[str, Any]:
         """``--hyperparams`` as a dict (checked against the algorithm's hyperparameters)."""
         return parse_hyperparams(get_algo(self.algo), list(self.hyperparams))
@@ -111,6 +140,7 @@ class StudyConfig:
                 f"unknown space '{self.space}' (choose from {', '.join(SPACES)})"
             )
         self.hp_overrides()  # an unknown name or a malformed item is refused here
+        self._check_device()
         if self.w1 is not None:
             if not 0.0 < self.w1 < 1.0:
                 raise LinkadaptError(f"--w1 must lie in (0, 1), got {self.w1:g}")

@@ -36,6 +36,7 @@ class TrialSpec:
     params: dict[str, float] = field(default_factory=dict)  # reference sweep parameter
     tensorboard: str | None = None  # SB3's tensorboard_log folder (run name: trial-N)
     shared: Any = None  # the study's SharedAgent under --agent conditioned: evaluated, not trained
+    device: str = "cpu"  # torch device SB3 trains on (the test phase runs on the CPU)
 
 
 @dataclass
@@ -80,6 +81,8 @@ def _train(
     hp = dict(spec.hyperparameters)
     if spec.tensorboard and spec.algo.kind == "sb3":
         hp["tensorboard_log"] = spec.tensorboard
+    if spec.device != "cpu" and spec.algo.kind == "sb3":  # not a hyperparameter: not stored
+        hp["device"] = spec.device
     t = spec.algo.adapter.train(spec.algo.name, cfg, spec.train_episodes * cfg.episode_slots,
                                 spec.train_seed, hp, spec.params, tmp, progress)
     return t.policy, t.curve, t.steps, t.seconds

@@ -101,12 +101,13 @@ class _Objective:
         w1, params, hp, train_seed = self._sample(trial)
         tspec = TrialSpec(spec, scenario.replace(w1=w1), self.preset.train_episodes,
                           self.test_seeds, train_seed, hp, params, cfg.tensorboard,
-                          self.shared)
+                          self.shared, cfg.resolved_device())
         artifact_dir = self.folder / f"trial-{trial.number}"
         meta = {"study": cfg.study_name, "number": trial.number, "algo": spec.name,
                 "kind": spec.kind, "scenario": tspec.scenario.to_dict(), "params": params,
                 "hyperparameters": hp, "train_seed": train_seed, "w1": w1,
-                "storage": recorded_url(cfg.storage), "study_token": self.token}
+                "storage": recorded_url(cfg.storage), "study_token": self.token,
+                "device": tspec.device if spec.kind == "sb3" else None}
         beat = _journal_heartbeat(trial, cfg.heartbeat_interval) \
             if is_journal(cfg.storage) else contextlib.nullcontext()
         try:

@@ -53,3 +53,23 @@ def test_an_unknown_hyperparameter_is_refused_with_the_closest_name(run_cli,
     assert rc == 2 and err.strip() == \
         "linkadapt: error: ql has no hyperparameter 'alhpa'; did you mean 'alpha'?"
     assert not (tmp_path / "results").exists()
+
+
+def test_device_is_checked_in_one_line_and_auto_trains_where_it_can(run_cli,
+                                                                     tmp_path: Path) -> None:
+    import torch
+
+    res = tmp_path / "res"
+    base = ["run", "--algo", "sac", "--storage", f"sqlite:///{tmp_path / 's.db'}",
+            "--results", str(res), "--trials", "1", "--train-episodes", "1",
+            "--test-episodes", "2", "--set", "episode_slots=50", "--no-progress"]
+    rc, out, err = run_cli(*base, "--device", "tpu")
+    assert rc == 2 and "unknown --device 'tpu'" in err and not res.exists()
+    if not torch.cuda.is_available():
+        rc, out, err = run_cli(*base, "--device", "cuda")
+        assert rc == 2 and len(err.strip().splitlines()) == 1 and "sees no CUDA device" in err
+        assert not res.exists()
+    rc, out, err = run_cli(*base, "--device", "auto", "--study", "dev", timeout=300)
+    assert rc == 0, err
+    want = "cuda" if torch.cuda.is_available() else "cpu"
+    assert json.loads((res / "dev" / "trial-0" / "trial.json").read_text())["device"] == want
