@@ -10,6 +10,7 @@ from . import _metrics as metrics
 from ._batch import (
     TEST_STREAM,
     TRAIN_STREAM,
+    VALIDATION_STREAM,
     SimResult,
     SlotArrays,
     draw_gains,
@@ -98,6 +99,7 @@ __all__ = [
     "SWEEP_PARAMS",
     "TEST_STREAM",
     "TRAIN_STREAM",
+    "VALIDATION_STREAM",
     "ConfigError",
     "EpisodeChannel",
     "InXLinkEnv",

@@ -25,6 +25,8 @@ from ._protocol import Policy
 #: Spawn keys that keep seed streams apart: test episodes never reuse a training seed.
 TRAIN_STREAM = 0x7A1
 TEST_STREAM = 0x7E57
+#: Validation episodes seen during training (``--eval-freq``): never a test episode.
+VALIDATION_STREAM = 0x7A11D
 
 
 def episode_seeds(seed: int, n: int, stream: int = TEST_STREAM) -> list[int]:

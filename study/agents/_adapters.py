@@ -39,11 +39,13 @@ class Adapter:
 
     def train(self, name: str, cfg: ScenarioConfig, steps: int, seed: int,
               hp: dict[str, Any], params: dict[str, float], folder: Path,
-              progress: Progress = None, condition: tuple[float, float] | None = None
-              ) -> Trained:
+              progress: Progress = None, condition: tuple[float, float] | None = None,
+              validation: tuple[int, list[int]] | None = None) -> Trained:
         """Train from scratch and save the model into ``folder / model_file``.
 
-        ``condition=(low, high)``: train one ω1-conditioned agent (envs.OmegaConditioned)."""
+        ``condition=(low, high)``: train one ω1-conditioned agent (envs.OmegaConditioned).
+        ``validation=(every, seeds)``: run it on those validation episodes every ``every``
+        steps (``--eval-freq``; SB3 learners)."""
         raise NotImplementedError
 
     def load(self, name: str, path: Path, scenario: ScenarioConfig, seed: int) -> Any:
@@ -65,7 +67,7 @@ class ReferenceAdapter(Adapter):
         return kw
 
     def train(self, name, cfg, steps, seed, hp, params, folder, progress=None,
-              condition=None) -> Trained:
+              condition=None, validation=None) -> Trained:
         policy = make_reference(name, cfg, **self.kwargs(name, params, seed))
         (folder / self.model_file).write_text(json.dumps({"params": params}))
         return Trained(policy, [], 0, 0.0)
@@ -79,7 +81,7 @@ class QLAdapter(Adapter):
     kind, model_file = "ql", "model.npz"
 
     def train(self, name, cfg, steps, seed, hp, params, folder, progress=None,
-              condition=None) -> Trained:
+              condition=None, validation=None) -> Trained:
         from linkadapt.envs import InXLinkEnv
 
         from ._ql import QLearner
@@ -103,12 +105,19 @@ class SB3Adapter(Adapter):
     kind, model_file = "sb3", "model.zip"
 
     def train(self, name, cfg, steps, seed, hp, params, folder, progress=None,
-              condition=None) -> Trained:
+              condition=None, validation=None) -> Trained:
+        from stable_baselines3.common.callbacks import CallbackList
         from stable_baselines3.common.monitor import Monitor
 
         from linkadapt.envs import InXLinkEnv, OmegaConditioned
 
-        from ._sb3 import SB3Policy, StepsCallback, build_model, parameters_finite
+        from ._sb3 import (
+            SB3Policy,
+            StepsCallback,
+            ValidationCallback,
+            build_model,
+            parameters_finite,
+        )
 
         env = InXLinkEnv(cfg)
         # SB3's standard logs beside the model: monitor.csv (one row per training episode:
@@ -118,9 +127,12 @@ class SB3Adapter(Adapter):
         menv.reset(seed=seed)
         model = build_model(name, menv, hp, seed, steps, log_folder=folder)
         t0 = time.perf_counter()
+        callbacks = [StepsCallback(progress)] if progress is not None else []
+        if validation is not None:  # (every, seeds): --eval-freq
+            callbacks.append(ValidationCallback(cfg, validation[1], validation[0], folder))
         try:
             model.learn(total_timesteps=steps, progress_bar=False,
-                        callback=StepsCallback(progress) if progress is not None else None)
+                        callback=CallbackList(callbacks) if callbacks else None)
         finally:
             menv.close()
             model.logger.close()

@@ -189,6 +189,37 @@ class StepsCallback(BaseCallback):
         return True
 
 
+class ValidationCallback(BaseCallback):
+    """SB3's ``EvalCallback`` on linkadapt's metrics: every ``every`` training steps the
+    deterministic policy runs on fixed validation episodes (``seeds``, of their own stream,
+    never the test seeds) through the batched simulator. Each run is a row of
+    ``evaluations.csv``; the model with the best validation reward so far is kept as
+    ``best_model.zip``. Training itself is untouched (no RNG of it is drawn from), and the
+    trial is still tested on its final model, as the paper's Algorithm 1 does."""
+
+    COLUMNS = ("timesteps", "mean_reward", "energy_fraction", "f1", "feasible_episode_fraction")
+
+    def __init__(self, cfg: Any, seeds: list[int], every: int, folder: Path) -> None:
+        super().__init__()
+        self.cfg, self.seeds, self.every, self.folder = cfg, list(seeds), int(every), folder
+        self.best = -np.inf
+        (folder / "evaluations.csv").write_text(",".join(self.COLUMNS) + "\n")
+
+    def _on_step(self) -> bool:
+        if self.n_calls % self.every:
+            return True
+        from linkadapt.envs import simulate
+
+        s = simulate(SB3Policy(self.model), self.cfg, seeds=self.seeds).summary
+        row = {"timesteps": self.num_timesteps, **{k: s[k] for k in self.COLUMNS[1:]}}
+        with open(self.folder / "evaluations.csv", "a") as f:
+            f.write(",".join(str(row[k]) for k in self.COLUMNS) + "\n")
+        if s["mean_reward"] > self.best:
+            self.best = float(s["mean_reward"])
+            self.model.save(str(self.folder / "best_model.zip"))
+        return True
+
+
 def parameters_finite(model: BaseAlgorithm) -> bool:
     return all(bool(torch.isfinite(p).all()) for p in model.policy.parameters())
 

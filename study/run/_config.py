@@ -65,6 +65,12 @@ class StudyConfig:
     device: str = _opt(
         "cpu", "torch device SB3 learners train on: cpu, cuda, cuda:N or auto (the test phase "
         "always runs on the CPU; default: cpu)")
+    eval_freq: int = _opt(
+        0, "training steps between validation runs of an SB3 trial's policy on fixed "
+        "validation episodes (never test ones): evaluations.csv and best_model.zip in its "
+        "folder, as SB3's EvalCallback; the trial is still tested on its final model "
+        "(default: 0, none)")
+    eval_episodes: int = _opt(10, "validation episodes of each --eval-freq run")
     tensorboard: str | None = _opt(
         None, "folder for SB3's TensorBoard logs of every trial (optional: pip install "
         "tensorboard; default: none)")
@@ -141,6 +147,11 @@ class StudyConfig:
             )
         self.hp_overrides()  # an unknown name or a malformed item is refused here
         self._check_device()
+        if self.eval_freq < 0 or self.eval_episodes < 1:
+            raise LinkadaptError("--eval-freq must be >= 0 and --eval-episodes >= 1")
+        if self.eval_freq and (spec.kind != "sb3" or self.agent != "per-trial"):
+            raise LinkadaptError("--eval-freq applies to SB3 learners trained per trial "
+                                 f"(not '{self.algo}' with --agent {self.agent})")
         if self.w1 is not None:
             if not 0.0 < self.w1 < 1.0:
                 raise LinkadaptError(f"--w1 must lie in (0, 1), got {self.w1:g}")

@@ -37,6 +37,7 @@ class TrialSpec:
     tensorboard: str | None = None  # SB3's tensorboard_log folder (run name: trial-N)
     shared: Any = None  # the study's SharedAgent under --agent conditioned: evaluated, not trained
     device: str = "cpu"  # torch device SB3 trains on (the test phase runs on the CPU)
+    validation: tuple[int, tuple[int, ...]] | None = None  # (every, seeds): --eval-freq
 
 
 @dataclass
@@ -83,8 +84,9 @@ def _train(
         hp["tensorboard_log"] = spec.tensorboard
     if spec.device != "cpu" and spec.algo.kind == "sb3":  # not a hyperparameter: not stored
         hp["device"] = spec.device
+    val = (spec.validation[0], list(spec.validation[1])) if spec.validation else None
     t = spec.algo.adapter.train(spec.algo.name, cfg, spec.train_episodes * cfg.episode_slots,
-                                spec.train_seed, hp, spec.params, tmp, progress)
+                                spec.train_seed, hp, spec.params, tmp, progress, validation=val)
     return t.policy, t.curve, t.steps, t.seconds
 
 

@@ -14,7 +14,7 @@ from typing import Any
 import optuna
 from optuna.trial import TrialState
 
-from linkadapt.envs import TEST_STREAM, episode_seeds, train_seed
+from linkadapt.envs import TEST_STREAM, VALIDATION_STREAM, episode_seeds, train_seed
 from linkadapt.study.agents import get_algo, hyperparameters
 from linkadapt.study.artifacts import artifact_store, seal
 from linkadapt.study.core import LinkadaptError, every, host_tag
@@ -75,6 +75,8 @@ class _Objective:
         self.store = artifact_store(cfg.results)
         self.token = study_token(study)
         self.overrides = cfg.hp_overrides()
+        self.validation = (cfg.eval_freq, tuple(episode_seeds(
+            cfg.seed, cfg.eval_episodes, VALIDATION_STREAM))) if cfg.eval_freq else None
         self.shared = None
         if cfg.agent == "conditioned":  # run_study built it before any worker started
             from linkadapt.study.agents import find_shared_agent
@@ -101,7 +103,7 @@ class _Objective:
         w1, params, hp, train_seed = self._sample(trial)
         tspec = TrialSpec(spec, scenario.replace(w1=w1), self.preset.train_episodes,
                           self.test_seeds, train_seed, hp, params, cfg.tensorboard,
-                          self.shared, cfg.resolved_device())
+                          self.shared, cfg.resolved_device(), self.validation)
         artifact_dir = self.folder / f"trial-{trial.number}"
         meta = {"study": cfg.study_name, "number": trial.number, "algo": spec.name,
                 "kind": spec.kind, "scenario": tspec.scenario.to_dict(), "params": params,

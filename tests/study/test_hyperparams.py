@@ -73,3 +73,28 @@ def test_device_is_checked_in_one_line_and_auto_trains_where_it_can(run_cli,
     assert rc == 0, err
     want = "cuda" if torch.cuda.is_available() else "cpu"
     assert json.loads((res / "dev" / "trial-0" / "trial.json").read_text())["device"] == want
+
+
+def test_eval_freq_keeps_evaluations_and_best_model_and_leaves_training_alone(
+        run_cli, tmp_path: Path) -> None:
+    """SB3's EvalCallback on linkadapt's metrics, on validation episodes: the trial it rides
+    on trains and tests exactly as without it (same seed, same numbers)."""
+    res = tmp_path / "res"
+    base = ["run", "--algo", "sac", "--storage", f"sqlite:///{tmp_path / 's.db'}",
+            "--results", str(res), "--trials", "1", "--seed", "3", *ARGS]
+    rc, _, err = run_cli(*base, "--study", "plain", timeout=300)
+    assert rc == 0, err
+    rc, _, err = run_cli(*base, "--study", "val", "--eval-freq", "100", "--eval-episodes", "2",
+                         timeout=300)
+    assert rc == 0, err
+    ev = pd.read_csv(res / "val" / "trial-0" / "evaluations.csv")
+    assert list(ev["timesteps"]) == [100, 200]
+    assert set(ev.columns) >= {"mean_reward", "energy_fraction", "f1",
+                               "feasible_episode_fraction"}
+    assert zipfile.is_zipfile(res / "val" / "trial-0" / "best_model.zip")
+    metrics = [json.loads((res / s / "trial-0" / "metrics.json").read_text())
+               for s in ("plain", "val")]
+    assert metrics[0]["energy_fraction"] == metrics[1]["energy_fraction"]
+    assert metrics[0]["f1"] == metrics[1]["f1"]
+    rc, _, err = run_cli("run", "--algo", "ql", "--eval-freq", "100", *ARGS)
+    assert rc == 2 and "--eval-freq applies to SB3 learners" in err
