@@ -45,7 +45,7 @@ class InXLinkEnv(gym.Env):
       outage also costs λ (``outage_price``); with ``dual_lr > 0`` λ follows projected dual
       ascent toward the outage budget β after each episode (``outage_price`` attribute).
     - **Episode**: ``episode_slots`` steps, then ``truncated=True`` (a time limit, never
-      ``terminated``).
+      ``terminated``); ``env.spec.max_episode_steps`` says so once ``gym.make`` made it.
     - **info**: ``eps`` ε_t, ``outage``, ``run_length`` C_t, ``zeta`` ζ_t, ``blocklength`` m_t,
       ``energy`` ζ_t·m_t, ``sinr`` ρ_t, ``gain`` g_t, ``outage_price`` λ.
 
@@ -56,6 +56,21 @@ class InXLinkEnv(gym.Env):
     """
 
     metadata = {"render_modes": []}
+
+    @property
+    def spec(self) -> Any:
+        """Gymnasium's ``EnvSpec``, with ``max_episode_steps`` = this episode length: the env
+        truncates itself there, so no ``TimeLimit`` is registered (one fixed at 500 would cut
+        every episode of another ``episode_slots``), yet tools reading the spec see it."""
+        return getattr(self, "_spec", None)
+
+    @spec.setter
+    def spec(self, value: Any) -> None:
+        if value is not None and value.max_episode_steps is None:
+            import dataclasses
+
+            value = dataclasses.replace(value, max_episode_steps=self.config.episode_slots)
+        self._spec = value
 
     def __init__(self, config: ScenarioConfig | None = None, **overrides: Any) -> None:
         cfg = config or ScenarioConfig()

@@ -137,3 +137,26 @@ def test_gymnasium_make_in_a_fresh_interpreter() -> None:
                        cwd="/")
     assert r.returncode == 0, r.stderr
     assert r.stdout.strip() == "linkadapt/InXLink-v0"
+
+
+def test_spec_gives_the_episode_length_without_a_time_limit_wrapper() -> None:
+    """``env.spec.max_episode_steps`` is the scenario's episode length (Gymnasium tools read
+    it); no TimeLimit is registered, which would cut other lengths at 500."""
+    import gymnasium as gym
+    from gymnasium.wrappers import TimeLimit
+
+    from linkadapt.envs import ENV_ID, ScenarioConfig
+
+    for slots in (77, 500, 800):
+        env = gym.make(ENV_ID, config=ScenarioConfig(episode_slots=slots))
+        assert env.spec.max_episode_steps == slots
+        w = env
+        while hasattr(w, "env"):
+            assert not isinstance(w, TimeLimit)
+            w = w.env
+        env.reset(seed=1)
+        n, done = 0, False
+        while not done:
+            _, _, term, trunc, _ = env.step(env.action_space.sample())
+            n, done = n + 1, term or trunc
+        assert n == slots
