@@ -26,6 +26,9 @@ def cmd_run(a: argparse.Namespace) -> int:
         print("interrupted: finished trials are kept; run the same command to resume",
               file=sys.stderr)
         return 130
+    if res.timed_out and c["complete"] < cfg.target:
+        print(f"stopped at --timeout {cfg.timeout:g} s: run the same command to carry on",
+              file=sys.stderr)
     return 0
 
 

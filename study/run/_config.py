@@ -65,6 +65,9 @@ class StudyConfig:
     device: str = _opt(
         "cpu", "torch device SB3 learners train on: cpu, cuda, cuda:N or auto (the test phase "
         "always runs on the CPU; default: cpu)")
+    timeout: float | None = _opt(
+        None, "seconds after which a worker starts no new trial (those in flight finish; the "
+        "same command resumes; default: none)")
     eval_freq: int = _opt(
         0, "training steps between validation runs of an SB3 trial's policy on fixed "
         "validation episodes (never test ones): evaluations.csv and best_model.zip in its "
@@ -147,6 +150,8 @@ class StudyConfig:
             )
         self.hp_overrides()  # an unknown name or a malformed item is refused here
         self._check_device()
+        if self.timeout is not None and not self.timeout > 0:
+            raise LinkadaptError(f"--timeout must be > 0 seconds, got {self.timeout:g}")
         if self.eval_freq < 0 or self.eval_episodes < 1:
             raise LinkadaptError("--eval-freq must be >= 0 and --eval-episodes >= 1")
         if self.eval_freq and (spec.kind != "sb3" or self.agent != "per-trial"):

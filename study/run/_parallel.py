@@ -81,7 +81,9 @@ def _worker_entry(cfg: StudyConfig, parent: int | None = None) -> WorkerReport:
         _WORKER_DONE.set()
 
 
-def run_parallel(cfg: StudyConfig, bar: ProgressBar | None) -> tuple[list[WorkerReport], bool]:
+def run_parallel(cfg: StudyConfig, bar: ProgressBar | None,
+                 on_poll: Any = None) -> tuple[list[WorkerReport], bool]:
+    """``cfg.jobs`` workers; ``on_poll()`` runs in this process every poll (the callbacks)."""
     from joblib import Parallel, delayed
 
     parent = os.getpid()
@@ -107,6 +109,8 @@ def run_parallel(cfg: StudyConfig, bar: ProgressBar | None) -> tuple[list[Worker
             th.join(timeout=2.0)
             if bar:
                 bar.update()
+            if on_poll is not None:
+                on_poll()
     except KeyboardInterrupt:
         _interrupt_children()
         th.join(timeout=60)  # workers record their trials as FAIL, re-queue them and return

@@ -11,8 +11,12 @@ from __future__ import annotations
 
 import dataclasses
 import os
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+
+import optuna
+from optuna.trial import TrialState
 
 from linkadapt.study.artifacts import claim_folder
 from linkadapt.study.core import LinkadaptError
@@ -45,6 +49,11 @@ class StudyResult:
     counts: dict[str, int]
     interrupted: bool = False
     reports: list[WorkerReport] = field(default_factory=list)
+
+    @property
+    def timed_out(self) -> bool:
+        """A worker stopped starting trials at ``timeout`` (resume with the same command)."""
+        return any(r.timed_out for r in self.reports)
 
 
 def _shared_agent(cfg: StudyConfig, study: object) -> None:
@@ -79,8 +88,39 @@ def _shared_agent(cfg: StudyConfig, study: object) -> None:
             bar.close()
 
 
-def run_study(cfg: StudyConfig) -> StudyResult:
-    """Run (or resume) the study until ``cfg.target`` trials are complete."""
+class _Finished:
+    """Calls ``callbacks(study, trial)`` once for each trial that finishes (COMPLETE or FAIL)
+    after the run started, in this (the calling) process, whichever worker ran it."""
+
+    def __init__(self, study: optuna.Study, callbacks: Sequence[Callback]) -> None:
+        self.study, self.callbacks = study, list(callbacks)
+        self.seen = {t.number for t in self._done()}
+
+    def _done(self) -> list[optuna.trial.FrozenTrial]:
+        return self.study.get_trials(deepcopy=False,
+                                     states=(TrialState.COMPLETE, TrialState.FAIL))
+
+    def __call__(self, *_: object) -> None:
+        if not self.callbacks:
+            return
+        for t in sorted(self._done(), key=lambda x: x.number):
+            if t.number not in self.seen:
+                self.seen.add(t.number)
+                for cb in self.callbacks:
+                    cb(self.study, t)
+
+
+#: ``callback(study, trial)``, Optuna's form (``Study.optimize(callbacks=...)``).
+Callback = Callable[[optuna.Study, optuna.trial.FrozenTrial], None]
+
+
+def run_study(cfg: StudyConfig, callbacks: Sequence[Callback] = ()) -> StudyResult:
+    """Run (or resume) the study until ``cfg.target`` trials are complete.
+
+    ``callbacks``: called as Optuna's ``optimize(callbacks=...)`` are, ``cb(study, trial)``,
+    once per trial that finishes during this run, in this process (with ``jobs`` > 1 too,
+    within a few seconds of the trial's end).
+    """
     cfg.validate()
     _check_results_writable(Path(cfg.results))
     folder = Path(cfg.results) / cfg.study_name
@@ -96,6 +136,13 @@ def run_study(cfg: StudyConfig) -> StudyResult:
     if cfg.agent == "conditioned" and left > 0:
         _shared_agent(cfg, study)
     bar = ProgressBar(cfg, study) if cfg.progress else None
+    finished = _Finished(study, callbacks)
+
+    def on_trial(t: object = None) -> None:
+        if bar:
+            bar.update()
+        finished()
+
     reports: list[WorkerReport] = []
     interrupted = False
     # No more workers than trials left: an idle extra worker would only make surplus trials.
@@ -105,17 +152,18 @@ def run_study(cfg: StudyConfig) -> StudyResult:
         if cfg.jobs == 1:
             ticker = bar.start_ticker() if bar else None
             try:
-                reports.append(run_worker(cfg, on_trial=bar.update if bar else None))
+                reports.append(run_worker(cfg, on_trial=on_trial))
             finally:
                 if ticker is not None:
                     ticker.set()
             interrupted = reports[-1].interrupted
         else:
-            reports, interrupted = run_parallel(cfg, bar)
+            reports, interrupted = run_parallel(cfg, bar, on_poll=finished)
     finally:
         if bar:
             bar.update()
             bar.close()
+    finished()  # the last trials of the parallel workers
     # Trials reaped while this run went on (by heartbeat, or another host's) may have left
     # partial folders, or a complete-looking folder of a trial that is FAIL in the storage.
     recover(study, folder, cfg.grace_period)

@@ -185,6 +185,7 @@ class WorkerReport:
     completed: int = 0
     failed: int = 0
     interrupted: bool = False
+    timed_out: bool = False  # stopped starting trials at --timeout
 
 
 def _prepare_sb3() -> None:
@@ -214,7 +215,11 @@ def run_worker(cfg: StudyConfig, on_trial: Any = None) -> WorkerReport:
         return report
     objective = _Objective(cfg, study)
     consecutive_failures = 0
+    deadline = time.monotonic() + cfg.timeout if cfg.timeout is not None else None
     while True:
+        if deadline is not None and time.monotonic() >= deadline:
+            report.timed_out = True  # Optuna's timeout: no new trial, the ones done are kept
+            return report
         _check_study_still_there(cfg, study, objective.token, None)
         counts = [t.state for t in live_trials(study)]
         complete = counts.count(TrialState.COMPLETE)

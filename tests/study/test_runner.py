@@ -297,3 +297,26 @@ def test_report_gives_hyperparameter_importance_for_tune_studies(tmp_path: Path)
     run_study(cfg2)
     write_report(cfg2.storage, studies=[cfg2.study_name], out_dir=tmp_path / "rep2")
     assert pd.read_csv(tmp_path / "rep2" / "importance.csv").empty
+
+
+@pytest.mark.parametrize("jobs", [1, 2])
+def test_callbacks_see_every_trial_that_finishes_once(tmp_path: Path, jobs: int) -> None:
+    """Optuna's ``optimize(callbacks=...)`` contract, from the library API, with 1 or 2 jobs."""
+    cfg = _cfg(tmp_path, "fbl-la", trials=2)
+    run_study(cfg)  # two trials before this run: never reported by it
+    seen: list[tuple[str, int, str]] = []
+    run_study(dataclasses.replace(cfg, trials=6, jobs=jobs),
+              callbacks=[lambda st, t: seen.append((st.study_name, t.number, t.state.name))])
+    assert sorted(n for _, n, _ in seen) == [2, 3, 4, 5]
+    assert {(s, st) for s, _, st in seen} == {(cfg.study_name, "COMPLETE")}
+
+
+def test_timeout_stops_starting_trials_and_the_same_command_resumes(tmp_path: Path) -> None:
+    cfg = _cfg(tmp_path, "fbl-la", trials=60, timeout=1.0)
+    res = run_study(cfg)
+    done = res.counts["complete"]
+    assert res.timed_out and 1 <= done < 60  # 60 trials take several seconds, never 1
+    res = run_study(dataclasses.replace(cfg, timeout=None))
+    assert res.counts["complete"] == 60 and not res.timed_out
+    with pytest.raises(LinkadaptError, match="--timeout must be > 0"):
+        run_study(dataclasses.replace(cfg, timeout=0.0))
