@@ -128,11 +128,15 @@ def algo_markers(algos: Sequence[str]) -> dict[str, str]:
 
 def plot_pareto(fronts: pd.DataFrame, algos: Sequence[str], colors: Mapping[str, str],
                 learners: Collection[str] = ()) -> Figure:
-    """All algorithms' feasible trials: dominated hollow, non-dominated filled (one marker shape
-    per algorithm), lower hull as a line; the energy axis is logarithmic when it spans more
-    than a decade. An algorithm without a feasible trial is named in the legend.
+    """All algorithms' feasible trials: dominated hollow (drawn above, so none hides under a
+    non-dominated marker), non-dominated filled (one marker shape per algorithm) with the
+    one-sided 95 % upper bound of f1 as an error bar to the right (``f1_ucb``, when present),
+    lower hull as a line; the energy axis is logarithmic when it spans more than a decade. An
+    algorithm without a feasible trial is named in the legend; a legend entry shows a line
+    only where a hull of two or more points is drawn.
 
-    ``fronts`` needs columns algo, f1, energy_fraction, non_dominated, on_hull.
+    ``fronts`` needs columns algo, f1, energy_fraction, non_dominated, on_hull (f1_ucb
+    optional).
     """
     markers = algo_markers(algos)
     with _rc():
@@ -148,16 +152,26 @@ def plot_pareto(fronts: pd.DataFrame, algos: Sequence[str], colors: Mapping[str,
                 continue
             dom = g[~g["non_dominated"].astype(bool)]
             nd = g[g["non_dominated"].astype(bool)]
-            ax.scatter(dom["f1"], dom["energy_fraction"], s=12, marker=mk, facecolors="none",
-                       edgecolors=c, linewidths=0.6, alpha=0.7)  # fmt: skip
+            if "f1_ucb" in nd.columns:  # how far f1 may be off, from its Wilson/CP bound
+                ucb = nd["f1_ucb"].to_numpy(dtype=float)
+                ok = np.isfinite(ucb) & (ucb >= nd["f1"].to_numpy(dtype=float))
+                if ok.any():
+                    x = nd["f1"].to_numpy(dtype=float)[ok]
+                    ax.errorbar(x, nd["energy_fraction"].to_numpy(dtype=float)[ok],
+                                xerr=[np.zeros_like(x), ucb[ok] - x], fmt="none", ecolor=c,
+                                elinewidth=0.6, capsize=1.5, alpha=0.8, zorder=2)
             ax.scatter(nd["f1"], nd["energy_fraction"], s=30, marker=mk, color=c, zorder=3,
                        edgecolors="black", linewidths=0.4)  # fmt: skip
+            ax.scatter(dom["f1"], dom["energy_fraction"], s=10, marker=mk, facecolors="white",
+                       edgecolors=c, linewidths=0.6, alpha=0.9, zorder=4)  # fmt: skip
             hull = g[g["on_hull"].astype(bool)].drop_duplicates(["f1", "energy_fraction"])
             hull = hull.sort_values("f1")
-            ax.plot(hull["f1"], hull["energy_fraction"], _style(algo, learners), color=c, zorder=2)
-            handles.append(Line2D([], [], color=c, ls=_style(algo, learners), marker=mk,
-                                  mec="black",
-                                  mew=0.4, label=algo))
+            drawn = len(hull) >= 2
+            if drawn:
+                ax.plot(hull["f1"], hull["energy_fraction"], _style(algo, learners), color=c,
+                        zorder=2)
+            handles.append(Line2D([], [], color=c, ls=_style(algo, learners) if drawn else "none",
+                                  marker=mk, mec="black", mew=0.4, label=algo))
         if fronts.empty:
             _no_data(ax, "feasible trial")
         label = r"$f_1 = \Pr\{C > L_{th}\}$ (fraction of slots)"
@@ -178,6 +192,7 @@ def plot_pareto(fronts: pd.DataFrame, algos: Sequence[str], colors: Mapping[str,
             Line2D([], [], ls="none", marker="o", color="0.4", mec="black", mew=0.4,
                    label="non-dominated"),
             Line2D([], [], color="0.4", label="lower hull (learners solid, refs dashed)"),
+            Line2D([], [], color="0.4", lw=0.6, marker="|", label="f1 → its 95 % upper bound"),
         ]
         ax.legend(handles=key, loc="best", frameon=False)
         if handles:
