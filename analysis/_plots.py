@@ -273,7 +273,10 @@ def plot_burst_ccdf(histograms: Mapping[str, pd.DataFrame], colors: Mapping[str,
 
 def plot_train_reward(curves: Mapping[str, pd.DataFrame], colors: Mapping[str, str],
                       learners: Collection[str] = ()) -> Figure:
-    """Mean training reward per episode (columns ``episode``, ``mean_reward``)."""
+    """Training reward per episode: the median over a learner's trials (columns ``episode``,
+    ``mean_reward``) with its interquartile band (``q25``, ``q75``, when present). With fewer
+    than 5 episodes the points are not joined (a line through two points suggests a trend)
+    and the quartiles are error bars."""
     with _rc():
         fig, ax = _figure()
         drawn = 0
@@ -281,14 +284,26 @@ def plot_train_reward(curves: Mapping[str, pd.DataFrame], colors: Mapping[str, s
             if curve.empty:
                 continue
             c = curve.sort_values("episode")
-            ax.plot(c["episode"], c["mean_reward"], lw=0.9,
-                    **_curve_style(drawn, algo, colors, learners))
+            style = _curve_style(drawn, algo, colors, learners)
+            n = int(c["trials"].max()) if "trials" in c else 1
+            style["label"] = f"{algo} (median of {n} trial{'s' if n != 1 else ''})"
+            band = {"q25", "q75"} <= set(c.columns) and n > 1
+            if len(c) < 5:
+                style.update(ls="none", markevery=None)
+                err = [c["mean_reward"] - c["q25"], c["q75"] - c["mean_reward"]] if band else None
+                ax.errorbar(c["episode"], c["mean_reward"], yerr=err, capsize=2, elinewidth=0.7,
+                            **style)
+            else:
+                ax.plot(c["episode"], c["mean_reward"], lw=0.9, **style)
+                if band:
+                    ax.fill_between(c["episode"], c["q25"], c["q75"], color=colors[algo],
+                                    alpha=0.2, lw=0)
             drawn += 1
         if not drawn:
             _no_data(ax, "training curve")
         ax.xaxis.set_major_locator(MaxNLocator(integer=True))  # episodes are whole
         ax.set_xlabel("training episode")
-        ax.set_ylabel("mean reward per slot in the episode")
+        ax.set_ylabel("reward per slot (median over trials,\neach at its own ω1)")
         ax.grid(True, alpha=0.3)
         _legend(fig, ax, "lower right", force_outside=True)  # never over the curves
     return fig

@@ -14,7 +14,8 @@ unless the caller passes another; it is written in summary.csv and REPORT.md.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import dataclasses
+from collections.abc import Collection, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -254,6 +255,29 @@ def _representative_data(fronts: Fronts, untrusted: set[tuple[str, int]]) -> _Re
     return _RepData(ep, bu, cu)
 
 
+def training_curves(trials: pd.DataFrame, learners: Collection[str],
+                    untrusted: set[tuple[str, int]]) -> dict[str, pd.DataFrame]:
+    """Per learner, over all its complete trials (feasible or not: a learner with no feasible
+    trial is where one wants its curve): the median training reward per episode with its
+    quartiles. Columns: episode, mean_reward (the median), q25, q75, trials."""
+    out: dict[str, pd.DataFrame] = {}
+    done = trials[trials["state"] == "COMPLETE"]
+    for algo in (a for a in algo_order(trials) if a in learners):
+        parts = []
+        for r in done[done["algo"] == algo].itertuples(index=False):
+            if (r.study, int(r.number)) in untrusted or not isinstance(r.artifact_dir, str):
+                continue
+            curve = _read_csv(r.artifact_dir, "train_curve.csv", ("episode", "mean_reward"))
+            if curve is not None and len(curve):
+                parts.append(curve[["episode", "mean_reward"]])
+        if not parts:
+            continue
+        g = pd.concat(parts).groupby("episode")["mean_reward"]
+        out[algo] = pd.DataFrame({"mean_reward": g.median(), "q25": g.quantile(0.25),
+                                  "q75": g.quantile(0.75), "trials": g.size()}).reset_index()
+    return out
+
+
 # ------------------------------------------------------------------------------- formatting
 
 
@@ -312,7 +336,9 @@ def build_report_info(
     trials = add_intervals(trials, alpha)
     fronts = compute_fronts(trials, ref)
     a_th, frac = _thresholds(trials)
-    rep = _representative_data(fronts, {(m.study, m.number) for m in missing})
+    untrusted = {(m.study, m.number) for m in missing}
+    rep = _representative_data(fronts, untrusted)
+    rep = dataclasses.replace(rep, curves=training_curves(trials, fronts.learners, untrusted))
     if importances is None:
         importances = pd.DataFrame(columns=["study", "param", "importance"])
     return ReportInfo(storage_label, trials, fronts, train_time_table(trials), list(missing),

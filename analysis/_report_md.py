@@ -172,7 +172,9 @@ def _figure_lines(info: ReportInfo, figure_files: dict[str, list[Path]]) -> list
         f"models; dotted line at 1 − A_th, dash-dotted line at CDF = {frac:g}.",
         "cdf_energy": "CDF of per-episode energy fraction of the representative models.",
         "cdf_bursts": "CCDF of outage-burst lengths of the representative models (log scale).",
-        "train_reward": "Mean training reward per episode of the representative learners.",
+        "train_reward": "Training reward per slot of each episode: the median over each "
+                        "learner's complete trials, feasible or not (each at its own ω1), with "
+                        "its quartiles.",
     }
     for name, col in (("cdf_unavailability", "unavailability"), ("cdf_energy", "energy_fraction")):
         same = coinciding({a: d[col].to_numpy(float) for a, d in info.rep.episodes.items()})

@@ -321,3 +321,20 @@ def test_write_report_library_call_on_every_storage_kind(tmp_path: Path, kind: s
                           scenario=__import__("envs").ScenarioConfig(episode_slots=20)))
     res = write_report(url, studies=[name], out_dir=tmp_path / "rep")
     assert (tmp_path / "rep" / "REPORT.md").is_file() and len(res.trials) == 2
+
+
+def test_training_curves_cover_every_complete_trial_feasible_or_not(
+        storage: tuple[str, Path]) -> None:
+    """ppo has no feasible trial: its curve is drawn all the same (it was dropped), as the
+    median over its complete trials with quartiles, checked against a brute-force pass."""
+    from linkadapt.analysis._report_info import training_curves
+
+    df = load_trials(storage[0])
+    curves = training_curves(df, {"sac", "ppo"}, set())
+    assert set(curves) == {"sac", "ppo"}
+    done = df[(df["algo"] == "ppo") & (df["state"] == "COMPLETE")]
+    per = [pd.read_csv(Path(a) / "train_curve.csv") for a in done["artifact_dir"]]
+    brute = np.median(np.stack([p["mean_reward"].to_numpy() for p in per]), axis=0)
+    assert np.allclose(curves["ppo"]["mean_reward"], brute)
+    assert (curves["ppo"]["trials"] == len(per)).all()
+    assert (curves["ppo"]["q25"] <= curves["ppo"]["mean_reward"]).all()
