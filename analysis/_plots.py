@@ -241,10 +241,13 @@ def plot_cdf(
 
 
 def plot_burst_ccdf(histograms: Mapping[str, pd.DataFrame], colors: Mapping[str, str],
-                    learners: Collection[str] = ()) -> Figure:
-    """CCDF Pr{L ≥ l} of maximal outage-run lengths at every integer l, log probability axis.
+                    learners: Collection[str] = (), burst_th: int | None = None) -> Figure:
+    """CCDF Pr{L ≥ l | a burst} of maximal outage-run lengths at every integer l, log axis.
 
-    Each histogram has columns ``length`` and ``count`` (repeated lengths are summed).
+    Normalised per burst, and labelled so: a policy with few bursts, all long (MR, the genie:
+    only hopeless slots fail, and a fade lasts a coherence block) sits high here although it
+    fails least often per slot. ``burst_th`` (L_th) draws the line beyond which a burst counts
+    toward f1 (C > L_th). Each histogram has columns ``length`` and ``count``.
     """
     with _rc():
         fig, ax = _figure()
@@ -264,8 +267,12 @@ def plot_burst_ccdf(histograms: Mapping[str, pd.DataFrame], colors: Mapping[str,
             ax.xaxis.set_major_locator(MaxNLocator(integer=True))  # lengths are whole slots
         else:
             _no_data(ax, "outage bursts")
+        if burst_th is not None and drawn:
+            ax.axvline(burst_th + 0.5, color="0.3", ls=":", lw=0.8)
+            ax.text(burst_th + 0.6, 0.02, f"$l > L_{{th}} = {burst_th}$: counts in $f_1$",
+                    transform=ax.get_xaxis_transform(), fontsize=6, color="0.3")
         ax.set_xlabel("outage burst length $l$ (consecutive slots)")
-        ax.set_ylabel(r"CCDF $\Pr\{L \geq l\}$")
+        ax.set_ylabel(r"$\Pr\{L \geq l \mid$ a burst$\}$ (per burst)")
         ax.grid(True, which="major", alpha=0.3)
         _legend(fig, ax, "upper right")
     return fig

@@ -57,6 +57,15 @@ class ReportResult:
 # ----------------------------------------------------------------------------------- compute
 
 
+def _burst_th(info: ReportInfo) -> int:
+    """L_th of the stored scenarios (the default where none is stored)."""
+    from linkadapt.envs import ScenarioConfig
+
+    col = info.trials.get("burst_th")
+    vals = pd.to_numeric(col, errors="coerce").dropna() if col is not None else []
+    return int(vals.iloc[0]) if len(vals) else ScenarioConfig().burst_th
+
+
 def _draw_figures(info: ReportInfo, out_dir: Path, formats: Sequence[str]
                   ) -> dict[str, list[Path]]:
     from . import _plots  # matplotlib loads only when a figure is drawn
@@ -78,7 +87,7 @@ def _draw_figures(info: ReportInfo, out_dir: Path, formats: Sequence[str]
             colors, r"per-episode energy fraction $\overline{\zeta m}/(\zeta_{max} M_{max})$",
             learners=learners,
         ),
-        "cdf_bursts": _plots.plot_burst_ccdf(data.bursts, colors, learners),
+        "cdf_bursts": _plots.plot_burst_ccdf(data.bursts, colors, learners, _burst_th(info)),
         "train_reward": _plots.plot_train_reward(data.curves, colors, learners),
     }  # fmt: skip
     return {name: _plots.save_figure(fig, out_dir, name, formats) for name, fig in figs.items()}

@@ -171,7 +171,11 @@ def _figure_lines(info: ReportInfo, figure_files: dict[str, list[Path]]) -> list
         "cdf_unavailability": "CDF of per-episode unavailability of the representative "
         f"models; dotted line at 1 − A_th, dash-dotted line at CDF = {frac:g}.",
         "cdf_energy": "CDF of per-episode energy fraction of the representative models.",
-        "cdf_bursts": "CCDF of outage-burst lengths of the representative models (log scale).",
+        "cdf_bursts": "CCDF of outage-burst lengths of the representative models, per burst "
+                      "(log scale): a policy with few but long bursts (MR and the genie fail "
+                      "only in hopeless slots, which last a fading block) sits high although "
+                      "it fails least per slot; bursts beyond the dotted L_th line count in "
+                      "f1.",
         "train_reward": "Training reward per slot of each episode: the median over each "
                         "learner's complete trials, feasible or not (each at its own ω1), with "
                         "its quartiles.",

@@ -33,3 +33,15 @@ def test_legend_lines_only_where_a_hull_is_drawn_and_dominated_points_on_top() -
     bars = [c for c in ax.collections if type(c).__name__ == "LineCollection"]
     segs = [s for b in bars for s in b.get_segments()]
     assert segs and all(s[1][0] >= s[0][0] and s[1][1] == s[0][1] for s in segs)
+
+
+def test_burst_ccdf_says_it_is_per_burst_and_marks_l_th() -> None:
+    from linkadapt.analysis._plots import plot_burst_ccdf
+
+    hist = {"mr": pd.DataFrame({"length": [10], "count": [3]}),
+            "sac": pd.DataFrame({"length": [1, 2, 3], "count": [50, 5, 1]})}
+    fig = plot_burst_ccdf(hist, algo_colors(["mr", "sac"]), {"sac"}, burst_th=2)
+    ax = fig.axes[0]
+    assert "per burst" in ax.get_ylabel()
+    vlines = [ln for ln in ax.get_lines() if list(ln.get_xdata()) == [2.5, 2.5]]
+    assert len(vlines) == 1  # the L_th line, between l = 2 and l = 3
