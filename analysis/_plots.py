@@ -85,8 +85,11 @@ def _legend(fig: Figure, ax: Axes, inside_loc: str, force_outside: bool = False)
     if len(handles) <= 4 and not force_outside:
         ax.legend(loc=inside_loc, frameon=False)
         return
-    fig.set_figheight(fig.get_figheight() + 0.15 * math.ceil(len(handles) / 5))
-    fig.legend(handles, labels, loc="outside lower center", ncols=5, frameon=False,
+    # long labels ("genie (= mr)", "1 - A_th = 0.02") take fewer columns: never wider than the
+    # figure (a legend wider than one column width is cut off at both sides)
+    ncols = 5 if max(len(x) for x in labels) <= 8 else 3
+    fig.set_figheight(fig.get_figheight() + 0.15 * math.ceil(len(handles) / ncols))
+    fig.legend(handles, labels, loc="outside lower center", ncols=ncols, frameon=False,
                handlelength=1.8, columnspacing=0.8)  # fmt: skip
 
 
@@ -215,16 +218,27 @@ def plot_cdf(
     hline: float | None = None,
     learners: Collection[str] = (),
 ) -> Figure:
-    """Empirical CDF per algorithm, with optional reference lines."""
+    """Empirical CDF per algorithm, with optional reference lines. Learners are drawn above
+    the references (a learner's tail near CDF 1 never hides under them), and an algorithm
+    whose samples equal an earlier one's says so in its label (``mr (= genie)``), since its
+    curve lies exactly under the other."""
     with _rc():
         fig, ax = _figure()
         drawn = 0
-        for algo, values in samples.items():
-            x, p = _ecdf(np.asarray(values, dtype=float))
+        order = list(samples)
+        style_index = {a: i for i, a in enumerate(order)}  # styles stay as without reordering
+        shown: dict[str, np.ndarray] = {}
+        for algo in sorted(order, key=lambda a: a in learners):  # references first
+            x, p = _ecdf(np.asarray(samples[algo], dtype=float))
             if x.size == 0:
                 continue
+            style = _curve_style(style_index[algo], algo, colors, learners)
+            same = [b for b, xb in shown.items() if np.array_equal(xb, x)]
+            if same:
+                style["label"] = f"{algo} (= {same[0]})"
             ax.step(np.r_[x[0], x], np.r_[0.0, p], where="post",
-                    **_curve_style(drawn, algo, colors, learners))  # fmt: skip
+                    zorder=3 if algo in learners else 2, **style)  # fmt: skip
+            shown[algo] = x
             drawn += 1
         if vline is not None:
             ax.axvline(vline, color="0.4", lw=0.8, ls=":", label=vline_label or None)

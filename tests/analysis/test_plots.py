@@ -45,3 +45,17 @@ def test_burst_ccdf_says_it_is_per_burst_and_marks_l_th() -> None:
     assert "per burst" in ax.get_ylabel()
     vlines = [ln for ln in ax.get_lines() if list(ln.get_xdata()) == [2.5, 2.5]]
     assert len(vlines) == 1  # the L_th line, between l = 2 and l = 3
+
+
+def test_cdf_names_curves_that_coincide_and_draws_learners_on_top() -> None:
+    import numpy as np
+
+    from linkadapt.analysis._plots import plot_cdf
+
+    same = np.array([0.0, 0.0, 0.01])
+    fig = plot_cdf({"mr": same, "genie": same.copy(), "sac": np.array([0.0, 0.02, 0.03])},
+                   algo_colors(["mr", "genie", "sac"]), "x", learners={"sac"})
+    labels = [t.get_text() for t in fig.legends[0].get_texts()]
+    assert "genie (= mr)" in labels and "mr" in labels
+    lines = {ln.get_label(): ln for ln in fig.axes[0].get_lines()}
+    assert lines["sac"].get_zorder() > lines["mr"].get_zorder()
