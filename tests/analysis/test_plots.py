@@ -55,7 +55,8 @@ def test_cdf_names_curves_that_coincide_and_draws_learners_on_top() -> None:
     same = np.array([0.0, 0.0, 0.01])
     fig = plot_cdf({"mr": same, "genie": same.copy(), "sac": np.array([0.0, 0.02, 0.03])},
                    algo_colors(["mr", "genie", "sac"]), "x", learners={"sac"})
-    labels = [t.get_text() for t in fig.legends[0].get_texts()]
+    legend = fig.legends[0] if fig.legends else fig.axes[0].get_legend()  # small: inside
+    labels = [t.get_text() for t in legend.get_texts()]
     assert "genie (= mr)" in labels and "mr" in labels
     lines = {ln.get_label(): ln for ln in fig.axes[0].get_lines()}
     assert lines["sac"].get_zorder() > lines["mr"].get_zorder()
