@@ -24,7 +24,14 @@ from typing import Any
 import numpy as np
 from optuna.trial import TrialState
 
-from linkadapt.analysis import compare_seeds, poi_interval, reference_verdict, seed_interval
+from linkadapt.analysis import (
+    compare_seeds,
+    hypervolume_2d,
+    hypervolume_seeds,
+    poi_interval,
+    reference_verdict,
+    seed_interval,
+)
 from linkadapt.envs import SCENARIOS, episode_seeds, formulation, scenario_config
 from linkadapt.study.core import LinkadaptError
 from linkadapt.study.storage import open_studies
@@ -71,6 +78,7 @@ class LearnerResult:
     poi: dict[str, Any] = field(default_factory=dict)  # bar -> PoiInterval
     verdicts: dict[str, str] = field(default_factory=dict)  # bar -> better/tie/worse (IQM)
     fails: list[str] = field(default_factory=list)  # the four rules the best seed fails
+    hv: Any = None  # HypervolumeSeeds in the box bounded by const's edge (≥ 2 seeds)
     planned: int = SCENARIO_SEEDS  # seeds the plan trains (verdicts wait for all of them)
 
     @property
@@ -110,6 +118,13 @@ class ScenarioResult:
         return [lr.algo for lr in self.learners
                 if lr.verdicts.get("fbl-la") == "better" and lr.verdicts.get("causal") == "better"
                 and not lr.fails and not lr.preliminary]
+
+
+def hv_box(refs: dict[str, RefRow]) -> tuple[float, float] | None:
+    """The hypervolume box: bounded by const's edge (f1, energy), the trade-offs better than
+    the best constant action in both objectives; None when const is feasible nowhere."""
+    c = refs.get("const")
+    return (float(c.summary["f1"]), float(c.summary["energy_fraction"])) if c else None
 
 
 def _learner(algo: str, scores: list[SeedScore], refs: dict[str, RefRow],
@@ -183,6 +198,14 @@ def scenario_result(storage_url: str, scenario: str, results: str = "") -> Scena
     # No seed trained yet: no test slots to measure the bars on (and nothing to compare).
     refs = reference_rows(cfg, episode_seeds(0, test_episodes), REFS) if points else {}
     learners = [_learner(a, s, refs, counts[a]) for a, s in per_algo.items() if s]
+    box = hv_box(refs)
+    for lr in learners:
+        if box is not None and len(lr.seeds) >= 2:
+            fronts = [np.array([(p["f1"], p["energy_fraction"]) for p in points
+                                if p["algo"] == lr.algo and p["seed"] == s.agent_seed
+                                and p["feasible"]], dtype=float).reshape(-1, 2)
+                      for s in lr.seeds]
+            lr.hv = hypervolume_seeds(fronts, box, rng=BOOT_SEED, n_resamples=N_RESAMPLES)
     res = ScenarioResult(scenario, SCENARIOS[scenario].meaning, test_episodes,
                          cfg.episode_slots, refs, learners, points=points)
     done = [lr for lr in learners if lr.iqm is not None]
@@ -261,6 +284,16 @@ def scenario_section(r: ScenarioResult, figure: str | None = None) -> list[str]:
     per_seed = ", ".join(f"{lr.algo}: " + " ".join(
         "–" if s.edge is None else f"{s.edge:.4f}" for s in lr.seeds) for lr in r.learners)
     lines += ["", f"Per-seed edge energies (agent seeds 0, 1, …): {per_seed}."]
+    box = hv_box(r.refs)
+    if box is not None and any(lr.hv is not None for lr in r.learners):
+        refs_hv = ", ".join(
+            f"{n} {hypervolume_2d([(x.summary['f1'], x.summary['energy_fraction'])], box):.2e}"
+            for n, x in r.refs.items() if n in ("fbl-la", "causal", "genie"))
+        hvs = "; ".join(f"{lr.algo} IQM {lr.hv.iqm.point:.2e} [{lr.hv.iqm.low:.2e}, "
+                        f"{lr.hv.iqm.high:.2e}]" for lr in r.learners if lr.hv is not None)
+        lines.append(f"Hypervolume of each seed's feasible front in the box bounded by const's "
+                     f"edge (f1 {box[0]:.2e}, energy {box[1]:.4f}; higher is better; 95 % "
+                     f"interval over seeds): {hvs}; single points for comparison: {refs_hv}.")
     for a, b, c in r.pairs:
         lines.append(f"{a} against {b}: {c.verdict} on the IQM "
                      f"({_iv(c.x)} vs {_iv(c.y)}), P({a} better) = {_poi(c.poi)}.")

@@ -111,6 +111,8 @@ def test_results_cli_writes_markdown_csv_and_figure(seeded: tuple[str, Path], cl
     assert "Do not edit" in text and "95 % stratified bootstrap" in text
     assert (root / "docs" / "img" / "scenario-block.png").stat().st_size > 1000
     assert "](img/scenario-block.png)" in text
+    if "| const (power_db" in text:  # the HV box is const's edge: there whenever it is
+        assert "Hypervolume of each seed's feasible front in the box bounded by const" in text
     robust = text[text.index("## Robustness"):]
     assert "### fbl-la" in robust and "### causal" in robust
     assert robust.count("| block |") >= 2  # a row trained on block for each reference
