@@ -146,6 +146,7 @@ def plot_pareto(fronts: pd.DataFrame, algos: Sequence[str], colors: Mapping[str,
         fig, ax = _figure(3.8)
         scale, linthresh = f1_axis_scale(fronts["f1"].to_numpy(dtype=float))
         handles = []
+        any_bars = False
         for algo in algos:
             g = fronts[fronts["algo"] == algo]
             c, mk = colors[algo], markers[algo]
@@ -159,6 +160,7 @@ def plot_pareto(fronts: pd.DataFrame, algos: Sequence[str], colors: Mapping[str,
                 ucb = nd["f1_ucb"].to_numpy(dtype=float)
                 ok = np.isfinite(ucb) & (ucb >= nd["f1"].to_numpy(dtype=float))
                 if ok.any():
+                    any_bars = True
                     x = nd["f1"].to_numpy(dtype=float)[ok]
                     ax.errorbar(x, nd["energy_fraction"].to_numpy(dtype=float)[ok],
                                 xerr=[np.zeros_like(x), ucb[ok] - x], fmt="none", ecolor=c,
@@ -195,8 +197,10 @@ def plot_pareto(fronts: pd.DataFrame, algos: Sequence[str], colors: Mapping[str,
             Line2D([], [], ls="none", marker="o", color="0.4", mec="black", mew=0.4,
                    label="non-dominated"),
             Line2D([], [], color="0.4", label="lower hull (learners solid, refs dashed)"),
-            Line2D([], [], color="0.4", lw=0.6, marker="|", label="f1 → its 95 % upper bound"),
         ]
+        if any_bars:
+            key.append(Line2D([], [], color="0.4", lw=0.6, marker="|",
+                              label="f1 → its 95 % upper bound"))
         ax.legend(handles=key, loc="best", frameon=False)
         if handles:
             fig.legend(handles=handles, loc="outside lower center", ncols=min(4, len(handles)),
@@ -307,7 +311,7 @@ def plot_train_reward(curves: Mapping[str, pd.DataFrame], colors: Mapping[str, s
             c = curve.sort_values("episode")
             style = _curve_style(drawn, algo, colors, learners)
             n = int(c["trials"].max()) if "trials" in c else 1
-            style["label"] = f"{algo} (median of {n} trial{'s' if n != 1 else ''})"
+            style["label"] = f"{algo} (median of {n} training{'s' if n != 1 else ''})"
             band = {"q25", "q75"} <= set(c.columns) and n > 1
             if len(c) < 5:
                 style.update(ls="none", markevery=None)
@@ -324,7 +328,7 @@ def plot_train_reward(curves: Mapping[str, pd.DataFrame], colors: Mapping[str, s
             _no_data(ax, "training curve")
         ax.xaxis.set_major_locator(MaxNLocator(integer=True))  # episodes are whole
         ax.set_xlabel("training episode")
-        ax.set_ylabel("reward per slot (median over trials,\neach at its own ω1)")
+        ax.set_ylabel("reward per slot (median over trainings,\neach at its own ω1)")
         ax.grid(True, alpha=0.3)
         _legend(fig, ax, "lower right", force_outside=True)  # never over the curves
     return fig

@@ -263,10 +263,15 @@ def training_curves(trials: pd.DataFrame, learners: Collection[str],
     out: dict[str, pd.DataFrame] = {}
     done = trials[trials["state"] == "COMPLETE"]
     for algo in (a for a in algo_order(trials) if a in learners):
-        parts = []
+        parts, agents = [], set()
         for r in done[done["algo"] == algo].itertuples(index=False):
             if (r.study, int(r.number)) in untrusted or not isinstance(r.artifact_dir, str):
                 continue
+            agent = getattr(r, "shared_agent_sha256", None)
+            if isinstance(agent, str):  # a conditioned study: one training, one curve
+                if agent in agents:
+                    continue
+                agents.add(agent)
             curve = _read_csv(r.artifact_dir, "train_curve.csv", ("episode", "mean_reward"))
             if curve is not None and len(curve):
                 parts.append(curve[["episode", "mean_reward"]])

@@ -142,6 +142,10 @@ class SB3Adapter(Adapter):
         rewards, lengths = menv.get_episode_rewards(), menv.get_episode_lengths()
         curve = [r / n for r, n in zip(rewards, lengths, strict=True)]
         model.save(str(folder / self.model_file))
+        if model.device.type != "cpu":  # the test phase runs on the CPU, as a reload would
+            from ._sb3 import load_model
+
+            model = load_model(name, folder / self.model_file)
         return Trained(SB3Policy(model), curve, model.num_timesteps, seconds)
 
     def load(self, name, path, scenario, seed) -> Any:

@@ -168,9 +168,11 @@ class SB3Policy:
             action, _ = self.model.predict(obs, deterministic=True)
             return action
         x = np.ascontiguousarray(obs, dtype=np.float32).reshape((-1, *self._obs_shape))
+        device = self.model.device  # a model trained with --device cuda validates there
         with torch.inference_mode():
-            a = self._forward(torch.from_numpy(x))
-        a = a.numpy().reshape((-1, *self._act_shape))
+            t = torch.from_numpy(x)
+            a = self._forward(t if device.type == "cpu" else t.to(device))
+        a = a.cpu().numpy().reshape((-1, *self._act_shape))
         if self._squash:  # BasePolicy.unscale_action
             return self._low + (0.5 * (a + 1.0) * self._span)
         return np.clip(a, self._low, self._high)

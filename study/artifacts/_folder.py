@@ -104,17 +104,20 @@ def _written_by(folder: Path) -> dict[str, Any] | None:
 
 
 def _same_trials(folder: Path, stored: dict[int, dict[str, Any]]) -> bool:
-    """Whether the folder's trial files are trials of the stored study (same number, training
-    seed and parameters): how a study from before tokens is recognised under another URL."""
-    files = sorted(folder.glob("trial-*/trial.json"))[:5]
+    """Whether the folder's trial files are the stored study's trials: the SHA-256 of each
+    one's ``metrics.json`` as the storage recorded it at completion (seeds and parameters
+    alone follow from the study seed, so another storage's study of that name and seed would
+    match them). How a study from before tokens is recognised under another URL."""
+    from ._hashes import sha256_file
+
+    files = sorted(folder.glob("trial-*/metrics.json"))[:5]
     if not files or not stored:
         return False
     for p in files:
-        d = _read_json(p)
-        t = stored.get(d.get("number"))  # type: ignore[arg-type]
-        if t is None or t["seed"] != d.get("train_seed"):
-            return False
-        if any(t["params"].get(k) != v for k, v in (d.get("params") or {}).items()):
+        number = p.parent.name[len("trial-"):]
+        t = stored.get(int(number)) if number.isdigit() else None
+        sha = (t or {}).get("sha")
+        if not isinstance(sha, dict) or sha.get("metrics.json") != sha256_file(p):
             return False
     return True
 

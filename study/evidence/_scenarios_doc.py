@@ -177,8 +177,10 @@ def scenario_result(storage_url: str, scenario: str, results: str = "") -> Scena
                                  "rename it")
         every = ls.study.get_trials(deepcopy=False)
         rows = [trial_row(t) for t in every if t.state == TrialState.COMPLETE]
-        if not rows and not any(t.state == TrialState.FAIL for t in every):
-            continue  # not evaluated yet (its agent may still be training)
+        pending = any(t.state in (TrialState.RUNNING, TrialState.WAITING) for t in every)
+        stopped = not pending and any(t.state == TrialState.FAIL for t in every)
+        if len(rows) < c.target and not stopped:
+            continue  # still being evaluated (or its agent still training): not landed yet
         n = int(m["preset"]["test_episodes"])
         if points and n != test_episodes:
             raise LinkadaptError(f"study '{name}' tests on {n} episodes, the others of "

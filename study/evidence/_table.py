@@ -77,6 +77,7 @@ def _study_meta(study: optuna.Study) -> dict[str, Any]:
         "feasible_fraction_th": _float(
             scenario.get("feasible_fraction", _DEFAULTS.feasible_fraction)
         ),
+        "burst_th": _float(scenario.get("burst_th", _DEFAULTS.burst_th)),
     }
 
 
@@ -114,7 +115,8 @@ def _trial_row(study_name: str, meta: dict[str, Any], t: optuna.trial.FrozenTria
     row["feasible"] = constraint is not None and is_feasible(t.constraints)
     row["artifact_dir"] = attrs.get("artifact_dir")
     row["train_ms_per_step"] = _float(attrs.get("train_ms_per_step"))
-    for key in ("scenario_w1", "availability_th", "feasible_fraction_th", *ALGO_COLUMNS):
+    for key in ("scenario_w1", "availability_th", "feasible_fraction_th", "burst_th",
+                *ALGO_COLUMNS):
         row[key] = meta[key]
     for key, value in t.params.items():
         if key not in ("w1", sweep):

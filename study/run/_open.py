@@ -42,7 +42,8 @@ def existing_study(cfg: StudyConfig) -> tuple[str | None, dict[int, dict[str, An
     except KeyError:
         return None, {}
     token = storage.get_study_user_attrs(sid).get(TOKEN_KEY)
-    trials = {t.number: {"seed": t.user_attrs.get("seed"), "params": dict(t.params)}
+    trials = {t.number: {"seed": t.user_attrs.get("seed"), "params": dict(t.params),
+                         "sha": t.user_attrs.get("artifact_sha256")}
               for t in storage.get_all_trials(sid, deepcopy=False)}
     return (str(token) if token else None), trials
 

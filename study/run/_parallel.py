@@ -110,7 +110,12 @@ def run_parallel(cfg: StudyConfig, bar: ProgressBar | None,
             if bar:
                 bar.update()
             if on_poll is not None:
-                on_poll()
+                try:
+                    on_poll()
+                except BaseException:  # a user's callback failed: stop the workers cleanly
+                    _interrupt_children()
+                    th.join(timeout=60)
+                    raise
     except KeyboardInterrupt:
         _interrupt_children()
         th.join(timeout=60)  # workers record their trials as FAIL, re-queue them and return

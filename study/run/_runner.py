@@ -20,7 +20,13 @@ from optuna.trial import TrialState
 
 from linkadapt.study.artifacts import claim_folder
 from linkadapt.study.core import LinkadaptError
-from linkadapt.study.storage import AVAILABILITY, count_states, storage_identity, study_token
+from linkadapt.study.storage import (
+    AVAILABILITY,
+    SURPLUS_ATTR,
+    count_states,
+    storage_identity,
+    study_token,
+)
 
 from ._config import StudyConfig, check_study_name
 from ._open import existing_study, open_study
@@ -104,6 +110,9 @@ class _Finished:
         if not self.callbacks:
             return
         for t in sorted(self._done(), key=lambda x: x.number):
+            if t.user_attrs.get(SURPLUS_ATTR):  # a placeholder that never ran: not a trial
+                self.seen.add(t.number)
+                continue
             if t.number not in self.seen:
                 self.seen.add(t.number)
                 for cb in self.callbacks:
@@ -130,7 +139,7 @@ def run_study(cfg: StudyConfig, callbacks: Sequence[Callback] = ()) -> StudyResu
     token, stored = existing_study(cfg)
     claim_folder(folder, cfg.study_name, identity, token, stored)
     study = open_study(cfg)
-    claim_folder(folder, cfg.study_name, identity, study_token(study))  # its token, once made
+    claim_folder(folder, cfg.study_name, identity, study_token(study), stored)  # its token
     recover(study, folder, cfg.grace_period)
     left = cfg.target - count_states(study)["complete"]
     if cfg.agent == "conditioned" and left > 0:

@@ -102,7 +102,8 @@ def check_url(url: str) -> None:
             f"unknown storage scheme '{scheme}' in '{redact(url)}' (expected sqlite:///PATH, "
             "postgresql://user@host/db, mysql://user@host/db or a path ending in .log)"
         ) from None
-    if u.host and "@" in u.host or url.partition("?")[0].count("@") > 1:
+    several = not url.startswith("sqlite") and url.partition("?")[0].count("@") > 1
+    if u.host and "@" in u.host or several:
         raise LinkadaptError(
             f"storage URL '{redact(url)}': the password holds an unencoded '@'; write it as "
             "%40 (SQLAlchemy would read what follows as the host name)")

@@ -399,8 +399,9 @@ def test_a_storage_moved_with_its_results_is_still_its_study(run_cli, tmp_path: 
     assert "2/2 complete" in out
 
 
+@pytest.mark.parametrize("owner_file", ["none", "tokenless"])
 def test_a_study_from_before_tokens_moved_with_its_results_still_resumes(
-        run_cli, tmp_path: Path) -> None:
+        run_cli, tmp_path: Path, owner_file: str) -> None:
     """No token on either side: its trial files are matched against the stored trials."""
     import shutil
 
@@ -417,7 +418,11 @@ def test_a_study_from_before_tokens_moved_with_its_results_still_resumes(
     # make it look as a study made before tokens and owner files
     study = optuna.load_study(study_name="m", storage=open_storage(f"sqlite:///{old / 's.db'}"))
     study.set_user_attr(TOKEN_KEY, None)
-    (old / "res" / "m" / ".owner.json").unlink()
+    owner = old / "res" / "m" / ".owner.json"
+    if owner_file == "none":  # before owner files
+        owner.unlink()
+    else:  # an owner file written while the study had no token
+        owner.write_text(json.dumps({**json.loads(owner.read_text()), "token": None}))
     for p in (old / "res" / "m").glob("trial-*/trial.json"):
         d = json.loads(p.read_text())
         d.pop("study_token")
@@ -439,6 +444,9 @@ def test_one_storage_spelt_two_ways_has_one_identity() -> None:
         storage_identity("postgresql+psycopg2://U@db.example:5432/x")
     assert storage_identity("sqlite:///a/../x.db?timeout=5") == storage_identity("sqlite:///x.db")
     assert storage_identity("postgresql://u@h/x") != storage_identity("postgresql://u@h/y")
+    from linkadapt.study.storage import check_url
+
+    check_url("sqlite:////tmp/a@b/c@d.db")  # an '@' in a file path holds no password
 
 
 def test_a_password_with_two_unencoded_ats_is_refused_and_hidden(run_cli,

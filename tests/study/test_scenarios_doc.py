@@ -45,7 +45,7 @@ def seeded(tmp_path_factory: pytest.TempPathFactory) -> tuple[str, Path]:
     for i in range(2):
         (plan,) = [x for x in scenario_plan(url, str(root / "res"))
                    if x.config.study_name == scenario_study_name("sac", "block", i)]
-        run_study(dataclasses.replace(plan.config, trials=3, shared_episodes=1,
+        run_study(dataclasses.replace(plan.config, shared_episodes=1,  # all 20 ω1 points
                                       test_episodes=20))
     return url, root
 
