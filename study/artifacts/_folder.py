@@ -108,7 +108,7 @@ def _same_trials(folder: Path, stored: dict[int, dict[str, Any]]) -> bool:
     one's ``metrics.json`` as the storage recorded it at completion (seeds and parameters
     alone follow from the study seed, so another storage's study of that name and seed would
     match them). How a study from before tokens is recognised under another URL."""
-    from ._hashes import sha256_file
+    import hashlib  # not ._hashes, which imports this module (no circle between modules)
 
     files = sorted(folder.glob("trial-*/metrics.json"))[:5]
     if not files or not stored:
@@ -117,7 +117,8 @@ def _same_trials(folder: Path, stored: dict[int, dict[str, Any]]) -> bool:
         number = p.parent.name[len("trial-"):]
         t = stored.get(int(number)) if number.isdigit() else None
         sha = (t or {}).get("sha")
-        if not isinstance(sha, dict) or sha.get("metrics.json") != sha256_file(p):
+        if not isinstance(sha, dict) or \
+                sha.get("metrics.json") != hashlib.sha256(p.read_bytes()).hexdigest():
             return False
     return True
 

@@ -363,15 +363,17 @@ def scenarios_markdown(results: list[ScenarioResult], storage: str,
     return "\n".join([*head, "", *body])
 
 
-def judged_models(results: list[ScenarioResult]) -> list[str]:
-    """The artifact folder of each learner's judged trial per trained scenario: its best
-    feasible seed (best of the seeds; labelled so in the robustness section)."""
-    out = []
+def judged_models(results: list[ScenarioResult]) -> dict[str, str]:
+    """The artifact folder of each learner's judged trial per trained scenario (its best
+    feasible seed) → its label in the robustness section, which says it is a best of N."""
+    out = {}
     for r in results:
         for lr in r.learners:
             best = judged_trial([s.judged for s in lr.seeds if s.judged])
             if best is not None and best["feasible"] and best.get("artifact_dir"):
-                out.append(str(best["artifact_dir"]))
+                out[str(best["artifact_dir"])] = (
+                    f"{lr.algo}, best of {len(lr.seeds)} seed{'s' if len(lr.seeds) > 1 else ''}"
+                    f" on {r.name}")
     return out
 
 
@@ -381,9 +383,9 @@ def robustness_section(cells: list[Any], episodes: int) -> list[str]:
     if not cells:
         return []
     return ["## Robustness: chosen on one scenario, run unchanged on every other", "",
-            f"Each learner's best seed on its training scenario (best of the seeds trained: "
-            "labelled), and fbl-la and `causal` at their edges on the training scenario (causal "
-            "with its table fitted there), each run on every scenario's first "
+            "Each learner's best seed on its training scenario (a best of the seeds trained so "
+            "far, not a typical seed), and fbl-la and `causal` at their edges on the training "
+            "scenario (causal with its table fitted there), each run on every scenario's first "
             f"{episodes} test episodes; a cell is energy / feasible share, infeasible cells in "
             "bold. `linkadapt robustness` computes the same cells for any policy.", "",
             matrix_markdown(cells)]
@@ -482,10 +484,20 @@ def write_scenarios(storage_url: str, out: str = "docs/scenarios.md",
     os.replace(csv.with_suffix(".csv.tmp"), csv)
     extra: list[str] = []
     if robustness_episodes > 0:
+        import dataclasses
+
         from ._robustness import robustness_matrix
 
-        cells = robustness_matrix(models=judged_models(results), scenarios=scenarios,
+        models = judged_models(results)
+        cells = robustness_matrix(models=list(models), scenarios=scenarios,
                                   episodes=robustness_episodes, storage=storage_url)
+        # one table per learner, each row its best seed on that row's training scenario
+        names = {label.split(",")[0] for label in models.values()}
+        by_train = {label.rsplit(" on ", 1)[1]: label for label in models.values()}
+        cells = [dataclasses.replace(c, policy=f"{c.policy.split(':')[0]} (best seed of each "
+                                     "training scenario)")
+                 if c.policy.split(":")[0] in names and c.train in by_train else c
+                 for c in cells]
         extra = robustness_section(cells, robustness_episodes)
     tmp = path.with_suffix(path.suffix + ".tmp")
     tmp.write_text("\n".join([scenarios_markdown(results, storage_url, figures), *extra,
