@@ -268,3 +268,24 @@ def stall(tmp_path: Path) -> Callable[[], tuple[dict[str, str], Callable[[int], 
         return env, wait
 
     return make
+
+
+@pytest.fixture
+def tmpfs(tmp_path: Path) -> Callable[[str], Path]:
+    """``tmpfs(size) -> Path``: a real tmpfs of ``size`` (``"64k"``) mounted in tmp_path,
+    for full-disk cases (needs root / CAP_SYS_ADMIN; skipped otherwise), unmounted after."""
+    mounted: list[Path] = []
+
+    def mount(size: str) -> Path:
+        mnt = tmp_path / f"tmpfs-{len(mounted)}"
+        mnt.mkdir()
+        p = subprocess.run(["mount", "-t", "tmpfs", "-o", f"size={size}", "tmpfs", str(mnt)],
+                           capture_output=True, text=True)
+        if p.returncode != 0:
+            pytest.skip(f"cannot mount a tmpfs here ({p.stderr.strip() or p.returncode})")
+        mounted.append(mnt)
+        return mnt
+
+    yield mount
+    for mnt in mounted:
+        subprocess.run(["umount", "-l", str(mnt)], check=False)

@@ -12,7 +12,6 @@ import json
 import os
 import shutil
 import sqlite3
-import subprocess
 import zipfile
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
@@ -200,18 +199,9 @@ def test_password_never_printed_on_success(pg_url, study_name, run_cli, tmp_path
 
 
 @pytest.fixture
-def tiny_fs(tmp_path):
-    """A real 256 KiB tmpfs (needs root / CAP_SYS_ADMIN; skipped otherwise)."""
-    mnt = tmp_path / "tiny"
-    mnt.mkdir()
-    p = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=256k", "tmpfs", str(mnt)],
-                       capture_output=True, text=True)
-    if p.returncode != 0:
-        pytest.skip(f"cannot mount a tmpfs here ({p.stderr.strip() or p.returncode})")
-    try:
-        yield mnt
-    finally:
-        subprocess.run(["umount", "-l", str(mnt)], check=False)
+def tiny_fs(tmpfs):
+    """A real 256 KiB tmpfs (the ``tmpfs`` fixture)."""
+    return tmpfs("256k")
 
 
 def _fill(mnt: Path, leave: int) -> None:

@@ -258,20 +258,9 @@ def test_a_worker_whose_trial_was_failed_elsewhere_goes_on(tmp_path: Path, start
 # ---- smaller: a journal on a full disk -----------------------------------------------------
 
 @pytest.fixture
-def small_disk(tmp_path: Path):
-    """A real 64 KiB tmpfs for the journal alone (needs root; skipped otherwise)."""
-    import subprocess
-
-    disk = tmp_path / "disk"
-    disk.mkdir()
-    r = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=64k", "tmpfs", str(disk)],
-                       capture_output=True, text=True)
-    if r.returncode != 0:
-        pytest.skip(f"cannot mount a tmpfs here ({r.stderr.strip() or r.returncode})")
-    try:
-        yield disk
-    finally:
-        subprocess.run(["umount", "-l", str(disk)], capture_output=True)
+def small_disk(tmpfs) -> Path:
+    """A real 64 KiB tmpfs for the journal alone (the ``tmpfs`` fixture)."""
+    return tmpfs("64k")
 
 
 def test_a_journal_on_a_full_disk_stops_in_one_line_and_resumes(small_disk: Path, run_cli,
