@@ -100,7 +100,8 @@ class _Finished:
 
     def __init__(self, study: optuna.Study, callbacks: Sequence[Callback]) -> None:
         self.study, self.callbacks = study, list(callbacks)
-        self.seen = {t.number for t in self._done()}
+        # no callbacks (the CLI): no storage query at all, at start or after each trial
+        self.seen = {t.number for t in self._done()} if self.callbacks else set()
 
     def _done(self) -> list[optuna.trial.FrozenTrial]:
         return self.study.get_trials(deepcopy=False,
