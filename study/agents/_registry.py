@@ -67,6 +67,12 @@ def _ppo_space(trial: optuna.Trial) -> dict[str, Any]:
     return hp
 
 
+def _lstm_space(trial: optuna.Trial) -> dict[str, Any]:
+    hp = _ppo_space(trial)
+    hp["lstm"] = trial.suggest_categorical("lstm", [32, 64, 128])
+    return hp
+
+
 def _ql_space(trial: optuna.Trial) -> dict[str, Any]:
     return {
         "alpha": trial.suggest_float("alpha", 0.01, 0.5, log=True),
@@ -125,6 +131,13 @@ ALGORITHMS: dict[str, AlgoSpec] = {
                      "gamma": 0.5, "n_steps": 32}),
     "ppo": AlgoSpec("ppo", "sb3", {"net": [64, 64], "learning_rate": 3e-4}, _ppo_space,
                     {"net": [64, 64], "learning_rate": 3e-4, "gamma": 0.5, "n_steps": 2048}),
+    # Not in the paper: sb3-contrib's RecurrentPPO, PPO with an LSTM of ``lstm`` units before
+    # the actor and critic heads (issue "learners that use history"). ``paper`` takes PPO's
+    # Table I values; the LSTM carries what the memoryless observation cannot (docs/model.md).
+    "ppo-lstm": AlgoSpec("ppo-lstm", "sb3", {"net": [64], "lstm": 64, "learning_rate": 3e-4},
+                         _lstm_space,
+                         {"net": [64], "lstm": 64, "learning_rate": 3e-4, "gamma": 0.5,
+                          "n_steps": 2048, "batch_size": 256}),
     "ql": AlgoSpec("ql", "ql", {"alpha": 0.1, "gamma": 0.9, "explore_fraction": 0.5,
                                 "sinr_bins": 20}, _ql_space,
                    {"alpha": 0.1, "gamma": 0.5, "explore_fraction": 0.5, "sinr_bins": 32}),
@@ -161,7 +174,7 @@ def hyperparameters(spec: AlgoSpec, space: str, trial: optuna.Trial | None,
 
 
 #: Keys of ours that SB3's constructors do not take (build_model turns them into theirs).
-_OWN_KEYS = {"net", "ent_auto", "action_noise"}
+_OWN_KEYS = {"net", "ent_auto", "action_noise", "lstm"}
 
 
 def hyperparameter_names(spec: AlgoSpec) -> set[str]:

@@ -10,6 +10,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 import torch
+from sb3_contrib import RecurrentPPO
 from stable_baselines3 import A2C, DDPG, PPO, SAC, TD3
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback
@@ -19,8 +20,11 @@ from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 
 SB3_CLASSES: dict[str, type[BaseAlgorithm]] = {
-    "sac": SAC, "ddpg": DDPG, "td3": TD3, "a2c": A2C, "ppo": PPO,
+    "sac": SAC, "ddpg": DDPG, "td3": TD3, "a2c": A2C, "ppo": PPO, "ppo-lstm": RecurrentPPO,
 }
+#: The SB3 policy name of each learner (sb3-contrib's recurrent policy for ppo-lstm).
+POLICY_NAMES = {name: "MlpLstmPolicy" if name == "ppo-lstm" else "MlpPolicy"
+                for name in SB3_CLASSES}
 
 
 class SharedMlp(BaseFeaturesExtractor):
@@ -56,7 +60,16 @@ def build_model(
     if hp.pop("ent_auto", False):  # SAC's automatic entropy tuning (--space tune samples it)
         hp["ent_coef"] = "auto"
     kw: dict[str, Any] = {"seed": seed, "device": "cpu", "verbose": 0}
-    if algo in ("a2c", "ppo"):
+    if algo == "ppo-lstm":
+        # observation -> LSTM(lstm) -> MLP(net) -> heads, one LSTM for the actor and one for
+        # the critic (sb3-contrib's defaults); rollouts cut into sequences at episode starts
+        n_steps = int(min(hp.pop("n_steps", 128), max(total_steps, 8)))
+        kw["n_steps"] = n_steps
+        kw["batch_size"] = min(int(hp.pop("batch_size", 128)), n_steps)
+        kw["policy_kwargs"] = {"lstm_hidden_size": int(hp.pop("lstm", 64)),
+                               "net_arch": {"pi": net, "vf": net},
+                               "activation_fn": torch.nn.ReLU}
+    elif algo in ("a2c", "ppo"):
         kw["policy_kwargs"] = {
             "features_extractor_class": SharedMlp,
             "features_extractor_kwargs": {"net": tuple(net)},
@@ -79,7 +92,7 @@ def build_model(
     kw.update(hp)
     if "learning_starts" in kw:  # a tiny budget still learns from a tenth of its steps
         kw["learning_starts"] = min(int(kw["learning_starts"]), max(total_steps // 10, 1))
-    model = SB3_CLASSES[algo]("MlpPolicy", env, **kw)
+    model = SB3_CLASSES[algo](POLICY_NAMES[algo], env, **kw)
     if kw.get("tensorboard_log") is None:
         # Without a logger of its own, every learn() makes an empty tempdir/SB3-<time> folder
         # (logger.configure); ours writes progress.csv into the trial's folder, or nowhere.
@@ -146,6 +159,10 @@ class SB3Policy:
     arithmetic, tested) but runs the actor directly on a float32 tensor sharing the
     observation's memory, under ``torch.inference_mode``, then rescales (squashed policies) or
     clips exactly as ``predict`` does. Policies without a direct forward use ``predict``.
+
+    A recurrent policy (ppo-lstm) goes through ``predict`` with its LSTM state: one state per
+    episode of the batch, zero and flagged as an episode start after ``reset``, carried from
+    slot to slot (the batch's episodes run in lockstep, so one flag serves them all).
     """
 
     oracle = False
@@ -153,7 +170,10 @@ class SB3Policy:
     def __init__(self, model: BaseAlgorithm) -> None:
         self.model = model
         policy = model.policy
-        self._forward = _deterministic_forward(policy)
+        self._recurrent = hasattr(policy, "lstm_hidden_state_shape")
+        self._state: tuple[np.ndarray, ...] | None = None
+        self._start = np.ones(0, dtype=bool)
+        self._forward = None if self._recurrent else _deterministic_forward(policy)
         self._obs_shape = tuple(policy.observation_space.shape)
         self._act_shape = tuple(policy.action_space.shape)
         self._squash = bool(policy.squash_output)
@@ -162,8 +182,14 @@ class SB3Policy:
 
     def reset(self, n: int) -> None:
         self.model.policy.set_training_mode(False)  # as predict does (no dropout/batch norm)
+        self._state, self._start = None, np.ones(n, dtype=bool)
 
     def act(self, obs: np.ndarray, gain: np.ndarray | None = None) -> np.ndarray:
+        if self._recurrent:
+            action, self._state = self.model.predict(
+                obs, state=self._state, episode_start=self._start, deterministic=True)
+            self._start = np.zeros(len(obs), dtype=bool)
+            return action
         if self._forward is None:
             action, _ = self.model.predict(obs, deterministic=True)
             return action

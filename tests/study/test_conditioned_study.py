@@ -25,8 +25,9 @@ TEST_EPISODES = 10
 FILES = ("episodes.csv", "bursts.csv", "metrics.json", "trial.json", AGENT_FILE)
 
 
-def _args(db: str, res: Path, name: str, trials: int, *extra: str) -> list[str]:
-    return ["run", "--algo", "sac", "--agent", "conditioned", "--formulation", "aligned",
+def _args(db: str, res: Path, name: str, trials: int, *extra: str, algo: str = "sac"
+          ) -> list[str]:
+    return ["run", "--algo", algo, "--agent", "conditioned", "--formulation", "aligned",
             "--space", "aligned", "--storage", db, "--study", name, "--results", str(res),
             "--trials", str(trials), "--train-episodes", "1", "--shared-episodes", "3",
             "--test-episodes", str(TEST_EPISODES), "--set", "episode_slots=100",
@@ -86,10 +87,14 @@ def test_two_workers_exact_n_and_resume_reuses_the_agent(
     assert len(load_trials(db, study_name)) == len(trials)
 
 
+# ppo-lstm: the recurrent learner, on a 2-pilot history, through the same conditioned path;
+# its test phase (one LSTM state per episode) must equal a standalone evaluate's.
+@pytest.mark.parametrize("algo, extra", [("sac", ()),
+                                         ("ppo-lstm", ("--set", "obs_history=2"))])
 def test_trial_equals_a_standalone_evaluate_of_the_agent(tmp_path, study_name, run_cli,
-                                                         load_trials):
+                                                         load_trials, algo, extra):
     db, res = f"sqlite:///{tmp_path / 's.db'}", tmp_path / "res"
-    rc, out, err = run_cli(*_args(db, res, study_name, 1))
+    rc, out, err = run_cli(*_args(db, res, study_name, 1, *extra, algo=algo))
     assert rc == 0, err
     for t in load_trials(db, study_name):
         m = json.loads((Path(t.user_attrs["artifact_dir"]) / "metrics.json").read_text())

@@ -9,7 +9,7 @@ from linkadapt.envs import InXLinkEnv, ScenarioConfig, simulate
 from linkadapt.study.agents._registry import ALGORITHMS
 from linkadapt.study.agents._sb3 import PredictPolicy, SB3Policy, build_model
 
-TINY = {"sac": [8, 8], "ddpg": [8, 6], "td3": [8, 6], "a2c": [8], "ppo": [8]}
+TINY = {"sac": [8, 8], "ddpg": [8, 6], "td3": [8, 6], "a2c": [8], "ppo": [8], "ppo-lstm": [8]}
 
 
 def _obs(n: int, dim: int) -> np.ndarray:
@@ -22,6 +22,8 @@ def _obs(n: int, dim: int) -> np.ndarray:
 def _model(algo: str, cfg: ScenarioConfig):
     """A tiny untrained model of ``algo`` with its paper settings (small nets and buffer)."""
     hp = dict(ALGORITHMS[algo].paper, net=TINY[algo])
+    if algo == "ppo-lstm":
+        hp["lstm"] = 8
     if "buffer_size" in hp:
         hp["buffer_size"] = 1000
     return build_model(algo, InXLinkEnv(cfg), hp, seed=3, total_steps=64)
@@ -57,3 +59,27 @@ def test_simulate_with_fast_path_equals_predict() -> None:
     b = simulate(PredictPolicy(model), cfg, episodes=30, seed=2, record=True)
     assert a.summary == b.summary
     np.testing.assert_array_equal(a.slots.action, b.slots.action)
+
+
+def test_recurrent_policy_carries_one_state_per_episode_as_predict_does() -> None:
+    """ppo-lstm: the batched policy equals SB3's own recurrent loop (predict with the state it
+    returned, episode starts flagged), slot for slot, and its state does change its actions."""
+    cfg = ScenarioConfig(episode_slots=30, obs_history=2)
+    model = _model("ppo-lstm", cfg)
+    rec = simulate(SB3Policy(model), cfg, episodes=7, seed=4, record=True)
+    # SB3's loop, by hand, on the observations the run saw
+    obs = rec.slots.obs  # (E, S, obs_dim)
+    state, start = None, np.ones(obs.shape[0], dtype=bool)
+    want = []
+    for t in range(obs.shape[1]):
+        a, state = model.predict(obs[:, t], state=state, episode_start=start, deterministic=True)
+        start = np.zeros_like(start)
+        want.append(a)
+    np.testing.assert_array_equal(rec.slots.action, np.stack(want, axis=1))
+    # without its state (every slot an episode start) the same observations act otherwise
+    fresh = np.stack([model.predict(obs[:, t], episode_start=np.ones(obs.shape[0], bool),
+                                    deterministic=True)[0] for t in range(obs.shape[1])], 1)
+    assert not np.array_equal(fresh[:, 1:], rec.slots.action[:, 1:])
+    # a second run of the same policy object starts from a fresh state again
+    again = simulate(SB3Policy(model), cfg, episodes=7, seed=4, record=True)
+    np.testing.assert_array_equal(again.slots.action, rec.slots.action)
