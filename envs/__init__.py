@@ -50,6 +50,7 @@ from ._link import (
 from ._policies import (
     REFERENCE_POLICIES,
     SWEEP_PARAMS,
+    CausalHistoryPolicy,
     CausalPolicy,
     Policy,
     SweepParam,
@@ -75,6 +76,7 @@ __all__ = [
     "DEFAULT_SCENARIO",
     "PHYSICS_FIELDS",
     "SCENARIOS",
+    "CausalHistoryPolicy",
     "CausalPolicy",
     "CausalTable",
     "Scenario",

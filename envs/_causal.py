@@ -18,6 +18,15 @@ outage rate (a Lagrangian relaxation). Along a row e rises and p falls, so a lar
 picks a cheaper candidate: with a gain observation every slot's power rises with λ, so does
 feasibility, and ``feasibility_edge`` bisects ``price_db`` exactly as it bisects fbl-la's margin.
 
+``causal-h`` adds one bit of history, which a frame-synchronous transmitter has for free: did the
+pilot change one period P earlier, between g_{t−1−P} and g_{t−P}? Under block fading with
+back-to-back messages every process of g (the channel's blocks, each interferer's messages)
+changes at fixed phases modulo P = lcm(coherence, l), so "no change one period ago" says that g_t
+= g_{t−1}: in about half the slots of the paper's scenario. The table is fitted per
+(context, bin) on the same training pairs, and one price λ serves both contexts (the Lagrangian
+of the whole). Where the structure is weaker (random interferer gaps, Gauss–Markov fading) the
+context's statistics say so, and the rule falls back towards ``causal``.
+
 Why a back-off per bin rather than one power per bin: with bins B → ∞ both families hold every
 stationary rule of g_{t−1}, but with the data of a few hundred episodes a power per bin cannot
 follow g inside a bin (measured on the aligned paper scenario, 200 test episodes: 0.071 of MR's
@@ -27,6 +36,7 @@ energy at its edge with 32 bins against 0.031 with back-offs; docs/model.md §3.
 from __future__ import annotations
 
 import dataclasses
+import math
 from functools import lru_cache
 from typing import NamedTuple
 
@@ -45,6 +55,10 @@ _FIT_FIELDS = PHYSICS_FIELDS | {"obs_low_db", "obs_high_db", "blocklength"}
 class CausalTable(NamedTuple):
     """The fitted rule of one scenario: B bins of the observed g_{t−1} × 1 + C candidates.
 
+    With a change context (``period`` > 0) the rows are 2·(len(edges_db) + 1): row
+    c·(len(edges_db) + 1) + b for context c (1: the pilot changed one period ago, or it is not
+    known yet) and bin b.
+
     Candidate 0 gives up (``give_up`` = (ζ, m)); candidate j ≥ 1 backs off by
     ``margin_db[j − 1]``. Along a row energy rises and outage falls (weakly). Arrays are
     read-only: the table is cached and shared.
@@ -57,6 +71,7 @@ class CausalTable(NamedTuple):
     outage: np.ndarray  # (B, 1 + C) p_bj, empirical outage probability of candidate j in bin b
     counts: np.ndarray  # (B,) training pairs in each bin
     episodes: int  # training episodes it was fitted on
+    period: int = 0  # P of the change context (causal-h); 0: none, and rows are bins only
 
 
 def observed_db(cfg: ScenarioConfig, gain: np.ndarray) -> np.ndarray:
@@ -69,16 +84,53 @@ def observed_db(cfg: ScenarioConfig, gain: np.ndarray) -> np.ndarray:
     return np.clip(db, cfg.obs_low_db, cfg.obs_high_db)
 
 
+def change_period(cfg: ScenarioConfig) -> int:
+    """P [slots]: the period at which every change of g recurs under block fading with
+    back-to-back messages, lcm(coherence, l); l under Gauss–Markov fading (the interference's
+    part). Frame timing a synchronous transmitter knows."""
+    if cfg.fading == "block":
+        return math.lcm(int(cfg.coherence_slots), int(cfg.message_slots))
+    return int(cfg.message_slots)
+
+
+def changed(newer_db: np.ndarray, older_db: np.ndarray, tol_db: float) -> np.ndarray:
+    """Context 1 where the pilot moved by more than ``tol_db`` (or either is unknown, NaN), 0
+    where it held; the kernel both the fit and ``causal-h`` use.
+
+    The tolerance is ``rounding_db`` (16× the observation's float32 rounding): a new message of
+    a weak interferer can move g by less than 1e-3 dB, so any coarser test misses changes.
+    """
+    return ~(np.abs(np.asarray(newer_db) - np.asarray(older_db)) <= tol_db)
+
+
+def period_context(x_db: np.ndarray, period: int, tol_db: float) -> np.ndarray:
+    """(E, S) context of each slot from the observed pilots ``x_db`` (E, S + 1) [dB].
+
+    Slot j ≥ 1 observes x_{j−1}; its context is ``changed(x_{j−P}, x_{j−1−P}, tol_db)``, 1
+    while j − 1 − P < 0 (the policy has not seen a whole period yet).
+    """
+    e, s1 = x_db.shape
+    out = np.ones((e, s1 - 1), dtype=bool)
+    i = np.arange(period, s1 - 1)  # pair i: observed x_i, current g_{i+1}
+    if i.size:
+        out[:, i] = changed(x_db[:, i + 1 - period], x_db[:, i - period], tol_db)
+    return out
+
+
 def training_pairs(
-    cfg: ScenarioConfig, episodes: int, seed: int = 0
-) -> tuple[np.ndarray, np.ndarray]:
-    """(observed g_{t−1} [dB], g_t) of every slot of ``episodes`` training episodes, (E·S,) each.
+    cfg: ScenarioConfig, episodes: int, seed: int = 0, period: int = 0
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(observed g_{t−1} [dB], g_t, context) of every slot of ``episodes`` training episodes,
+    (E·S,) each; the context is that of ``period_context`` (all 0 when ``period`` is 0).
 
     The episodes are those of the training stream (``episode_seeds(seed, episodes,
     TRAIN_STREAM)``), drawn by the simulator's own kernel; slot 0 is the pilot before slot 1.
     """
     gains = draw_gains(cfg, episode_seeds(seed, episodes, stream=TRAIN_STREAM))
-    return observed_db(cfg, gains[:, :-1]).ravel(), gains[:, 1:].ravel()
+    x = observed_db(cfg, gains)
+    ctx = (period_context(x, period, rounding_db(cfg)) if period > 0
+           else np.zeros((gains.shape[0], gains.shape[1] - 1), dtype=bool))
+    return x[:, :-1].ravel(), gains[:, 1:].ravel(), ctx.ravel()
 
 
 def quantile_edges(x: np.ndarray, bins: int) -> np.ndarray:
@@ -187,26 +239,30 @@ def _fit_key(cfg: ScenarioConfig) -> ScenarioConfig:
 
 
 def fit_causal(
-    cfg: ScenarioConfig, episodes: int = 200, bins: int = 16, step_db: float = 0.25, seed: int = 0
+    cfg: ScenarioConfig, episodes: int = 200, bins: int = 16, step_db: float = 0.25, seed: int = 0,
+    period: int = 0,
 ) -> CausalTable:
-    """The causal table of ``cfg``'s scenario, fitted on ``episodes`` training episodes.
+    """The causal table of ``cfg``'s scenario, fitted on ``episodes`` training episodes;
+    with ``period`` P > 0, per change context too (``causal-h``).
 
-    Cached per (physics of ``cfg``, episodes, bins, step_db, seed): a bisection over the price
-    reuses it, and no test seed enters it.
+    Cached per (physics of ``cfg``, episodes, bins, step_db, seed, period): a bisection over
+    the price reuses it, and no test seed enters it.
     """
-    if episodes < 1 or bins < 1 or not step_db > 0:
-        raise ValueError(f"causal: need episodes >= 1, bins >= 1, step_db > 0; got "
-                         f"{episodes}, {bins}, {step_db}")
-    return _fit(_fit_key(cfg), int(episodes), int(bins), float(step_db), int(seed))
+    if episodes < 1 or bins < 1 or not step_db > 0 or period < 0:
+        raise ValueError(f"causal: need episodes >= 1, bins >= 1, step_db > 0, period >= 0; "
+                         f"got {episodes}, {bins}, {step_db}, {period}")
+    return _fit(_fit_key(cfg), int(episodes), int(bins), float(step_db), int(seed), int(period))
 
 
 @lru_cache(maxsize=64)
-def _fit(cfg: ScenarioConfig, episodes: int, bins: int, step_db: float, seed: int) -> CausalTable:
+def _fit(cfg: ScenarioConfig, episodes: int, bins: int, step_db: float, seed: int,
+         period: int) -> CausalTable:
     k = link_constants(cfg)
-    x, g = training_pairs(cfg, episodes, seed)
+    x, g, ctx = training_pairs(cfg, episodes, seed, period)
     edges = quantile_edges(x, bins)
-    nb = edges.size + 1
-    b = bin_index(edges, x)
+    per = edges.size + 1
+    nb = per * (2 if period > 0 else 1)
+    b = bin_index(edges, x) + per * ctx
     margins = margin_grid(cfg, step_db)
     give = give_up_action(k)
     counts = np.bincount(b, minlength=nb)
@@ -215,7 +271,7 @@ def _fit(cfg: ScenarioConfig, episodes: int, bins: int, step_db: float, seed: in
     energy = np.column_stack([np.full(nb, give[0] * give[1] / cfg.e_max),
                               margin_energy(k, b, x, margins, nb)])
     outage = lost / np.maximum(counts, 1)[:, None]
-    table = CausalTable(edges, margins, give, energy, outage, counts, episodes)
+    table = CausalTable(edges, margins, give, energy, outage, counts, episodes, period)
     for arr in (edges, margins, energy, outage, counts):
         arr.setflags(write=False)
     return table
@@ -233,10 +289,15 @@ def choose(table: CausalTable, price_db: float) -> np.ndarray:
 
 
 def causal_action(
-    k: LinkConstants, table: CausalTable, choice: np.ndarray, x_db: np.ndarray
+    k: LinkConstants, table: CausalTable, choice: np.ndarray, x_db: np.ndarray,
+    context: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """(ζ, m) of observed g_{t−1} values ``x_db`` (B,) [dB] under the per-bin ``choice``."""
-    j = choice[bin_index(table.edges_db, x_db)]
+    """(ζ, m) of observed g_{t−1} values ``x_db`` (B,) [dB] under the per-row ``choice``;
+    ``context`` (B,) of 0/1 for a table with a change context."""
+    row = bin_index(table.edges_db, x_db)
+    if table.period > 0:
+        row = row + (table.edges_db.size + 1) * np.asarray(context, dtype=np.int64)
+    j = choice[row]
     margin = table.margin_db[np.maximum(j - 1, 0)]
     zeta = np.where(j == 0, table.give_up[0], backed_off_power(k, x_db, margin))
     m = np.where(j == 0, table.give_up[1], float(k.cfg.m_max))

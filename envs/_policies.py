@@ -1,4 +1,4 @@
-"""Reference policies (docs/model.md §3): mr, ra, genie, fbl-la, olla, const, causal.
+"""Reference policies (docs/model.md §3): mr, ra, genie, fbl-la, olla, const, causal, causal-h.
 
 A policy maps a batch of observations (B, obs_dim) to a batch of actions (B, 2) in [−1, 1]².
 It is reset with the batch size before each batch of episodes. Only ``genie`` (``oracle = True``)
@@ -14,7 +14,15 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from ._causal import causal_action, choose, fit_causal, observed_db
+from ._causal import (
+    causal_action,
+    change_period,
+    changed,
+    choose,
+    fit_causal,
+    observed_db,
+    rounding_db,
+)
 from ._config import ScenarioConfig
 from ._fbl import outage_probability
 from ._link import (
@@ -277,6 +285,39 @@ class CausalPolicy(_FromLastSlot):
         zeta, m = causal_action(self.k, self.table, self.choice, x)
         return self._remember(physical_to_action(self.k, zeta, m))[:, : self.cfg.action_dim]
 
+class CausalHistoryPolicy(CausalPolicy):
+    """causal-h: ``causal`` with one bit of its own pilot history (docs/model.md §3.1).
+
+    It remembers the last P + 1 pilots it observed (P = ``period``, by default
+    ``change_period``: lcm(coherence, l) under block fading) and reads the table of
+    (context, bin), the context being whether the pilot changed one period ago — when it did
+    not, g_t = g_{t−1} under periodic blocks and messages. Fitted on training episodes only,
+    as ``causal``; it needs no history in the observation (it keeps its own).
+    """
+
+    def __init__(
+        self, cfg: ScenarioConfig, price_db: float = 0.0, episodes: int = 200, bins: int = 16,
+        seed: int = 0, period: int = 0,
+    ) -> None:
+        _FromLastSlot.__init__(self, cfg)
+        self.period = int(period) if period else change_period(cfg)
+        self.price_db = float(price_db)
+        self.table = fit_causal(cfg, episodes, bins, seed=seed, period=self.period)
+        self.choice = choose(self.table, self.price_db)
+
+    def reset(self, n: int) -> None:
+        super().reset(n)
+        self._seen = np.full((n, self.period + 1), np.nan)  # newest first: x_{t−1}, x_{t−2}, …
+
+    def act(self, obs: np.ndarray, gain: np.ndarray | None = None) -> np.ndarray:
+        x = observed_db(self.cfg, self._gain_estimate(obs))
+        self._seen = np.concatenate([x[:, None], self._seen[:, :-1]], axis=1)
+        p = self.period  # x_{t−P} and x_{t−1−P}: columns P − 1 and P
+        ctx = changed(self._seen[:, p - 1], self._seen[:, p], rounding_db(self.cfg))
+        zeta, m = causal_action(self.k, self.table, self.choice, x, ctx)
+        return self._remember(physical_to_action(self.k, zeta, m))[:, : self.cfg.action_dim]
+
+
 REFERENCE_POLICIES: dict[str, type] = {
     "mr": MaxResource,
     "ra": RandomAction,
@@ -285,6 +326,7 @@ REFERENCE_POLICIES: dict[str, type] = {
     "olla": OuterLoop,
     "const": ConstantAction,
     "causal": CausalPolicy,
+    "causal-h": CausalHistoryPolicy,
 }
 
 class SweepParam(NamedTuple):
@@ -314,6 +356,7 @@ SWEEP_PARAMS: dict[str, SweepParam | None] = {
     # outage in a bin outweighs MR's energy);
     # its edges lie at −1.9 to 16.7 dB over the scenario suite (aligned, 200 test episodes).
     "causal": SweepParam("price_db", -40.0, 40.0),
+    "causal-h": SweepParam("price_db", -40.0, 40.0),
 }
 
 

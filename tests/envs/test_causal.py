@@ -217,3 +217,87 @@ def test_sinr_observation_recovers_the_pilot():
     seen = np.abs(sinr.slots.obs[..., 0]) < 1  # the observed SINR lay inside the clip
     same = np.isclose(sinr.slots.zeta, gain.slots.zeta, rtol=1e-5)
     assert seen.mean() > 0.99 and same[seen].mean() > 0.999
+
+
+# --- causal-h: causal with one bit of its own pilot history ------------------------------
+
+
+def _brute_context_pairs(cfg, episodes, period):
+    """(observed g_{t−1} [dB], g_t, context) by explicit loops over each env-drawn episode."""
+    out = []
+    for s in episode_seeds(0, episodes, stream=TRAIN_STREAM):
+        g = draw_episode(cfg, episode_rng(s)).gain.tolist()
+        x = [min(max(10.0 * math.log10(v), cfg.obs_low_db), cfg.obs_high_db) for v in g]
+        tol = (cfg.obs_high_db - cfg.obs_low_db) * 2.0**-21  # 16x the observation's rounding
+        for j in range(1, len(g)):
+            ctx = 1 if j - 1 - period < 0 else int(abs(x[j - period] - x[j - 1 - period]) > tol)
+            out.append((x[j - 1], g[j], ctx))
+    return out
+
+
+def test_change_period_of_the_scenarios():
+    assert C.change_period(ALIGNED) == 10  # lcm(10, 10)
+    assert C.change_period(scenario_config("block-5", ALIGNED)) == 10  # lcm(5, 10)
+    assert C.change_period(ALIGNED.replace(coherence_slots=4, message_slots=6)) == 12
+    assert C.change_period(scenario_config("ar1-100", ALIGNED)) == 10  # the messages' l
+
+
+def test_context_table_equals_brute_force():
+    cfg, episodes, bins, period = SMALL, 5, 4, 10
+    table = fit_causal(cfg, episodes, bins, 2.0, period=period)
+    pairs = _brute_context_pairs(cfg, episodes, period)
+    nb = len(table.edges_db) + 1
+    counts = np.zeros(2 * nb, dtype=int)
+    for x, _, ctx in pairs:
+        counts[ctx * nb + sum(1 for e in table.edges_db if e <= x)] += 1
+    assert table.period == period and table.outage.shape[0] == 2 * nb
+    assert np.array_equal(table.counts, counts)
+    assert counts[:nb].sum() > 0.3 * len(pairs)  # context 0 is common: not vacuous
+    # The table of context c is the plain table of the pairs in context c: check context 0's
+    # outage against the brute-force counts (give up, and the candidate that backs off 0 dB).
+    rho = float(required_sinr(cfg.eps_th, cfg.m_max, cfg.packet_bits, cfg.fbl))
+    guard = (cfg.obs_high_db - cfg.obs_low_db) * 2.0**-21
+    j0 = int(np.flatnonzero(table.margin_db == 0.0)[0]) + 1
+    lost = np.zeros(2 * nb)
+    for x, g, ctx in pairs:
+        z = min(max(rho * 10.0 ** ((guard - x) / 10.0), cfg.zeta_min), cfg.zeta_max)
+        lost[ctx * nb + sum(1 for e in table.edges_db if e <= x)] += rho / g > z
+    assert np.array_equal(table.outage[:, j0], lost / np.maximum(counts, 1))
+
+
+def test_no_change_one_period_ago_means_an_unchanged_gain_under_block_fading():
+    """The physics behind causal-h: with periodic blocks and back-to-back messages, context 0
+    implies g_t = g_{t−1} exactly; with random gaps (half-busy) it does not."""
+    x, g, ctx = C.training_pairs(SMALL, 20, period=10)
+    prev = 10 ** (x / 10)  # unclipped in this scenario's range, up to rounding
+    held = ~ctx.astype(bool)
+    assert held.mean() > 0.3
+    assert np.allclose(g[held], prev[held], rtol=1e-9)
+    hb = scenario_config("half-busy", SMALL)
+    x, g, ctx = C.training_pairs(hb, 20, period=10)
+    held = ~ctx.astype(bool)
+    assert not np.allclose(g[held], 10 ** (x[held] / 10), rtol=1e-9)
+
+
+@pytest.mark.parametrize("over", [{}, {"obs_signal": "sinr"}])
+def test_history_policy_env_equals_batch(over):
+    cfg = ALIGNED.replace(episode_slots=50, **over)
+    seeds = episode_seeds(5, 5)
+    res = simulate(make_reference("causal-h", cfg, price_db=3.0), cfg, seeds=seeds, record=True)
+    env = _env_actions(cfg, make_reference("causal-h", cfg, price_db=3.0), seeds)
+    assert np.array_equal(res.slots.action, env["action"])
+    assert np.array_equal(res.slots.outage, env["outage"])
+    plain = simulate(make_reference("causal", cfg, price_db=3.0), cfg, seeds=seeds, record=True)
+    assert not np.array_equal(res.slots.action, plain.slots.action)  # its history acts
+
+
+def test_history_edge_no_dearer_than_causal():
+    """One bit of history pays on the paper's scenario (measured: 0.72x causal's energy on 200
+    episodes of seed 0); both at their edges on the same test seeds."""
+    seeds = episode_seeds(3, 100)
+    hist = feasibility_edge("causal-h", ALIGNED, seeds)
+    plain = feasibility_edge("causal", ALIGNED, seeds)
+    assert hist.value is not None and hist.result.summary["feasible"]
+    genie = simulate(make_reference("genie", ALIGNED), ALIGNED, seeds=seeds).summary
+    e = hist.result.summary["energy_fraction"]
+    assert genie["energy_fraction"] < e < plain.result.summary["energy_fraction"]
