@@ -40,7 +40,7 @@ from ._table import algo_kind
 HOLDOUT_SEED = 777
 #: The references a learned result is judged against, the best memoryless rule of the same
 #: observation (``causal``: information, not a rule) and the limit beside them.
-JUDGED_REFS = ("genie", "fbl-la", "causal", "const")
+JUDGED_REFS = ("genie", "fbl-la", "causal", "causal-h", "const")
 
 
 @dataclass
@@ -63,7 +63,7 @@ class RefRow:
 
 def reference_rows(cfg: ScenarioConfig, seeds: list[int],
                    names: Sequence[str] = ("mr", "genie", "genie (mr in hopeless slots)",
-                                           "fbl-la", "olla", "causal", "const"),
+                                           "fbl-la", "olla", "causal", "causal-h", "const"),
                    ) -> dict[str, RefRow]:
     """MR, the genie (least energy in hopeless slots, and MR there), and the feasibility edges
     of fbl-la, olla, causal and const (bisection to ``envs.EDGE_TOL_DB``), those of ``names``,
@@ -137,6 +137,19 @@ class Judgement:
                     "rule of the same observation lacks.")
         return (f"It does not beat causal ({r:.2f}× its energy): the best memoryless rule of "
                 "the same observation does at least as well.")
+
+    def history_line(self) -> str | None:
+        """The sixth line: the judged trial against ``causal-h``, causal with one bit of its
+        own pilot history (the bar a learner with memory must clear); None without that bar."""
+        h = self.refs.get("causal-h")
+        if self.best is None or h is None or not h.summary["energy_fraction"] > 0:
+            return None
+        r = self.best["energy_fraction"] / h.summary["energy_fraction"]
+        if self.best["feasible"] and r < 1.0:
+            return (f"It beats causal-h ({r:.2f}× its energy): it uses more than one bit of "
+                    "history, or uses it better.")
+        return (f"It does not beat causal-h ({r:.2f}× its energy), the classical rule with "
+                "one bit of pilot history.")
 
     @property
     def counts(self) -> bool:
@@ -297,6 +310,8 @@ def judgement_markdown(js: Sequence[Judgement]) -> str:
         out += ["", "**Verdict: " + ("counts.**" if not j.verdict
                                      else "does not count: " + "; ".join(j.verdict) + ".**"), "",
                 j.causal_line(), ""]
+        if (hist := j.history_line()) is not None:
+            out += [hist, ""]
         out += [f"Note: {n}." for n in j.notes] + ([""] if j.notes else [])
         if j.holdout:
             ho = j.holdout["best trial"]

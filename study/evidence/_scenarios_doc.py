@@ -46,8 +46,10 @@ from ._plan import (
     scenario_plan,
 )
 
-#: The references shown on each scenario: the limit, the two classical bars and const.
-REFS = ("genie", "fbl-la", "causal", "const")
+#: The references shown on each scenario: the limit, the two classical bars, the history bar
+#: (causal-h: causal with one bit of its own pilot history, the bar of a learner with memory)
+#: and const.
+REFS = ("genie", "fbl-la", "causal", "causal-h", "const")
 #: Bootstrap settings (one seed: the same evidence gives the same intervals).
 N_RESAMPLES = 10_000
 BOOT_SEED = 0
@@ -302,6 +304,12 @@ def scenario_section(r: ScenarioResult, figure: str | None = None) -> list[str]:
     if genie and causal:
         lines.append(f"The genie sits at {genie / causal:.2f}× `causal`: the room left to any "
                      "policy that sees more than the last pilot.")
+    hist = r.bar("causal-h")
+    if hist and causal:
+        lines.append(f"`causal-h`, the same rule with one bit of its own pilot history (did "
+                     f"the pilot change one period ago?), sits at {hist / causal:.2f}× "
+                     "`causal`: what memory buys a classical rule, the bar a learner with "
+                     "history must clear.")
     if figure:
         lines += ["", f"![{r.name}]({figure})"]
     return [*lines, ""]

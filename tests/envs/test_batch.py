@@ -23,7 +23,7 @@ SCENARIOS = [
     {"energy_reward": "linear", "n_interferers": 0, "zeta_min_db": -5.0},
 ]
 POLICIES = [("mr", {}), ("genie", {}), ("fbl-la", {"margin_db": 1.0}), ("olla", {}),
-            ("causal", {"price_db": 3.0})]
+            ("causal", {"price_db": 3.0}), ("causal-h", {"price_db": 3.0})]
 
 
 def _env_run(cfg, name, params, seeds):

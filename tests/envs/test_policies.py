@@ -133,7 +133,8 @@ def test_least_energy_exact_over_all_blocklengths(fbl):
 
 
 def test_make_reference_errors():
-    assert set(REFERENCE_POLICIES) == {"mr", "ra", "genie", "fbl-la", "olla", "const", "causal"}
+    assert set(REFERENCE_POLICIES) == {"mr", "ra", "genie", "fbl-la", "olla", "const", "causal",
+                                       "causal-h"}
     with pytest.raises(ValueError, match="unknown policy"):
         make_reference("nope", CFG)
     with pytest.raises(ValueError, match="no parameter"):
