@@ -16,7 +16,9 @@ from ._conditioned import (
 from ._ql import QLearner
 from ._registry import (
     ALGORITHMS,
+    BACKENDS,
     LEARNERS,
+    SBX_LEARNERS,
     SPACES,
     AlgoSpec,
     get_algo,
@@ -42,11 +44,13 @@ __all__ = [
     "ADAPTERS",
     "AGENT_FILE",
     "ALGORITHMS",
+    "BACKENDS",
     "Adapter",
     "AlgoSpec",
     "LEARNERS",
     "MODEL_FILES",
     "QLearner",
+    "SBX_LEARNERS",
     "SHARED_DIR",
     "SPACES",
     "SharedAgent",

@@ -208,7 +208,7 @@ def _build(cfg: Any, study: optuna.Study, folder: Path,
     spec = get_algo(cfg.algo)
     scenario = cfg.scenario
     steps = cfg.shared_train_episodes * scenario.episode_slots
-    hp = hyperparameters(spec, cfg.space, None, cfg.hp_overrides())
+    hp = {**hyperparameters(spec, cfg.space, None, cfg.hp_overrides()), **cfg.backend_hp()}
     train_hp = {**hp, "device": cfg.resolved_device()}  # the device is no hyperparameter
     low, high = spec.sweep.low, spec.sweep.high
     seed = shared_train_seed(cfg.seed, cfg.agent_seed)

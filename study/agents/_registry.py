@@ -160,6 +160,10 @@ def get_algo(name: str) -> AlgoSpec:
 
 
 SPACES = ("paper", "tune", "aligned")
+#: ``--backend``: who implements a learner. ``sbx`` is SBX (JAX), for the off-policy learners
+#: it implements with the same API; torch (``sb3``) is the default and the reference.
+BACKENDS = ("sb3", "sbx")
+SBX_LEARNERS = ("sac", "td3", "ddpg")
 
 
 def hyperparameters(spec: AlgoSpec, space: str, trial: optuna.Trial | None,

@@ -22,6 +22,41 @@ from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 SB3_CLASSES: dict[str, type[BaseAlgorithm]] = {
     "sac": SAC, "ddpg": DDPG, "td3": TD3, "a2c": A2C, "ppo": PPO, "ppo-lstm": RecurrentPPO,
 }
+#: One XLA CPU thread per worker process, as one torch thread (set before JAX starts).
+_XLA_ONE_THREAD = "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1"
+
+
+def sbx_classes() -> dict[str, type[BaseAlgorithm]]:
+    """SBX's classes of ``SBX_LEARNERS``, imported on first use (JAX costs 1-2 s to import).
+
+    Raises ImportError with the install command when SBX is missing.
+    """
+    import os
+    import sys
+
+    if "jax" not in sys.modules:
+        os.environ.setdefault("XLA_FLAGS", _XLA_ONE_THREAD)
+    try:
+        import sbx
+    except ImportError as e:
+        raise ImportError("--backend sbx needs SBX (JAX): pip install 'linkadapt[jax]'") from e
+    return {"sac": sbx.SAC, "td3": sbx.TD3, "ddpg": sbx.DDPG}
+
+
+def model_backend(path: Path | io.BufferedIOBase) -> str:
+    """The backend a saved model was trained with, read from its own zip (the module of its
+    policy class in SB3's ``data`` file): a model file says what it is."""
+    import json
+    import zipfile
+
+    with zipfile.ZipFile(path) as z:
+        data = json.loads(z.read("data"))
+    if isinstance(path, io.IOBase):
+        path.seek(0)
+    module = str(data.get("policy_class", {}).get("__module__", ""))
+    return "sbx" if module.split(".")[0] == "sbx" else "sb3"
+
+
 #: The SB3 policy name of each learner (sb3-contrib's recurrent policy for ppo-lstm).
 POLICY_NAMES = {name: "MlpLstmPolicy" if name == "ppo-lstm" else "MlpPolicy"
                 for name in SB3_CLASSES}
@@ -57,6 +92,9 @@ def build_model(
     """
     hp = dict(hp)
     net = list(hp.pop("net"))
+    backend = hp.pop("backend", "sb3")
+    if backend == "sbx":
+        return _build_sbx(algo, env, hp, net, seed, total_steps, log_folder)
     if hp.pop("ent_auto", False):  # SAC's automatic entropy tuning (--space tune samples it)
         hp["ent_coef"] = "auto"
     kw: dict[str, Any] = {"seed": seed, "device": "cpu", "verbose": 0}
@@ -84,11 +122,7 @@ def build_model(
             kw["batch_size"] = min(64, n_steps)
     else:
         kw["policy_kwargs"] = {"net_arch": {"pi": net, "qf": net}, "activation_fn": torch.nn.ReLU}
-        kw["learning_starts"] = min(100, max(total_steps // 10, 1))
-        sigma = hp.pop("action_noise", None)
-        if sigma is not None:
-            dims = int(np.prod(env.action_space.shape))  # 2, or 1 under blocklength='max'
-            kw["action_noise"] = NormalActionNoise(np.zeros(dims), sigma * np.ones(dims))
+        kw.update(_off_policy_kwargs(env, hp, total_steps))
     kw.update(hp)
     if "learning_starts" in kw:  # a tiny budget still learns from a tenth of its steps
         kw["learning_starts"] = min(int(kw["learning_starts"]), max(total_steps // 10, 1))
@@ -98,6 +132,33 @@ def build_model(
         # (logger.configure); ours writes progress.csv into the trial's folder, or nowhere.
         formats = [CSVOutputFormat(str(log_folder / "progress.csv"))] if log_folder else []
         model.set_logger(Logger(folder=None, output_formats=formats))
+    return model
+
+
+def _off_policy_kwargs(env: gym.Env, hp: dict[str, Any], total_steps: int) -> dict[str, Any]:
+    """learning_starts and action noise of an off-policy learner, either backend."""
+    kw: dict[str, Any] = {"learning_starts": min(100, max(total_steps // 10, 1))}
+    sigma = hp.pop("action_noise", None)
+    if sigma is not None:
+        dims = int(np.prod(env.action_space.shape))  # 2, or 1 under blocklength='max'
+        kw["action_noise"] = NormalActionNoise(np.zeros(dims), sigma * np.ones(dims))
+    return kw
+
+
+def _build_sbx(algo: str, env: gym.Env, hp: dict[str, Any], net: list[int], seed: int,
+               total_steps: int, log_folder: Path | None) -> BaseAlgorithm:
+    """The SBX (JAX) model of ``algo``: the same networks (ReLU MLPs ``net`` for actor and
+    critics), the same settings and noise as the torch one."""
+    cls = sbx_classes()[algo]
+    hp.pop("device", None)  # JAX places arrays itself (the CPU here)
+    kw: dict[str, Any] = {"seed": seed, "verbose": 0,
+                          "policy_kwargs": {"net_arch": {"pi": net, "qf": net}}}
+    kw.update(_off_policy_kwargs(env, hp, total_steps))
+    kw.update(hp)
+    kw["learning_starts"] = min(int(kw["learning_starts"]), max(total_steps // 10, 1))
+    model = cls("MlpPolicy", env, **kw)
+    formats = [CSVOutputFormat(str(log_folder / "progress.csv"))] if log_folder else []
+    model.set_logger(Logger(folder=None, output_formats=formats))
     return model
 
 
@@ -249,10 +310,22 @@ class ValidationCallback(BaseCallback):
 
 
 def parameters_finite(model: BaseAlgorithm) -> bool:
+    """Every weight of the policy is finite (an SBX policy holds its weights in JAX train
+    states, not in torch parameters: those are checked, never an empty list)."""
+    states = [getattr(model.policy, n) for n in ("actor_state", "qf_state", "vf_state")
+              if getattr(model.policy, n, None) is not None]
+    if states:
+        import jax
+
+        leaves = [x for st in states for x in jax.tree_util.tree_leaves(st.params)]
+        return bool(leaves) and all(bool(np.isfinite(np.asarray(x)).all()) for x in leaves)
     return all(bool(torch.isfinite(p).all()) for p in model.policy.parameters())
 
 
 def load_model(algo: str, path: Path | io.BufferedIOBase) -> BaseAlgorithm:
-    """A saved model, from a path or from the bytes of one (SB3 takes either)."""
+    """A saved model, from a path or from the bytes of one (SB3 takes either), with the class
+    of the backend that trained it (read from the file)."""
     src = path if isinstance(path, io.IOBase) else str(path)
+    if model_backend(path) == "sbx":
+        return sbx_classes()[algo].load(src)
     return SB3_CLASSES[algo].load(src, device="cpu")

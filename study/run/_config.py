@@ -65,6 +65,9 @@ class StudyConfig:
     device: str = _opt(
         "cpu", "torch device SB3 learners train on: cpu, cuda, cuda:N or auto (the test phase "
         "always runs on the CPU; default: cpu)")
+    backend: str = _opt(
+        "sb3", "who implements the learner: sb3 (stable-baselines3, torch; the reference) or "
+        "sbx (SBX, JAX; sac, td3 and ddpg; pip install 'linkadapt[jax]'; default: sb3)")
     timeout: float | None = _opt(
         None, "seconds after which a worker starts no new trial (those in flight finish; the "
         "same command resumes; default: none)")
@@ -132,6 +135,30 @@ class StudyConfig:
             raise LinkadaptError(f"--device {d}: only {torch.cuda.device_count()} CUDA "
                                  "device(s) here")
 
+    def _check_backend(self) -> None:
+        from linkadapt.study.agents import BACKENDS, SBX_LEARNERS
+
+        if self.backend not in BACKENDS:
+            raise LinkadaptError(f"unknown --backend '{self.backend}' (choose from "
+                                 f"{', '.join(BACKENDS)})")
+        if self.backend == "sb3":
+            return
+        if self.algo not in SBX_LEARNERS:
+            raise LinkadaptError(f"--backend sbx implements {', '.join(SBX_LEARNERS)}, not "
+                                 f"'{self.algo}'")
+        if self.device != "cpu":
+            raise LinkadaptError("--device applies to the torch backend; SBX (JAX) runs on "
+                                 "the CPU here")
+        import importlib.util
+
+        if importlib.util.find_spec("sbx") is None:
+            raise LinkadaptError("--backend sbx needs SBX (JAX): pip install 'linkadapt[jax]'")
+
+    def backend_hp(self) -> dict[str, Any]:
+        """What a trial's hyperparameters carry of the backend: nothing for the default (the
+        stored form of every study before backends), ``backend: sbx`` otherwise."""
+        return {} if self.backend == "sb3" else {"backend": self.backend}
+
     def hp_overrides(self) -> dict[str, Any]:
         """``--hyperparams`` as a dict (checked against the algorithm's hyperparameters)."""
         return parse_hyperparams(get_algo(self.algo), list(self.hyperparams))
@@ -150,6 +177,7 @@ class StudyConfig:
             )
         self.hp_overrides()  # an unknown name or a malformed item is refused here
         self._check_device()
+        self._check_backend()
         if self.timeout is not None and not self.timeout > 0:
             raise LinkadaptError(f"--timeout must be > 0 seconds, got {self.timeout:g}")
         if self.eval_freq < 0 or self.eval_episodes < 1:
@@ -214,6 +242,7 @@ class StudyConfig:
             "agent": self.agent,
             "shared_episodes": self.shared_train_episodes if self.agent == "conditioned"
             else None,
+            "backend": self.backend,
         }
 
 
@@ -249,9 +278,10 @@ def check_study_name(name: str, results: str) -> None:
 #: The sampler is locked too: a resume with another sampler would silently change how the
 #: remaining trials are drawn, and ``random`` promises trial n's parameters from (seed, n).
 _LOCKED = ("algo", "preset", "space", "hyperparams", "scenario", "fixed_w1", "seed",
-           "agent_seed", "sampler", "agent", "shared_episodes")
+           "agent_seed", "sampler", "agent", "shared_episodes", "backend")
 #: The value of a locked key in a study made before the key existed.
-_BEFORE = {"agent": "per-trial", "shared_episodes": None, "agent_seed": 0, "hyperparams": {}}
+_BEFORE = {"agent": "per-trial", "shared_episodes": None, "agent_seed": 0, "hyperparams": {},
+           "backend": "sb3"}
 
 
 def _said(v: Any) -> str:

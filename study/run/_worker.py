@@ -146,6 +146,8 @@ class _Objective:
         else:
             w1 = cfg.w1 if cfg.w1 is not None else trial.suggest_float("w1", sw.low, sw.high)
         hp = hyperparameters(spec, cfg.space, trial, self.overrides)
+        if spec.kind == "sb3":
+            hp.update(cfg.backend_hp())
         return w1, params, hp, train_seed(cfg.seed, trial.number, cfg.agent_seed)
 
     def _record(self, trial: optuna.Trial, out: TrialOutcome, w1: float, train_seed: int,

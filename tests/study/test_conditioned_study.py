@@ -90,7 +90,9 @@ def test_two_workers_exact_n_and_resume_reuses_the_agent(
 # ppo-lstm: the recurrent learner, on a 2-pilot history, through the same conditioned path;
 # its test phase (one LSTM state per episode) must equal a standalone evaluate's.
 @pytest.mark.parametrize("algo, extra", [("sac", ()),
-                                         ("ppo-lstm", ("--set", "obs_history=2"))])
+                                         ("ppo-lstm", ("--set", "obs_history=2")),
+                                         ("sac", ("--backend", "sbx"))],
+                         ids=["sac", "ppo-lstm", "sac-sbx"])
 def test_trial_equals_a_standalone_evaluate_of_the_agent(tmp_path, study_name, run_cli,
                                                          load_trials, algo, extra):
     db, res = f"sqlite:///{tmp_path / 's.db'}", tmp_path / "res"
