@@ -24,6 +24,7 @@ for _var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
 os.environ.setdefault("CUDA_VISIBLE_DEVICES", "")  # the device is pinned to CPU
 
 from ._common import machine, pin_threads  # noqa: E402
+from .backends import format_backends, measure_backends  # noqa: E402
 from .conditioned import format_conditioned, measure_conditioned  # noqa: E402
 from .envs_speed import format_envs, measure_envs  # noqa: E402
 from .parallel import format_parallel, measure_parallel  # noqa: E402
@@ -44,6 +45,7 @@ MEASUREMENTS: dict[str, tuple[Measure, Format]] = {
     "parallel": (measure_parallel, format_parallel),
     "trial": (measure_trial, format_trial),
     "conditioned": (measure_conditioned, format_conditioned),
+    "backends": (measure_backends, format_backends),
 }
 
 #: Top-level key -> (entry, field) of the headline figures.

@@ -28,8 +28,9 @@ LEARNERS = ("sac", "td3", "ddpg", "a2c", "ppo")
 TARGET_HOURS = 3.0
 
 
-def step_ms(algo: str, quick: bool) -> dict:
-    """ms per training step of ``algo`` with its aligned settings, after learning starts."""
+def step_ms(algo: str, quick: bool, backend: str = "sb3") -> dict:
+    """ms per training step of ``algo`` with its aligned settings, after learning starts
+    (``backend``: sb3, or sbx for SBX's JAX learners; its JIT compile falls in the warm-up)."""
     from linkadapt.envs import InXLinkEnv, OmegaConditioned, formulation
 
     cfg = formulation("aligned")
@@ -48,8 +49,8 @@ def step_ms(algo: str, quick: bool) -> dict:
 
     env = Monitor(OmegaConditioned(InXLinkEnv(cfg), 1e-3, 1 - 1e-3))
     env.reset(seed=0)
-    model = build_model(algo, env, ALGORITHMS[algo].aligned, 0,
-                        SHARED_FACTOR * ALIGNED_TRIAL_STEPS)
+    hp = {**ALGORITHMS[algo].aligned, **({"backend": backend} if backend != "sb3" else {})}
+    model = build_model(algo, env, hp, 0, SHARED_FACTOR * ALIGNED_TRIAL_STEPS)
     start = int(getattr(model, "learning_starts", 0)) + 100
     chunk = 2048 if algo == "ppo" else (300 if quick else 1000)
     model.learn(total_timesteps=start, progress_bar=False)
