@@ -161,16 +161,20 @@ def add_report(sub: argparse._SubParsersAction) -> None:
 
 
 def add_evidence(sub: argparse._SubParsersAction) -> None:
+    from linkadapt.study.evidence._plan import PLANS
+
     ev = sub.add_parser("evidence", help="train the studies behind docs/results.md (resumable)")
     storage_arg(ev, EVIDENCE_STORAGE, "storage of the evidence studies")
     ev.add_argument("--results", default="results/evidence",
                     help="artifact root (default: %(default)s)")
     ev.add_argument("--part", default="1/1",
                     help="K/N: run the K-th of N interleaved shares (one process per core)")
-    ev.add_argument("--plan", default="formulation", choices=["formulation", "scenarios"],
+    ev.add_argument("--plan", default="formulation", choices=list(PLANS),
                     help="formulation: docs/results.md's learners and ablations; scenarios: "
                          "conditioned SAC and DDPG, 5 training seeds on every scenario of the "
-                         "suite (default: %(default)s)")
+                         "suite; backends: their SBX twins on block and ar1-100; history: SAC "
+                         "on 11 pilots and ppo-lstm on block and ar1-500 (the last three feed "
+                         "docs/scenarios.md; default: %(default)s)")
     ev.set_defaults(func=cmd_evidence)
 
 

@@ -51,7 +51,18 @@ SCENARIO_PHASES = ((SCENARIO_LEARNERS, SCENARIO_ORDER[:2], SCENARIO_SEEDS),
                    (SCENARIO_LEARNERS, SCENARIO_ORDER[2:], SCENARIO_SEEDS))
 #: Trials of a conditioned study: ω1 points at which the one agent is evaluated (its front).
 SCENARIO_TRIALS = 20
-PLANS = ("formulation", "scenarios")
+#: ``--plan backends`` (issue "a third of today's cost"): the SBX twins of phase 1, whose
+#: intervals decide whether the JAX backend learns as well as the torch one.
+BACKEND_LEARNERS = ("sac", "ddpg")
+#: ``--plan history`` (issue "learners that use history"): learners with memory on the
+#: scenarios where it should pay — SAC on the last 11 pilots (one period of 10 and one more,
+#: the information ``causal-h`` uses) and RecurrentPPO on the plain observation.
+HISTORY_SCENARIOS = ("block", "ar1-500")
+HISTORY_LEARNERS: dict[str, tuple[str, dict[str, object]]] = {
+    "sac-h11": ("sac", {"obs_history": 11}),
+    "ppo-lstm": ("ppo-lstm", {}),
+}
+PLANS = ("formulation", "scenarios", "backends", "history")
 
 
 @dataclass(frozen=True)
@@ -115,6 +126,41 @@ def scenario_plan(storage: str, results: str) -> list[PlannedStudy]:
     return out
 
 
+def _seed_study(label: str, algo: str, scen: str, i: int, base: StudyConfig,
+                extra: dict[str, object] | None = None, **kw: object) -> PlannedStudy:
+    cfg = dataclasses.replace(base, algo=algo, agent_seed=i, study=f"{label}-cond-{scen}-s{i}",
+                              scenario=scenario_config(scen, formulation("aligned")).replace(
+                                  **(extra or {})), **kw)
+    return PlannedStudy(f"{label}/{scen}", cfg)
+
+
+def backends_plan(storage: str, results: str) -> list[PlannedStudy]:
+    """SAC and DDPG on SBX with phase 1's seeds, scenarios and settings (``sac-sbx``, ...)."""
+    base = StudyConfig(storage=storage, results=results, progress=False, seed=0,
+                       preset="aligned", space="aligned", agent="conditioned",
+                       trials=SCENARIO_TRIALS)
+    return [_seed_study(f"{algo}-sbx", algo, scen, i, base, backend="sbx")
+            for i in range(SCENARIO_SEEDS) for scen in SCENARIO_ORDER[:2]
+            for algo in BACKEND_LEARNERS]
+
+
+def history_plan(storage: str, results: str) -> list[PlannedStudy]:
+    """The learners with memory (``HISTORY_LEARNERS``) on ``HISTORY_SCENARIOS``, 5 seeds."""
+    base = StudyConfig(storage=storage, results=results, progress=False, seed=0,
+                       preset="aligned", space="aligned", agent="conditioned",
+                       trials=SCENARIO_TRIALS)
+    return [_seed_study(label, algo, scen, i, base, extra)
+            for i in range(SCENARIO_SEEDS) for scen in HISTORY_SCENARIOS
+            for label, (algo, extra) in HISTORY_LEARNERS.items()]
+
+
+def seed_plans(storage: str, results: str) -> list[PlannedStudy]:
+    """Every per-scenario seed study of docs/scenarios.md: the scenario plan, then the
+    backend and history plans (their labels name their learners: ``sac-sbx``, ``sac-h11``)."""
+    return [*scenario_plan(storage, results), *backends_plan(storage, results),
+            *history_plan(storage, results)]
+
+
 def parse_part(text: str) -> tuple[int, int]:
     k, sep, n = text.partition("/")
     if not sep or not k.isdigit() or not n.isdigit() or not 1 <= int(k) <= int(n):
@@ -126,13 +172,15 @@ def run_evidence(storage: str, results: str, part: str = "1/1",
                  which: str = "formulation") -> list[str]:
     """Run (or resume) this process's share of a plan; return the studies it ran.
 
-    ``which``: ``formulation`` (docs/results.md's learners and ablations) or ``scenarios``
-    (:func:`scenario_plan`).
+    ``which``: ``formulation`` (docs/results.md's learners and ablations), ``scenarios``
+    (:func:`scenario_plan`), ``backends`` (:func:`backends_plan`) or ``history``
+    (:func:`history_plan`).
     """
     k, n = parse_part(part)
     if which not in PLANS:
         raise LinkadaptError(f"unknown plan '{which}' (choose from {', '.join(PLANS)})")
-    studies = plan(storage, results) if which == "formulation" else scenario_plan(storage, results)
+    studies = {"formulation": plan, "scenarios": scenario_plan, "backends": backends_plan,
+               "history": history_plan}[which](storage, results)
     share = [p for i, p in enumerate(studies) if i % n == k - 1]
     done = []
     for i, p in enumerate(share, 1):

@@ -43,7 +43,7 @@ from ._plan import (
     SCENARIO_ORDER,
     SCENARIO_SEEDS,
     SCENARIO_TRIALS,
-    scenario_plan,
+    seed_plans,
 )
 
 #: The references shown on each scenario: the limit, the two classical bars, the history bar
@@ -141,7 +141,7 @@ def _learner(algo: str, scores: list[SeedScore], refs: dict[str, RefRow],
     kw = dict(rng=BOOT_SEED, n_resamples=N_RESAMPLES)
     lr.iqm = seed_interval({"edge": e}, "iqm", **kw)
     lr.mean = seed_interval({"edge": e}, "mean", **kw)
-    for bar in ("fbl-la", "causal"):
+    for bar in ("fbl-la", "causal", "causal-h"):
         if bar not in refs:
             continue
         v = float(refs[bar].summary["energy_fraction"])
@@ -155,25 +155,28 @@ def _learner(algo: str, scores: list[SeedScore], refs: dict[str, RefRow],
 def scenario_result(storage_url: str, scenario: str, results: str = "") -> ScenarioResult:
     """One scenario of the plan: its references and every seed study found in the storage."""
     cfg = scenario_config(scenario, formulation("aligned"))
-    planned = [p.config for p in scenario_plan(storage_url, results or "results")
-               if p.label == f"{p.config.algo}/{scenario}"]
-    opened = {ls.name: ls for ls in open_studies(storage_url, [c.study_name for c in planned],
+    # (learner label, config): the label names the learner (sac, sac-sbx, sac-h11, ...)
+    planned = [(p.label.split("/")[0], p.config) for p in seed_plans(storage_url,
+                                                                      results or "results")
+               if p.label.split("/")[1] == scenario]
+    opened = {ls.name: ls for ls in open_studies(storage_url,
+                                                 [c.study_name for _, c in planned],
                                                  missing_ok=True)}
     test_episodes = 1000
     per_algo: dict[str, list[SeedScore]] = {}
     counts: dict[str, int] = {}
-    for c in planned:
-        per_algo.setdefault(c.algo, [])
-        counts[c.algo] = counts.get(c.algo, 0) + 1
+    for label, _ in planned:
+        per_algo.setdefault(label, [])
+        counts[label] = counts.get(label, 0) + 1
     points: list[dict[str, Any]] = []
-    for c in planned:
-        algo, i, name = c.algo, c.agent_seed, c.study_name
+    for algo, c in planned:
+        i, name = c.agent_seed, c.study_name
         ls = opened.get(name)
         if ls is None:
             continue
         m, want = ls.meta, c.metadata()
-        if any(m.get(k, {"agent_seed": 0}.get(k)) != want[k]
-               for k in ("algo", "agent", "agent_seed", "seed", "scenario")):
+        if any(m.get(k, {"agent_seed": 0, "backend": "sb3"}.get(k)) != want[k]
+               for k in ("algo", "agent", "agent_seed", "seed", "scenario", "backend")):
             raise LinkadaptError(f"study '{name}' is not the plan's ({algo}, {c.agent}, "
                                  f"scenario {scenario}, aligned, study seed 0, agent seed {i}); "
                                  "rename it")
@@ -265,7 +268,8 @@ def scenario_section(r: ScenarioResult, figure: str | None = None) -> list[str]:
         x_c = f"{point / causal:.2f}" if point is not None and causal else "–"
         shown = _iv(lr.iqm) if lr.iqm is not None else (
             f"{point:.4f} (one seed: no interval)" if point is not None else "–")
-        words = ("; ".join(_said(lr.verdicts.get(b), b) for b in ("fbl-la", "causal"))
+        words = ("; ".join(_said(lr.verdicts.get(b), b) for b in ("fbl-la", "causal")
+                           + (("causal-h",) if "causal-h" in lr.verdicts else ()))
                  if lr.iqm is not None else
                  ("needs ≥ 2 seeds" if n < 2 else f"{n - k} of {n} seeds never feasible"))
         if lr.preliminary and lr.iqm is not None:
@@ -320,7 +324,7 @@ def scenarios_markdown(results: list[ScenarioResult], storage: str,
     figures = figures or {}
     seeds = [s for r in results for lr in r.learners for s in lr.seeds]
     cpu_h = sum(s.cpu_seconds for s in seeds) / 3600
-    planned = len(scenario_plan(storage, "results"))
+    planned = len(seed_plans(storage, "results"))
     head = [
         "# Where does learning pay? The scenario suite",
         "",
@@ -333,7 +337,11 @@ def scenarios_markdown(results: list[ScenarioResult], storage: str,
         f"{OTHER_SEEDS} on block and ar1-100), 200,000 slots each under the aligned "
         f"formulation; its front is the agent evaluated at {SCENARIO_TRIALS} ω1 points. QL, "
         f"which has no conditioned mode, trains {SCENARIO_TRIALS} trials over sampled ω1 per "
-        f"seed ({OTHER_SEEDS} seeds). A learner gets a verdict once all its planned seeds have "
+        f"seed ({OTHER_SEEDS} seeds). `sac-sbx` and `ddpg-sbx` are the same learners on the "
+        "JAX backend (`--backend sbx`, `--plan backends`); `sac-h11` is SAC observing the last "
+        "11 pilots (`obs_history=11`) and `ppo-lstm` sb3-contrib's RecurrentPPO, the learners "
+        f"with memory (`--plan history`, {SCENARIO_SEEDS} seeds on block and ar1-500). "
+        "A learner gets a verdict once all its planned seeds have "
         "landed; before that its interval is marked preliminary. A seed's score is the "
         "energy of its least-energy feasible point (its feasibility edge). All seeds and all "
         "references of a scenario face the same 1000 × 500 unseen test slots (study seed 0). "
@@ -402,7 +410,7 @@ def robustness_section(cells: list[Any], episodes: int) -> list[str]:
 def plan_section(results: list[ScenarioResult], storage: str) -> list[str]:
     """What the plan has cost and what it will: per learner, the measured core-seconds of a
     seed study (its agent's training and its trials' evaluations) and the studies left."""
-    plan = scenario_plan(storage, "results")
+    plan = seed_plans(storage, "results")
     done: dict[str, list[float]] = {}
     for r in results:
         for lr in r.learners:
@@ -415,8 +423,8 @@ def plan_section(results: list[ScenarioResult], storage: str) -> list[str]:
              "| learner | studies landed | planned | core-hours per study (mean) | "
              "projected core-hours left |", "|---|---|---|---|---|"]
     total_left = 0.0
-    for algo in dict.fromkeys(p.config.algo for p in plan):
-        planned = [p for p in plan if p.config.algo == algo]
+    for algo in dict.fromkeys(p.label.split("/")[0] for p in plan):
+        planned = [p for p in plan if p.label.split("/")[0] == algo]
         left = sum(p.config.study_name not in landed for p in planned)
         secs = done.get(algo, [])
         mean = sum(secs) / len(secs) / 3600 if secs else None
