@@ -37,6 +37,30 @@ def test_scenario_plan_covers_the_suite_seeds_outermost() -> None:
         x.config.validate()
 
 
+def test_backend_and_history_plans_twin_the_scenario_plan() -> None:
+    from linkadapt.study.evidence._plan import backends_plan, history_plan, seed_plans
+
+    base = {x.config.study_name: x.config for x in scenario_plan("sqlite:///x.db", "r")}
+    twins = backends_plan("sqlite:///x.db", "r")
+    assert len(twins) == 2 * 2 * 5
+    for x in twins:  # the SBX twin differs from its phase-1 study in the backend alone
+        c = x.config
+        orig = base[c.study_name.replace("-sbx", "")]
+        assert c.backend == "sbx" and orig.backend == "sb3"
+        assert dataclasses.replace(c, backend="sb3", study=orig.study) == orig
+        assert x.label == f"{c.algo}-sbx/{c.study_name.split('-cond-')[1].rsplit('-s', 1)[0]}"
+    hist = history_plan("sqlite:///x.db", "r")
+    assert {x.label.split("/")[0] for x in hist} == {"sac-h11", "ppo-lstm"}
+    assert {x.label.split("/")[1] for x in hist} == {"block", "ar1-500"}
+    for x in hist:
+        c = x.config
+        assert c.scenario.obs_history == (11 if c.algo == "sac" else 0)
+        assert c.agent == "conditioned" and c.seed == 0 and c.trials == 20
+        c.validate()
+    names = [x.config.study_name for x in seed_plans("sqlite:///x.db", "r")]
+    assert len(names) == len(set(names))  # one plan of distinct studies for the doc
+
+
 @pytest.fixture(scope="module")
 def seeded(tmp_path_factory: pytest.TempPathFactory) -> tuple[str, Path]:
     """Two seeds of conditioned SAC on the paper's block fading, 3 ω1 points, 20 test slots."""
