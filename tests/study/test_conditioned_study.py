@@ -88,10 +88,12 @@ def test_two_workers_exact_n_and_resume_reuses_the_agent(
 
 
 # ppo-lstm: the recurrent learner, on a 2-pilot history, through the same conditioned path;
-# its test phase (one LSTM state per episode) must equal a standalone evaluate's.
+# its test phase (one LSTM state per episode) must equal a standalone evaluate's. SBX's is slow
+# (test_backend covers its per-trial study and evaluate; this adds the shared agent).
 @pytest.mark.parametrize("algo, extra", [("sac", ()),
                                          ("ppo-lstm", ("--set", "obs_history=2")),
-                                         ("sac", ("--backend", "sbx"))],
+                                         pytest.param("sac", ("--backend", "sbx"),
+                                                      marks=pytest.mark.slow)],
                          ids=["sac", "ppo-lstm", "sac-sbx"])
 def test_trial_equals_a_standalone_evaluate_of_the_agent(tmp_path, study_name, run_cli,
                                                          load_trials, algo, extra):

@@ -163,6 +163,8 @@ def test_resume_with_other_scenario_is_refused(tmp_path: Path) -> None:
     assert db.read_bytes() == before or len(_complete(_cfg(tmp_path, "mr"))) == 1
 
 
+# Slow: the conditioned study's trial-equals-evaluate tests reload saved models the same way.
+@pytest.mark.slow
 def test_saved_model_reloads_to_same_metrics(tmp_path: Path) -> None:
     for algo in ("sac", "ql", "fbl-la"):
         cfg = _cfg(tmp_path, algo, seed=5)
@@ -225,7 +227,9 @@ def test_sigkill_mid_trial_then_resume(tmp_path: Path, stall) -> None:
     assert not list((tmp_path / "res" / "ql-quick").glob(".*partial*"))
 
 
-@pytest.mark.parametrize("jobs", [1, 2])
+# jobs=2 is slow (110 s loaded): the same guarantee through the worker pool, whose stop on a
+# signal test_integrity's test_workers_stop_when_their_parent_is_killed also covers.
+@pytest.mark.parametrize("jobs", [1, pytest.param(2, marks=pytest.mark.slow)])
 def test_ctrl_c_keeps_finished_trials_and_resume_completes(
     tmp_path: Path, jobs: int, stall
 ) -> None:
