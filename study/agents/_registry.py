@@ -140,7 +140,11 @@ ALGORITHMS: dict[str, AlgoSpec] = {
                           "n_steps": 2048, "batch_size": 256}),
     "ql": AlgoSpec("ql", "ql", {"alpha": 0.1, "gamma": 0.9, "explore_fraction": 0.5,
                                 "sinr_bins": 20}, _ql_space,
-                   {"alpha": 0.1, "gamma": 0.5, "explore_fraction": 0.5, "sinr_bins": 32}),
+                   # aligned: a fair tabular learner (QLearner): 16 equal-count bins of what
+                   # it observed × the run length 0/1/≥2, visit-count α floored at 0.01, and
+                   # exploration that ends greedy; the paper space keeps the paper's QL.
+                   {"alpha": 0.01, "gamma": 0.5, "explore_fraction": 0.5, "sinr_bins": 16,
+                    "bins": "quantile", "run_states": 3, "lr": "visits", "eps_final": 0.0}),
     **{name: AlgoSpec(name, "reference") for name in REFERENCE_POLICIES},
 }
 
@@ -195,7 +199,8 @@ def hyperparameter_names(spec: AlgoSpec) -> set[str]:
                                 "_init_setup_model", "tensorboard_log", "policy_kwargs"}
         names |= _OWN_KEYS
     elif spec.kind == "ql":
-        names |= {"alpha", "gamma", "explore_fraction", "sinr_bins", "eps_final"}
+        names |= {"alpha", "gamma", "explore_fraction", "sinr_bins", "eps_final", "bins",
+                  "run_states", "lr", "warmup"}
     return names
 
 
