@@ -9,7 +9,10 @@ the smaller f1, then the smaller trial number. The representative is therefore t
 vertex whose ω1 interval contains the study's ω1.
 
 The hypervolume uses one reference point for every algorithm, :data:`DEFAULT_REF` = (1, 1)
-unless the caller passes another; it is written in summary.csv and REPORT.md.
+unless the caller passes another; it is written in summary.csv and REPORT.md. With f1 of order
+1e-3 that volume is about 1 − energy, so a second one, ``hv_const_box``, is bounded by the best
+feasible trial of ``const`` (its f1 and energy) when the report holds one: only trade-offs
+better than the best constant action in both objectives count there.
 """
 
 from __future__ import annotations
@@ -36,7 +39,8 @@ FRONT_COLUMNS: tuple[str, ...] = (
 
 SUMMARY_COLUMNS: tuple[str, ...] = (
     "algo", "status", "studies", "trials", "complete", "feasible", "non_dominated",
-    "hull_points", "hypervolume", "ref_f1", "ref_energy", "min_energy", "min_energy_f1",
+    "hull_points", "hypervolume", "ref_f1", "ref_energy", "hv_const_box", "min_energy",
+    "min_energy_f1",
     "min_energy_trial", "representative", "representative_study", "representative_w1",
     "representative_f1", "representative_energy", "train_ms_per_step_mean",
     "train_ms_per_step_std",
@@ -110,8 +114,19 @@ def _algo_front(g: pd.DataFrame, scale: tuple[float, float]) -> pd.DataFrame:
     return g
 
 
+def const_box(feasible: pd.DataFrame) -> tuple[float, float] | None:
+    """(f1, energy) of the least-energy feasible ``const`` trial, the box of ``hv_const_box``;
+    None without one."""
+    c = feasible[feasible["algo"] == "const"]
+    if c.empty:
+        return None
+    best = c.sort_values(["energy_fraction", "f1"], kind="stable").iloc[0]
+    return float(best["f1"]), float(best["energy_fraction"])
+
+
 def _summary_row(
-    algo: str, all_rows: pd.DataFrame, front: pd.DataFrame, ref: tuple[float, float]
+    algo: str, all_rows: pd.DataFrame, front: pd.DataFrame, ref: tuple[float, float],
+    box: tuple[float, float] | None = None,
 ) -> dict:
     complete = all_rows[all_rows["state"] == "COMPLETE"]
     ms = complete["train_ms_per_step"].to_numpy(dtype=float)
@@ -130,6 +145,8 @@ def _summary_row(
         hypervolume=hypervolume_2d(front[["f1", "energy_fraction"]].to_numpy(float), ref),
         ref_f1=ref[0],
         ref_energy=ref[1],
+        hv_const_box=hypervolume_2d(front[["f1", "energy_fraction"]].to_numpy(float), box)
+        if box is not None else np.nan,
         train_ms_per_step_mean=float(ms.mean()) if ms.size else np.nan,
         train_ms_per_step_std=float(ms.std(ddof=1)) if ms.size > 1 else np.nan,
     )
@@ -167,6 +184,7 @@ def compute_fronts(
     feas = feasible_trials(df)
     scale_t = shared_scale(feas) if scale is None else (float(scale[0]), float(scale[1]))
     algos = algo_order(df)
+    box = const_box(feas)
     parts, rows = [], []
     for algo in algos:
         g = feas[feas["algo"] == algo]
@@ -174,7 +192,7 @@ def compute_fronts(
             non_dominated=False, supported=False, on_hull=False, w1_low=np.nan,
             w1_high=np.nan, score=np.nan, representative=False)  # fmt: skip
         parts.append(front)
-        rows.append(_summary_row(algo, df[df["algo"] == algo], front, ref_t))
+        rows.append(_summary_row(algo, df[df["algo"] == algo], front, ref_t, box))
     fronts = pd.concat(parts, ignore_index=True) if parts else pd.DataFrame()
     for col in FRONT_COLUMNS:
         if col not in fronts.columns:

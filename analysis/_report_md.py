@@ -23,6 +23,7 @@ _SUMMARY_VIEW: tuple[tuple[str, str], ...] = (
     ("non_dominated", "non-dom"),
     ("hull_points", "hull"),
     ("hypervolume", "HV"),
+    ("hv_const_box", "HV (const box)"),
     ("min_energy", "min energy"),
     ("min_energy_f1", "f1 @ min energy"),
     ("representative", "repr. trial"),
@@ -260,7 +261,10 @@ def render_markdown(info: ReportInfo, figure_files: dict[str, list[Path]]) -> st
         "ω1 intervals [w1_low, w1_high] are those of ω1·f1_n + (1 − ω1)·energy_n; the "
         "representative trial minimises that sum at the study's ω1.",
         f"- Hypervolume reference point (all algorithms): f1 = {fronts.ref[0]:g}, "
-        f"energy_fraction = {fronts.ref[1]:g}.",
+        f"energy_fraction = {fronts.ref[1]:g}. With f1 of order 1e-3 that volume is about "
+        "1 − energy; \"HV (const box)\" is bounded instead by the best feasible const trial "
+        "(its f1 and energy), so it counts only trade-offs better than the best constant "
+        "action in both objectives (empty without a feasible const trial).",
         "- Confidence intervals (trials.csv): Wilson 95 % on the feasible-episode fraction; "
         "f1_ucb = one-sided 95 % Clopper–Pearson bound over the test slots "
         "(1 − 0.05^(1/n) when no slot counted). Slots are correlated, so this is optimistic.",

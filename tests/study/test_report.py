@@ -338,3 +338,33 @@ def test_training_curves_cover_every_complete_trial_feasible_or_not(
     assert np.allclose(curves["ppo"]["mean_reward"], brute)
     assert (curves["ppo"]["trials"] == len(per)).all()
     assert (curves["ppo"]["q25"] <= curves["ppo"]["mean_reward"]).all()
+
+
+def test_hv_const_box_is_bounded_by_the_best_feasible_const_trial(storage) -> None:
+    """HV (const box): the area each front dominates inside the box of the least-energy
+    feasible const trial, against brute force; NaN without a feasible const trial."""
+    def brute_hypervolume(pts, ref):
+        """Union of the boxes [x, rx] × [y, ry] of the points inside ref, strip by strip."""
+        inside = [(x, y) for x, y in pts if x < ref[0] and y < ref[1]]
+        xs = sorted({x for x, _ in inside} | {ref[0]})
+        area = 0.0
+        for lo, hi in zip(xs, xs[1:], strict=False):
+            ys = [y for x, y in inside if x <= lo]
+            area += (hi - lo) * (ref[1] - min(ys)) if ys else 0.0
+        return area
+
+    df = load_trials(storage[0])
+    assert compute_fronts(df).summary["hv_const_box"].isna().all()  # no const here
+    done = df[(df["state"] == "COMPLETE") & (df["algo"] == "sac") & df["feasible"]]
+    box = (float(done["f1"].median()), float(done["energy_fraction"].median()))
+    fake = done.iloc[:2].copy()
+    fake["algo"] = "const"
+    fake["f1"] = [box[0], box[0] * 2]
+    fake["energy_fraction"] = [box[1], box[1] / 2]  # the least-energy one bounds the box
+    fr = compute_fronts(pd.concat([df, fake], ignore_index=True))
+    s = fr.summary.set_index("algo")
+    inner = (box[0] * 2, box[1] / 2)
+    pts = done[["f1", "energy_fraction"]].to_numpy(float)
+    want = brute_hypervolume(pts, inner)
+    assert s.loc["sac", "hv_const_box"] == pytest.approx(want, abs=1e-15)
+    assert s.loc["sac", "hv_const_box"] < s.loc["sac", "hypervolume"]
