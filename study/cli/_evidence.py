@@ -227,11 +227,12 @@ def add_judge(sub: argparse._SubParsersAction) -> None:
 
 def cmd_robustness(a: argparse.Namespace) -> int:
     from linkadapt.study.evidence import matrix_markdown, robustness_matrix
+    from linkadapt.study.evidence._robustness import ROBUSTNESS_REFS
 
     def say(step: int, steps: int, what: str) -> None:
         print(f"[{step + 1}/{steps}] {what}", file=sys.stderr, flush=True)
 
-    refs = a.reference if a.reference is not None else ("fbl-la", "causal")
+    refs = a.reference if a.reference is not None else ROBUSTNESS_REFS
     cells = robustness_matrix(refs, a.model, a.formulation, a.scenario or None, a.episodes,
                               a.seed, a.storage, say)
     if a.json:
@@ -248,7 +249,7 @@ def add_robustness(sub: argparse._SubParsersAction) -> None:
                         "every scenario of the suite (energy / feasible share per cell)")
     rb.add_argument("--reference", action="append", default=None,
                     help="a reference, at its edge on each training scenario (repeatable; "
-                         "default: fbl-la and causal)")
+                         "default: fbl-la, causal and causal-h)")
     rb.add_argument("--model", action="append", default=[], metavar="PATH",
                     help="a trial folder: its policy on every scenario (repeatable)")
     rb.add_argument("--scenario", action="append", default=None, metavar="NAME",

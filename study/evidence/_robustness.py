@@ -81,7 +81,12 @@ def model_cells(path: Path, scenarios: Sequence[str], seeds: list[int],
     return out
 
 
-def robustness_matrix(references: Sequence[str] = ("fbl-la", "causal"),
+#: The classical rules every robustness matrix carries: fbl-la, and the best rules of the
+#: learners' information without and with one bit of history.
+ROBUSTNESS_REFS = ("fbl-la", "causal", "causal-h")
+
+
+def robustness_matrix(references: Sequence[str] = ROBUSTNESS_REFS,
                       models: Sequence[str] = (), formulation_name: str = "aligned",
                       scenarios: Sequence[str] | None = None, episodes: int = 200,
                       seed: int = 0, storage: str | None = None,

@@ -400,8 +400,9 @@ def robustness_section(cells: list[Any], episodes: int) -> list[str]:
         return []
     return ["## Robustness: chosen on one scenario, run unchanged on every other", "",
             "Each learner's best seed on its training scenario (a best of the seeds trained so "
-            "far, not a typical seed), and fbl-la and `causal` at their edges on the training "
-            "scenario (causal with its table fitted there), each run on every scenario's first "
+            "far, not a typical seed), and fbl-la, `causal` and `causal-h` at their edges on "
+            "the training scenario (the causal tables fitted there), each run on every "
+            "scenario's first "
             f"{episodes} test episodes; a cell is energy / feasible share, infeasible cells in "
             "bold. `linkadapt robustness` computes the same cells for any policy.", "",
             matrix_markdown(cells)]
