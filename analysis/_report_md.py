@@ -236,6 +236,24 @@ def _tail_lines(info: ReportInfo) -> list[str]:
     return lines
 
 
+def _preset_name(p: object) -> str | None:
+    return p.get("name") if isinstance(p, dict) else (p if isinstance(p, str) else None)
+
+
+def demo_grade_lines(trials: pd.DataFrame) -> list[str]:
+    """A warning when any study ran the ``quick`` preset: a demo budget, not evidence."""
+    if "preset" not in trials.columns:
+        return []
+    quick = sorted({str(st) for st, p in zip(trials["study"], trials["preset"], strict=True)
+                    if _preset_name(p) == "quick"})
+    if not quick:
+        return []
+    return ["", f"**Demo-grade:** {', '.join(quick)} ran the `quick` preset (a few training "
+            "episodes and few test episodes per trial): its figures show that the toolkit "
+            "works, not how well a learner does. Use `--preset paper` or `aligned` for "
+            "evidence."]
+
+
 def render_markdown(info: ReportInfo, figure_files: dict[str, list[Path]]) -> str:
     """REPORT.md: definitions, summary, adaptivity in words, figures, timings, checks."""
     storage_label, trials, fronts = info.storage_label, info.trials, info.fronts
@@ -247,6 +265,7 @@ def render_markdown(info: ReportInfo, figure_files: dict[str, list[Path]]) -> st
         f"Storage: `{storage_label}`; studies: {', '.join(sorted(trials['study'].unique()))}.",
         f"Trials: {len(trials)} ({int((trials['state'] == 'COMPLETE').sum())} complete, "
         f"{int(trials['feasible'].sum())} feasible).",
+        *demo_grade_lines(trials),
         "",
         "## Definitions",
         "",

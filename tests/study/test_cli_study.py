@@ -39,6 +39,8 @@ def test_run_status_report_on_default_storage(tmp_path: Path) -> None:
     assert r.returncode == 0, r.stderr
     for name in ("trials.csv", "fronts.csv", "summary.csv", "pareto.png", "REPORT.md"):
         assert (tmp_path / "rep" / name).is_file(), name
+    report = (tmp_path / "rep" / "REPORT.md").read_text()
+    assert "**Demo-grade:**" in report and "fbl-la-quick" in report.split("Demo-grade")[1]
 
 
 def test_report_on_empty_storage_fails_cleanly(tmp_path: Path) -> None:
