@@ -1,8 +1,9 @@
-"""``python -m bench.scenario_bars [--episodes E] [--seed S]``: the three bars of every scenario.
+"""``python -m bench.scenario_bars [--episodes E] [--seed S]``: the bars of every scenario.
 
 For each scenario of ``envs.SCENARIOS`` under the aligned formulation, on E test episodes of
-the test stream of seed S: fbl-la and causal at their feasibility edges (bisected on those very
-seeds) and the genie, each as (edge parameter, energy fraction, feasible-episode fraction).
+the test stream of seed S: fbl-la, causal and causal-h at their feasibility edges (bisected on
+those very seeds) and the genie, each as (edge parameter, energy fraction, feasible-episode
+fraction); docs/model.md §3.2's table is its run at E = 1000.
 Prints a Markdown table; nothing is written. About 10 s per scenario at E = 200 on one core.
 """
 
@@ -29,7 +30,7 @@ def bars(name: str, episodes: int, seed: int) -> dict[str, tuple[float | None, f
     cfg = scenario_config(name, formulation("aligned"))
     seeds = episode_seeds(seed, episodes)
     out: dict[str, tuple[float | None, float, float]] = {}
-    for ref in ("fbl-la", "causal"):
+    for ref in ("fbl-la", "causal", "causal-h"):
         edge = feasibility_edge(ref, cfg, seeds)
         s = edge.result.summary if edge.result is not None else {}
         out[ref] = (edge.value, s.get("energy_fraction", float("nan")),
@@ -48,15 +49,17 @@ def main() -> None:
     args = ap.parse_args()
     print(f"aligned formulation, {args.episodes} test episodes of seed {args.seed}")
     print("| scenario | fbl-la margin [dB] | energy | feasible | causal price [dB] | energy "
-          "| feasible | × fbl-la | genie energy | feasible | s |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|")
+          "| feasible | × fbl-la | causal-h price [dB] | energy | feasible | × causal "
+          "| genie energy | feasible | s |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for name in SCENARIOS:
         t = time.perf_counter()
         b = bars(name, args.episodes, args.seed)
-        (mv, me, mf), (pv, pe, pf), (_, ge, gf) = b["fbl-la"], b["causal"], b["genie"]
+        (mv, me, mf), (pv, pe, pf), (hv, he, hf), (_, ge, gf) = (
+            b["fbl-la"], b["causal"], b["causal-h"], b["genie"])
         print(f"| {name} | {mv} | {me:.4f} | {mf:.3f} | {pv} | {pe:.4f} | {pf:.3f} "
-              f"| {pe / me:.2f} | {ge:.4f} | {gf:.3f} | {time.perf_counter() - t:.0f} |",
-              flush=True)
+              f"| {pe / me:.2f} | {hv} | {he:.4f} | {hf:.3f} | {he / pe:.2f} "
+              f"| {ge:.4f} | {gf:.3f} | {time.perf_counter() - t:.0f} |", flush=True)
 
 
 if __name__ == "__main__":
