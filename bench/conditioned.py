@@ -36,10 +36,10 @@ def step_ms(algo: str, quick: bool, backend: str = "sb3") -> dict:
     cfg = formulation("aligned")
     if algo == "ql":
         from linkadapt.study.agents import ALGORITHMS, QLearner
+        from linkadapt.study.agents._ql import ql_kwargs
 
         steps = 5_000 if quick else 25_000
-        agent = QLearner(grid=cfg.ql_bins, seed=0, action_dims=cfg.action_dim,
-                         **ALGORITHMS["ql"].aligned)
+        agent = QLearner(**ql_kwargs(cfg, ALGORITHMS["ql"].aligned, 0))
         with Timer() as t:
             agent.learn(InXLinkEnv(cfg), steps)
         return {"ms_per_step": round(1e3 * t.seconds / steps, 4), "load": t.load}

@@ -84,17 +84,14 @@ class QLAdapter(Adapter):
               condition=None, validation=None) -> Trained:
         from linkadapt.envs import InXLinkEnv
 
-        from ._ql import QLearner
+        from ._ql import QLearner, ql_kwargs
 
         if condition is not None:
             raise TrialError("QL has no ω1-conditioned mode (its table has no ω1 axis)")
-        hp = dict(hp)
-        if hp.get("run_states"):  # the run length's column of the observation, and its scale
-            if not cfg.obs_run_length:
-                raise TrialError("QL run_states needs obs_run_length (the aligned observation)")
-            hp.update(run_column=1 + cfg.action_dim * int(cfg.obs_prev_action),
-                      run_cap=int(cfg.run_length_cap))
-        agent = QLearner(grid=cfg.ql_bins, seed=seed, action_dims=cfg.action_dim, **hp)
+        try:
+            agent = QLearner(**ql_kwargs(cfg, hp, seed))
+        except ValueError as e:
+            raise TrialError(str(e)) from None
         t0 = time.perf_counter()
         curve = agent.learn(InXLinkEnv(cfg), steps, progress=progress)
         seconds = time.perf_counter() - t0

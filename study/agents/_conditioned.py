@@ -107,6 +107,8 @@ def load_agent_model(algo: str, path: str, sha: str) -> Any:
         raise LinkadaptError(f"refusing {path}: its SHA-256 is not the one the study stored")
     try:
         return SB3Policy(load_model(algo, io.BytesIO(data)))
+    except LinkadaptError:  # a readable file this install cannot load (SBX missing)
+        raise
     except Exception as e:  # any decoding failure of a damaged file
         msg = str(e).splitlines()[0] if str(e) else type(e).__name__
         raise LinkadaptError(f"model file {path} is corrupt or truncated ({msg})") from None

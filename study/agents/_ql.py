@@ -10,6 +10,22 @@ import gymnasium as gym
 import numpy as np
 
 
+def ql_kwargs(cfg: Any, hp: dict[str, Any], seed: int) -> dict[str, Any]:
+    """QLearner's arguments for scenario ``cfg`` and hyperparameters ``hp``: the action grid
+    and dimensions of the scenario, and, when the state holds the run length
+    (``run_states``), the observation column it is read from and its scale.
+
+    Raises ValueError when ``run_states`` is set but the observation has no run length.
+    """
+    kw = {"grid": cfg.ql_bins, "seed": seed, "action_dims": cfg.action_dim, **hp}
+    if kw.get("run_states"):
+        if not cfg.obs_run_length:
+            raise ValueError("QL run_states needs obs_run_length (the aligned observation)")
+        kw.update(run_column=1 + cfg.action_dim * int(cfg.obs_prev_action),
+                  run_cap=int(cfg.run_length_cap))
+    return kw
+
+
 class QLearner:
     """Q-table over ``sinr_bins`` bins of the observed SINR × an action grid.
 

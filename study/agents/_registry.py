@@ -182,7 +182,7 @@ def hyperparameters(spec: AlgoSpec, space: str, trial: optuna.Trial | None,
 
 
 #: Keys of ours that SB3's constructors do not take (build_model turns them into theirs).
-_OWN_KEYS = {"net", "ent_auto", "action_noise", "lstm"}
+_OWN_KEYS = {"net", "ent_auto", "action_noise"}  # ppo-lstm's "lstm" comes from its spaces
 
 
 def hyperparameter_names(spec: AlgoSpec) -> set[str]:

@@ -29,17 +29,21 @@ _XLA_ONE_THREAD = "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threa
 def sbx_classes() -> dict[str, type[BaseAlgorithm]]:
     """SBX's classes of ``SBX_LEARNERS``, imported on first use (JAX costs 1-2 s to import).
 
-    Raises ImportError with the install command when SBX is missing.
+    Raises LinkadaptError (one line, with the install command) when SBX is missing: a model
+    file of SBX's is then not damaged, only unreadable here.
     """
     import os
     import sys
+
+    from linkadapt.study.core import LinkadaptError
 
     if "jax" not in sys.modules:
         os.environ.setdefault("XLA_FLAGS", _XLA_ONE_THREAD)
     try:
         import sbx
-    except ImportError as e:
-        raise ImportError("--backend sbx needs SBX (JAX): pip install 'linkadapt[jax]'") from e
+    except ImportError:
+        raise LinkadaptError("this needs SBX (JAX), for --backend sbx and its models: pip "
+                             "install 'linkadapt[jax]'") from None
     return {"sac": sbx.SAC, "td3": sbx.TD3, "ddpg": sbx.DDPG}
 
 
@@ -93,10 +97,10 @@ def build_model(
     hp = dict(hp)
     net = list(hp.pop("net"))
     backend = hp.pop("backend", "sb3")
-    if backend == "sbx":
-        return _build_sbx(algo, env, hp, net, seed, total_steps, log_folder)
     if hp.pop("ent_auto", False):  # SAC's automatic entropy tuning (--space tune samples it)
         hp["ent_coef"] = "auto"
+    if backend == "sbx":
+        return _build_sbx(algo, env, hp, net, seed, total_steps, log_folder)
     kw: dict[str, Any] = {"seed": seed, "device": "cpu", "verbose": 0}
     if algo == "ppo-lstm":
         # observation -> LSTM(lstm) -> MLP(net) -> heads, one LSTM for the actor and one for
@@ -157,8 +161,9 @@ def _build_sbx(algo: str, env: gym.Env, hp: dict[str, Any], net: list[int], seed
     kw.update(hp)
     kw["learning_starts"] = min(int(kw["learning_starts"]), max(total_steps // 10, 1))
     model = cls("MlpPolicy", env, **kw)
-    formats = [CSVOutputFormat(str(log_folder / "progress.csv"))] if log_folder else []
-    model.set_logger(Logger(folder=None, output_formats=formats))
+    if kw.get("tensorboard_log") is None:  # as the torch path: SB3's own logger writes it
+        formats = [CSVOutputFormat(str(log_folder / "progress.csv"))] if log_folder else []
+        model.set_logger(Logger(folder=None, output_formats=formats))
     return model
 
 

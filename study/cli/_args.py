@@ -50,13 +50,13 @@ def _agent_choices() -> list[str]:
     return list(AGENTS)
 
 
-#: Options whose values are a closed list, shown by ``--help`` and checked by argparse.
 def _backend_choices() -> list[str]:
     from linkadapt.study.agents import BACKENDS
 
     return list(BACKENDS)
 
 
+#: Options whose values are a closed list, shown by ``--help`` and checked by argparse.
 _CHOICES = {"algo": _algo_choices, "preset": _preset_choices, "sampler": _sampler_choices,
             "space": _space_choices, "agent": _agent_choices, "backend": _backend_choices}
 

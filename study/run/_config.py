@@ -243,7 +243,25 @@ class StudyConfig:
             "shared_episodes": self.shared_train_episodes if self.agent == "conditioned"
             else None,
             "backend": self.backend,
+            "settings": self.resolved_settings(),
         }
+
+    def resolved_settings(self) -> dict[str, Any] | None:
+        """The learner's hyperparameters as its trials will train with them (the space's
+        values, then ``--hyperparams``), locked so that a change of a space's values in a
+        later release cannot mix two learners in one study; None where they are sampled per
+        trial (``--space tune``) or for a reference."""
+        from linkadapt.study.agents import hyperparameters
+
+        spec = get_algo(self.algo)
+        if spec.kind == "reference" or self.space == "tune":
+            return None
+        hp = hyperparameters(spec, self.space, None, self.hp_overrides())
+        if spec.kind == "sb3":
+            hp.update(self.backend_hp())
+        import json
+
+        return json.loads(json.dumps(hp, default=str))  # as stored: tuples are lists
 
 
 #: A study name is a folder name; file systems stop at 255 bytes, and the hidden names made
@@ -278,7 +296,10 @@ def check_study_name(name: str, results: str) -> None:
 #: The sampler is locked too: a resume with another sampler would silently change how the
 #: remaining trials are drawn, and ``random`` promises trial n's parameters from (seed, n).
 _LOCKED = ("algo", "preset", "space", "hyperparams", "scenario", "fixed_w1", "seed",
-           "agent_seed", "sampler", "agent", "shared_episodes", "backend")
+           "agent_seed", "sampler", "agent", "shared_episodes", "backend", "settings")
+#: Locked keys a study made before them may lack; such a study is not checked on them (its
+#: resolved settings were never stored, so nothing says what they were).
+_UNCHECKED_IF_ABSENT = ("sampler", "settings")
 #: The value of a locked key in a study made before the key existed.
 _BEFORE = {"agent": "per-trial", "shared_episodes": None, "agent_seed": 0, "hyperparams": {},
            "backend": "sb3"}
@@ -292,7 +313,7 @@ def _said(v: Any) -> str:
 def check_metadata(stored: dict[str, Any], wanted: dict[str, Any], name: str) -> None:
     diffs = []
     for key in _LOCKED:
-        if key == "sampler" and key not in stored:  # a study made before the sampler was locked
+        if key in _UNCHECKED_IF_ABSENT and key not in stored:
             continue
         a, b = stored.get(key, _BEFORE.get(key)), wanted.get(key)
         if a == b:

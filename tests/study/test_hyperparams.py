@@ -9,6 +9,7 @@ import zipfile
 from pathlib import Path
 
 import pandas as pd
+import pytest
 
 ARGS = ["--train-episodes", "4", "--test-episodes", "3", "--set", "episode_slots=50",
         "--no-progress"]
@@ -98,3 +99,24 @@ def test_eval_freq_keeps_evaluations_and_best_model_and_leaves_training_alone(
     assert metrics[0]["f1"] == metrics[1]["f1"]
     rc, _, err = run_cli("run", "--algo", "ql", "--eval-freq", "100", *ARGS)
     assert rc == 2 and "--eval-freq applies to SB3 learners" in err
+
+
+def test_resolved_settings_are_locked_and_absent_ones_are_not_checked():
+    """A change of a space's values (a later release) cannot mix two learners in one study;
+    a study stored before the settings were locked stays resumable."""
+    from linkadapt.study.core import LinkadaptError
+    from linkadapt.study.run import StudyConfig
+    from linkadapt.study.run._config import check_metadata
+
+    want = StudyConfig(algo="ql", space="aligned").metadata()
+    assert want["settings"]["bins"] == "quantile"
+    old = {**want, "settings": {**want["settings"], "alpha": 0.1}}
+    with pytest.raises(LinkadaptError, match=r"settings \(alpha: 0.1 -> 0.01\)"):
+        check_metadata(old, want, "q")
+    check_metadata({k: v for k, v in want.items() if k != "settings"}, want, "q")
+    check_metadata(want, want, "q")
+    # overrides and the backend are part of them; tune samples them, so none are locked
+    sbx = StudyConfig(algo="sac", space="aligned", backend="sbx",
+                      hyperparams=("net=(32, 32)",)).metadata()["settings"]
+    assert sbx["net"] == [32, 32] and sbx["backend"] == "sbx"
+    assert StudyConfig(algo="sac", space="tune").metadata()["settings"] is None

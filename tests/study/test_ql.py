@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from linkadapt.envs import InXLinkEnv, ScenarioConfig, formulation
-from linkadapt.study.agents._ql import QLearner
+from linkadapt.study.agents._ql import QLearner, ql_kwargs
 from linkadapt.study.agents._registry import ALGORITHMS
 
 SMALL = ScenarioConfig(episode_slots=50)
@@ -51,10 +51,8 @@ def test_the_papers_ql_is_unchanged():
 
 
 def _fair(cfg=ALIGNED, **kw):
-    hp = {**ALGORITHMS["ql"].aligned, "warmup": 500,
-          "run_column": 1 + cfg.action_dim * int(cfg.obs_prev_action),
-          "run_cap": int(cfg.run_length_cap), **kw}
-    return QLearner(grid=cfg.ql_bins, seed=4, action_dims=cfg.action_dim, **hp)
+    """The aligned QL as the adapter builds it (ql_kwargs), with a shorter warm-up."""
+    return QLearner(**{**ql_kwargs(cfg, {**ALGORITHMS["ql"].aligned, "warmup": 500}, 4), **kw})
 
 
 def test_fair_bins_are_equal_count_over_what_it_saw_and_hold_the_run_length():
@@ -108,3 +106,10 @@ def test_save_load_round_trip_keeps_the_learned_bins(tmp_path):
 def test_bad_settings_are_refused(kw, match):
     with pytest.raises(ValueError, match=match):
         _fair(**kw)
+
+
+def test_run_states_need_the_run_length_in_the_observation():
+    with pytest.raises(ValueError, match="obs_run_length"):
+        ql_kwargs(ALIGNED.replace(obs_run_length=False), ALGORITHMS["ql"].aligned, 0)
+    kw = ql_kwargs(ALIGNED, ALGORITHMS["ql"].aligned, 0)
+    assert kw["run_column"] == 1 and kw["run_cap"] == ALIGNED.run_length_cap  # after g_{t−1}
