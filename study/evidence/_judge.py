@@ -34,7 +34,7 @@ from linkadapt.envs import simulate as _simulate
 from linkadapt.study.core import LinkadaptError
 from linkadapt.study.storage import is_feasible, open_studies, redact
 
-from ._table import algo_kind
+from ._table import algo_kind, learner_label
 
 #: The default second test set: a study seed no study of the evidence uses.
 HOLDOUT_SEED = 777
@@ -227,7 +227,7 @@ def judge_studies(url: str, studies: Sequence[str] | None = None,
         rows = [trial_row(t) for t in st.get_trials(deepcopy=False,
                                                      states=(TrialState.COMPLETE,))]
         best = judged_trial(rows)
-        j = Judgement(st.study_name, str(meta["algo"]), len(rows),
+        j = Judgement(st.study_name, learner_label(meta, str(meta["algo"])), len(rows),
                       sum(r["feasible"] for r in rows), best, refs,
                       verdict(best, refs) if best is not None else ["no complete trial"],
                       notes=[f"{n} is feasible nowhere in its range on these slots: the rule "

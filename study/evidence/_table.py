@@ -60,14 +60,28 @@ def algo_kind(meta: dict[str, Any]) -> str:
     return spec.kind if spec is not None else "unknown"
 
 
+def learner_label(meta: dict[str, Any], algo: str) -> str:
+    """The name a study's trials report under: the algorithm, marked when it trained on
+    another backend (``sac-sbx``) or observed a history (``sac-h11``), so that a report never
+    merges two different learners into one front."""
+    label = algo
+    k = int((meta.get("scenario") or {}).get("obs_history", 0) or 0)
+    if k:
+        label += f"-h{k}"
+    backend = meta.get("backend") or "sb3"
+    return label if backend == "sb3" else f"{label}-{backend}"
+
+
 def _study_meta(study: optuna.Study) -> dict[str, Any]:
     meta = study.user_attrs.get(META_KEY) or {}
     scenario = meta.get("scenario") or {}
     algo = str(meta.get("algo") or study.study_name)
+    label = learner_label(meta, algo)
     return {
-        "algo": algo,
+        "algo": label,
         "kind": algo_kind(meta),
-        "algo_rank": _RANK.get(algo, math.nan),
+        # a variant sorts right after its algorithm
+        "algo_rank": _RANK.get(algo, math.nan) + (0.5 if label != algo else 0.0),
         "preset": meta.get("preset"),
         "space": meta.get("space"),
         "sweep_param": meta.get("sweep_param"),

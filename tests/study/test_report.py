@@ -368,3 +368,14 @@ def test_hv_const_box_is_bounded_by_the_best_feasible_const_trial(storage) -> No
     want = brute_hypervolume(pts, inner)
     assert s.loc["sac", "hv_const_box"] == pytest.approx(want, abs=1e-15)
     assert s.loc["sac", "hv_const_box"] < s.loc["sac", "hypervolume"]
+
+
+def test_learner_label_keeps_backends_and_histories_apart() -> None:
+    from linkadapt.study.evidence._table import learner_label
+
+    assert learner_label({}, "sac") == "sac"  # a study from before backends
+    assert learner_label({"backend": "sb3", "scenario": {"obs_history": 0}}, "sac") == "sac"
+    assert learner_label({"backend": "sbx"}, "sac") == "sac-sbx"
+    assert learner_label({"scenario": {"obs_history": 11}}, "sac") == "sac-h11"
+    assert learner_label({"backend": "sbx", "scenario": {"obs_history": 3}}, "td3") \
+        == "td3-h3-sbx"
