@@ -10,6 +10,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import optuna
 import pandas as pd
 import pytest
@@ -178,19 +179,25 @@ def test_saved_model_reloads_to_same_metrics(tmp_path: Path) -> None:
         assert out["feasible_episode_fraction"] == t.user_attrs["feasible_episode_fraction"]
 
 
-def test_failing_trial_is_stored_as_fail_and_study_goes_on(tmp_path: Path) -> None:
-    # A learning rate of NaN makes the agent diverge: the trial fails with its reason.
-    from linkadapt.study.agents._registry import ALGORITHMS as REG
+def test_failing_trial_is_stored_as_fail_and_study_goes_on(tmp_path: Path, monkeypatch
+                                                           ) -> None:
+    # A learner that diverges (its table made NaN: a bug, not a setting, since a study's
+    # settings are locked) fails the trial with its reason; once fixed the study goes on.
+    from linkadapt.study.agents import _ql
 
-    spec = REG["ql"]
-    bad = type(spec)(spec.name, spec.kind, {**spec.paper, "alpha": float("nan")}, spec.space)
-    REG["ql"] = bad
-    try:
-        cfg = _cfg(tmp_path, "ql", trials=1, max_failures=2)
-        with pytest.raises(Exception, match="failed in a row"):
-            run_study(cfg)
-    finally:
-        REG["ql"] = spec
+    real = _ql.QLearner.learn
+
+    def diverging(self, *a, **kw):
+        real(self, *a, **kw)
+        self.q[:] = np.nan
+        if not np.all(np.isfinite(self.q)):
+            raise FloatingPointError("Q-table diverged (non-finite values)")
+
+    monkeypatch.setattr(_ql.QLearner, "learn", diverging)
+    cfg = _cfg(tmp_path, "ql", trials=1, max_failures=2)
+    with pytest.raises(Exception, match="failed in a row"):
+        run_study(cfg)
+    monkeypatch.setattr(_ql.QLearner, "learn", real)
     st = optuna.load_study(study_name=cfg.study_name, storage=cfg.storage)
     fails = [t for t in st.get_trials() if t.state == TrialState.FAIL]
     assert len(fails) == 2 and "diverged" in fails[0].user_attrs["fail_reason"]
