@@ -270,13 +270,16 @@ class CausalPolicy(_FromLastSlot):
     scenario, so building one per price costs nothing.
     """
 
+    #: P of the change context its table is fitted with (0: none; causal-h sets one)
+    period = 0
+
     def __init__(
         self, cfg: ScenarioConfig, price_db: float = 0.0, episodes: int = 200, bins: int = 16,
         seed: int = 0,
     ) -> None:
         super().__init__(cfg)
         self.price_db = float(price_db)
-        self.table = fit_causal(cfg, episodes, bins, seed=seed)
+        self.table = fit_causal(cfg, episodes, bins, seed=seed, period=self.period)
         self.choice = choose(self.table, self.price_db)
 
     def act(self, obs: np.ndarray, gain: np.ndarray | None = None) -> np.ndarray:
@@ -299,11 +302,8 @@ class CausalHistoryPolicy(CausalPolicy):
         self, cfg: ScenarioConfig, price_db: float = 0.0, episodes: int = 200, bins: int = 16,
         seed: int = 0, period: int = 0,
     ) -> None:
-        _FromLastSlot.__init__(self, cfg)
         self.period = int(period) if period else change_period(cfg)
-        self.price_db = float(price_db)
-        self.table = fit_causal(cfg, episodes, bins, seed=seed, period=self.period)
-        self.choice = choose(self.table, self.price_db)
+        super().__init__(cfg, price_db, episodes, bins, seed)
 
     def reset(self, n: int) -> None:
         super().reset(n)

@@ -130,13 +130,7 @@ def build_model(
     kw.update(hp)
     if "learning_starts" in kw:  # a tiny budget still learns from a tenth of its steps
         kw["learning_starts"] = min(int(kw["learning_starts"]), max(total_steps // 10, 1))
-    model = SB3_CLASSES[algo](POLICY_NAMES[algo], env, **kw)
-    if kw.get("tensorboard_log") is None:
-        # Without a logger of its own, every learn() makes an empty tempdir/SB3-<time> folder
-        # (logger.configure); ours writes progress.csv into the trial's folder, or nowhere.
-        formats = [CSVOutputFormat(str(log_folder / "progress.csv"))] if log_folder else []
-        model.set_logger(Logger(folder=None, output_formats=formats))
-    return model
+    return _with_logger(SB3_CLASSES[algo](POLICY_NAMES[algo], env, **kw), kw, log_folder)
 
 
 def _off_policy_kwargs(env: gym.Env, hp: dict[str, Any], total_steps: int) -> dict[str, Any]:
@@ -160,8 +154,15 @@ def _build_sbx(algo: str, env: gym.Env, hp: dict[str, Any], net: list[int], seed
     kw.update(_off_policy_kwargs(env, hp, total_steps))
     kw.update(hp)
     kw["learning_starts"] = min(int(kw["learning_starts"]), max(total_steps // 10, 1))
-    model = cls("MlpPolicy", env, **kw)
-    if kw.get("tensorboard_log") is None:  # as the torch path: SB3's own logger writes it
+    return _with_logger(cls("MlpPolicy", env, **kw), kw, log_folder)
+
+
+def _with_logger(model: BaseAlgorithm, kw: dict[str, Any], log_folder: Path | None
+                 ) -> BaseAlgorithm:
+    """``model`` writing its ``progress.csv`` to ``log_folder`` (or nowhere), unless it logs to
+    TensorBoard (SB3's own logger then). Without a logger of its own, every learn() makes an
+    empty tempdir/SB3-<time> folder (logger.configure)."""
+    if kw.get("tensorboard_log") is None:
         formats = [CSVOutputFormat(str(log_folder / "progress.csv"))] if log_folder else []
         model.set_logger(Logger(folder=None, output_formats=formats))
     return model

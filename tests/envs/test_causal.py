@@ -193,16 +193,22 @@ def _env_actions(cfg, policy, seeds):
     return {k: np.array(v) for k, v in out.items()}
 
 
+@pytest.mark.parametrize("name", ["causal", "causal-h"])
 @pytest.mark.parametrize("over", [{}, {"obs_signal": "sinr"}, {"blocklength": "action"}])
-def test_env_equals_batch(over):
+def test_env_equals_batch(over, name):
     cfg = ALIGNED.replace(episode_slots=50, **over)
     seeds = episode_seeds(5, 5)
-    res = simulate(make_reference("causal", cfg, price_db=3.0), cfg, seeds=seeds, record=True)
-    env = _env_actions(cfg, make_reference("causal", cfg, price_db=3.0), seeds)
+    res = simulate(make_reference(name, cfg, price_db=3.0), cfg, seeds=seeds, record=True)
+    env = _env_actions(cfg, make_reference(name, cfg, price_db=3.0), seeds)
     assert np.array_equal(res.slots.action, env["action"])
     assert np.array_equal(res.slots.energy, env["energy"])
     assert np.array_equal(res.slots.outage, env["outage"])
-    assert res.slots.outage.any() and len(np.unique(res.slots.zeta)) > 50
+    if name == "causal":  # not vacuous: outages happen, powers vary
+        assert res.slots.outage.any() and len(np.unique(res.slots.zeta)) > 50
+    else:  # not vacuous: its history acts, not the memoryless rule's actions
+        plain = simulate(make_reference("causal", cfg, price_db=3.0), cfg, seeds=seeds,
+                         record=True)
+        assert not np.array_equal(res.slots.action, plain.slots.action)
 
 
 def test_sinr_observation_recovers_the_pilot():
@@ -277,18 +283,6 @@ def test_no_change_one_period_ago_means_an_unchanged_gain_under_block_fading():
     x, g, ctx = C.training_pairs(hb, 20, period=10)
     held = ~ctx.astype(bool)
     assert not np.allclose(g[held], 10 ** (x[held] / 10), rtol=1e-9)
-
-
-@pytest.mark.parametrize("over", [{}, {"obs_signal": "sinr"}])
-def test_history_policy_env_equals_batch(over):
-    cfg = ALIGNED.replace(episode_slots=50, **over)
-    seeds = episode_seeds(5, 5)
-    res = simulate(make_reference("causal-h", cfg, price_db=3.0), cfg, seeds=seeds, record=True)
-    env = _env_actions(cfg, make_reference("causal-h", cfg, price_db=3.0), seeds)
-    assert np.array_equal(res.slots.action, env["action"])
-    assert np.array_equal(res.slots.outage, env["outage"])
-    plain = simulate(make_reference("causal", cfg, price_db=3.0), cfg, seeds=seeds, record=True)
-    assert not np.array_equal(res.slots.action, plain.slots.action)  # its history acts
 
 
 def test_history_edge_no_dearer_than_causal():
