@@ -118,17 +118,18 @@ def period_context(x_db: np.ndarray, period: int, tol_db: float) -> np.ndarray:
 
 
 def training_pairs(
-    cfg: ScenarioConfig, episodes: int, seed: int = 0, period: int = 0
+    cfg: ScenarioConfig, episodes: int, seed: int = 0, period: int = 0, jump_db: float = 0.0
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(observed g_{t−1} [dB], g_t, context) of every slot of ``episodes`` training episodes,
-    (E·S,) each; the context is that of ``period_context`` (all 0 when ``period`` is 0).
+    (E·S,) each; the context is that of ``period_context`` at tolerance
+    ``change_tol_db(cfg, jump_db)`` (all 0 when ``period`` is 0).
 
     The episodes are those of the training stream (``episode_seeds(seed, episodes,
     TRAIN_STREAM)``), drawn by the simulator's own kernel; slot 0 is the pilot before slot 1.
     """
     gains = draw_gains(cfg, episode_seeds(seed, episodes, stream=TRAIN_STREAM))
     x = observed_db(cfg, gains)
-    ctx = (period_context(x, period, rounding_db(cfg)) if period > 0
+    ctx = (period_context(x, period, change_tol_db(cfg, jump_db)) if period > 0
            else np.zeros((gains.shape[0], gains.shape[1] - 1), dtype=bool))
     return x[:, :-1].ravel(), gains[:, 1:].ravel(), ctx.ravel()
 
@@ -167,6 +168,14 @@ def rounding_db(cfg: ScenarioConfig) -> float:
     in the table and on the air alike, instead of landing either side of it by rounding.
     """
     return (cfg.obs_high_db - cfg.obs_low_db) * 2.0**-21
+
+
+def change_tol_db(cfg: ScenarioConfig, jump_db: float = 0.0) -> float:
+    """The move [dB] above which ``causal-h`` calls the pilot changed: ``jump_db``, at least
+    :func:`rounding_db`. Under block fading any move is a change (0, the default); under
+    Gauss–Markov fading the channel moves every slot, and only a jump above what fading moves
+    in one slot marks a new interfering message (docs/model.md §3.2)."""
+    return max(float(jump_db), rounding_db(cfg))
 
 
 def backed_off_power(k: LinkConstants, x_db: np.ndarray, margin_db: np.ndarray) -> np.ndarray:
@@ -240,25 +249,27 @@ def _fit_key(cfg: ScenarioConfig) -> ScenarioConfig:
 
 def fit_causal(
     cfg: ScenarioConfig, episodes: int = 200, bins: int = 16, step_db: float = 0.25, seed: int = 0,
-    period: int = 0,
+    period: int = 0, jump_db: float = 0.0,
 ) -> CausalTable:
     """The causal table of ``cfg``'s scenario, fitted on ``episodes`` training episodes;
-    with ``period`` P > 0, per change context too (``causal-h``).
+    with ``period`` P > 0, per change context too (``causal-h``, a change being a move above
+    ``change_tol_db(cfg, jump_db)``).
 
-    Cached per (physics of ``cfg``, episodes, bins, step_db, seed, period): a bisection over
-    the price reuses it, and no test seed enters it.
+    Cached per (physics of ``cfg``, episodes, bins, step_db, seed, period, jump_db): a
+    bisection over the price reuses it, and no test seed enters it.
     """
-    if episodes < 1 or bins < 1 or not step_db > 0 or period < 0:
-        raise ValueError(f"causal: need episodes >= 1, bins >= 1, step_db > 0, period >= 0; "
-                         f"got {episodes}, {bins}, {step_db}, {period}")
-    return _fit(_fit_key(cfg), int(episodes), int(bins), float(step_db), int(seed), int(period))
+    if episodes < 1 or bins < 1 or not step_db > 0 or period < 0 or not jump_db >= 0:
+        raise ValueError(f"causal: need episodes >= 1, bins >= 1, step_db > 0, period >= 0, "
+                         f"jump_db >= 0; got {episodes}, {bins}, {step_db}, {period}, {jump_db}")
+    return _fit(_fit_key(cfg), int(episodes), int(bins), float(step_db), int(seed), int(period),
+                float(jump_db))
 
 
 @lru_cache(maxsize=64)
 def _fit(cfg: ScenarioConfig, episodes: int, bins: int, step_db: float, seed: int,
-         period: int) -> CausalTable:
+         period: int, jump_db: float = 0.0) -> CausalTable:
     k = link_constants(cfg)
-    x, g, ctx = training_pairs(cfg, episodes, seed, period)
+    x, g, ctx = training_pairs(cfg, episodes, seed, period, jump_db)
     edges = quantile_edges(x, bins)
     per = edges.size + 1
     nb = per * (2 if period > 0 else 1)

@@ -35,12 +35,14 @@ def feasibility_edge(
     tol: float = EDGE_TOL_DB,
     low: float | None = None,
     high: float | None = None,
+    params: dict[str, float] | None = None,
 ) -> Edge:
     """Bisect the sweep parameter of reference ``name`` for its least feasible value.
 
     The bracket is the parameter's search range (or ``low``/``high``); the answer is within
     ``tol`` (in the parameter's own units, dB for all three swept references) above the true
-    edge, and it is feasible on ``seeds`` by construction.
+    edge, and it is feasible on ``seeds`` by construction. ``params`` fixes the reference's
+    other parameters (``{"jump_db": 2.0}`` for causal-h, say).
     """
     sweep = SWEEP_PARAMS.get(name)
     if sweep is None:
@@ -51,7 +53,8 @@ def feasibility_edge(
         raise ValueError("tol must be > 0")
 
     def run(v: float) -> SimResult:
-        return simulate(make_reference(name, cfg, **{sweep.name: v}), cfg, seeds=seeds)
+        return simulate(make_reference(name, cfg, **(params or {}), **{sweep.name: v}), cfg,
+                        seeds=seeds)
 
     n = 1
     top = run(hi)

@@ -17,11 +17,11 @@ import numpy as np
 from ._causal import (
     causal_action,
     change_period,
+    change_tol_db,
     changed,
     choose,
     fit_causal,
     observed_db,
-    rounding_db,
 )
 from ._config import ScenarioConfig
 from ._fbl import outage_probability
@@ -272,6 +272,7 @@ class CausalPolicy(_FromLastSlot):
 
     #: P of the change context its table is fitted with (0: none; causal-h sets one)
     period = 0
+    jump_db = 0.0
 
     def __init__(
         self, cfg: ScenarioConfig, price_db: float = 0.0, episodes: int = 200, bins: int = 16,
@@ -279,7 +280,8 @@ class CausalPolicy(_FromLastSlot):
     ) -> None:
         super().__init__(cfg)
         self.price_db = float(price_db)
-        self.table = fit_causal(cfg, episodes, bins, seed=seed, period=self.period)
+        self.table = fit_causal(cfg, episodes, bins, seed=seed, period=self.period,
+                                jump_db=self.jump_db)
         self.choice = choose(self.table, self.price_db)
 
     def act(self, obs: np.ndarray, gain: np.ndarray | None = None) -> np.ndarray:
@@ -300,9 +302,10 @@ class CausalHistoryPolicy(CausalPolicy):
 
     def __init__(
         self, cfg: ScenarioConfig, price_db: float = 0.0, episodes: int = 200, bins: int = 16,
-        seed: int = 0, period: int = 0,
+        seed: int = 0, period: int = 0, jump_db: float = 0.0,
     ) -> None:
         self.period = int(period) if period else change_period(cfg)
+        self.jump_db = float(jump_db)
         super().__init__(cfg, price_db, episodes, bins, seed)
 
     def reset(self, n: int) -> None:
@@ -313,7 +316,7 @@ class CausalHistoryPolicy(CausalPolicy):
         x = observed_db(self.cfg, self._gain_estimate(obs))
         self._seen = np.concatenate([x[:, None], self._seen[:, :-1]], axis=1)
         p = self.period  # x_{t−P} and x_{t−1−P}: columns P − 1 and P
-        ctx = changed(self._seen[:, p - 1], self._seen[:, p], rounding_db(self.cfg))
+        ctx = changed(self._seen[:, p - 1], self._seen[:, p], change_tol_db(self.cfg, self.jump_db))
         zeta, m = causal_action(self.k, self.table, self.choice, x, ctx)
         return self._remember(physical_to_action(self.k, zeta, m))[:, : self.cfg.action_dim]
 

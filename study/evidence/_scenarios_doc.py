@@ -259,7 +259,7 @@ def scenario_section(r: ScenarioResult, figure: str | None = None) -> list[str]:
         lines.append("**No learner beats both fbl-la and `causal` with 95 % confidence here.**")
     lines += ["", "| policy | seeds (feasible) | edge energy IQM [95 % CI] | mean [95 % CI] | "
               "× fbl-la (IQM) | × causal (IQM) | P(better than fbl-la) | P(better than causal) "
-              "| verdict |", "|---|---|---|---|---|---|---|---|---|"]
+              "| P(better than causal-h) | verdict |", "|---|---|---|---|---|---|---|---|---|---|"]
     for lr in r.learners:
         n, k = len(lr.seeds), len(lr.edges)
         point = lr.iqm.point if lr.iqm is not None else (float(lr.edges[0]) if k == 1 == n
@@ -278,17 +278,17 @@ def scenario_section(r: ScenarioResult, figure: str | None = None) -> list[str]:
             words += "; best seed fails: " + ", ".join(lr.fails)
         lines.append(f"| {lr.algo} | {n} ({k}) | {shown} | {_iv(lr.mean)} | {x_fbl} | "
                      f"{x_c} | {_poi(lr.poi.get('fbl-la'))} | {_poi(lr.poi.get('causal'))} | "
-                     f"{words} |")
+                     f"{_poi(lr.poi.get('causal-h'))} | {words} |")
     for name in REFS:
         ref = r.refs.get(name)
         if ref is None:
-            lines.append(f"| {name} | – | feasible nowhere in its range | | | | | | |")
+            lines.append(f"| {name} | – | feasible nowhere in its range | | | | | | | |")
             continue
         e = float(ref.summary["energy_fraction"])
         lines.append(f"| {name}{f' ({ref.param})' if ref.param else ''} | deterministic | "
-                     f"{_f(e)} | | {e / fbl:.2f} | {e / causal:.2f} | | | "
+                     f"{_f(e)} | | {e / fbl:.2f} | {e / causal:.2f} | | | | "
                      f"{'the limit (not causal)' if name == 'genie' else 'reference'} |"
-                     if fbl and causal else f"| {name} | deterministic | {_f(e)} | | | | | | |")
+                     if fbl and causal else f"| {name} | deterministic | {_f(e)} | | | | | | | |")
     per_seed = ", ".join(f"{lr.algo}: " + " ".join(
         "–" if s.edge is None else f"{s.edge:.4f}" for s in lr.seeds) for lr in r.learners)
     lines += ["", f"Per-seed edge energies (agent seeds 0, 1, …): {per_seed}."]

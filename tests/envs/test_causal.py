@@ -295,3 +295,34 @@ def test_history_edge_no_dearer_than_causal():
     genie = simulate(make_reference("genie", ALIGNED), ALIGNED, seeds=seeds).summary
     e = hist.result.summary["energy_fraction"]
     assert genie["energy_fraction"] < e < plain.result.summary["energy_fraction"]
+
+
+def test_a_jump_threshold_marks_only_moves_above_it():
+    """causal-h's ``jump_db``: under Gauss–Markov fading every slot moves, so the default
+    (any move) calls every slot changed; a threshold keeps only the larger moves, and the table,
+    the policy's context and the fit key all follow it."""
+    cfg = scenario_config("ar1-500", SMALL)
+    x, _, any_move = C.training_pairs(cfg, 10, period=10)
+    _, _, big = C.training_pairs(cfg, 10, period=10, jump_db=3.0)
+    assert any_move.mean() > 0.97  # fading moves g in nearly every slot
+    assert 0.02 < big.mean() < any_move.mean()  # and only some moves exceed 3 dB
+    assert big.sum() < any_move.sum() and not (big & ~any_move).any()
+    e = x.reshape(10, -1)  # the context is the 3 dB test, one period back
+    i = np.arange(10, e.shape[1])  # pair i: observed x_i, current g_{i+1}
+    moved = np.abs(e[:, i + 1 - 10] - e[:, i - 10]) > 3.0
+    assert np.array_equal(big.reshape(10, -1)[:, i], moved)
+    t0 = fit_causal(cfg, 10, 4, 2.0, period=10)
+    t3 = fit_causal(cfg, 10, 4, 2.0, period=10, jump_db=3.0)
+    assert t0 is not t3 and not np.array_equal(t0.counts, t3.counts)
+    assert C.change_tol_db(cfg, 0.0) == C.rounding_db(cfg) and C.change_tol_db(cfg, 3.0) == 3.0
+    pol = make_reference("causal-h", cfg, jump_db=3.0)
+    assert pol.table is t3 or np.array_equal(pol.table.counts,
+                                             fit_causal(cfg, 200, 16, period=10,
+                                                        jump_db=3.0).counts)
+    with pytest.raises(ValueError, match="jump_db"):
+        fit_causal(cfg, 10, 4, 2.0, period=10, jump_db=-1.0)
+    seeds = episode_seeds(1, 5)  # the edge bisects with the fixed parameter in every run
+    edge = feasibility_edge("causal-h", cfg, seeds, params={"jump_db": 3.0})
+    again = simulate(make_reference("causal-h", cfg, jump_db=3.0, price_db=edge.value), cfg,
+                     seeds=seeds).summary
+    assert again == edge.result.summary

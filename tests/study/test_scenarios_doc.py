@@ -108,6 +108,25 @@ def test_intervals_are_scipy_bootstrap_over_fixed_seed_scores() -> None:
     assert lr.poi["fbl-la"].point == 1.0 and not lr.preliminary
 
 
+def test_the_history_bar_gets_its_own_verdict_and_column() -> None:
+    from linkadapt.study.evidence._scenarios_doc import ScenarioResult, _learner, scenario_section
+
+    refs = _refs(fbl_la=0.072, causal=0.0313, causal_h=0.0233, const=0.24)
+    lr = _learner("sac", _scores([0.031, 0.036, 0.029, 0.040, 0.033]), refs)
+    assert lr.verdicts["causal-h"] == "worse" and lr.poi["causal-h"].point == 0.0
+    lines = scenario_section(ScenarioResult("block", "", 1000, 500, refs, [lr]))
+    head = next(x for x in lines if x.startswith("| policy |"))
+    row = next(x for x in lines if x.startswith("| sac |"))
+    cols = [c.strip() for c in head.strip("|").split("|")]
+    cells = [c.strip() for c in row.strip("|").split("|")]
+    assert len(cells) == len(cols)  # every row as wide as the header
+    assert cells[cols.index("P(better than causal-h)")] == "0.00 [0.00, 0.00]"
+    assert "loses to causal-h" in cells[cols.index("verdict")]
+    for name in ("genie", "fbl-la", "causal", "causal-h", "const"):
+        ref = next(x for x in lines if x.startswith(f"| {name}"))
+        assert ref.count("|") == head.count("|"), name
+
+
 def test_fewer_seeds_than_planned_give_no_verdict_and_a_failed_seed_counts() -> None:
     from linkadapt.study.evidence._scenarios_doc import ScenarioResult, _learner
 
