@@ -38,7 +38,7 @@ FRONT_COLUMNS: tuple[str, ...] = (
 
 
 SUMMARY_COLUMNS: tuple[str, ...] = (
-    "algo", "status", "studies", "trials", "complete", "feasible", "non_dominated",
+    "algo", "status", "studies", "trials", "complete", "pruned", "feasible", "non_dominated",
     "hull_points", "hypervolume", "ref_f1", "ref_energy", "hv_const_box", "min_energy",
     "min_energy_f1",
     "min_energy_trial", "representative", "representative_study", "representative_w1",
@@ -137,6 +137,7 @@ def _summary_row(
         studies=";".join(sorted(all_rows["study"].astype(str).unique())),
         trials=len(all_rows),
         complete=len(complete),
+        pruned=int((all_rows["state"] == "PRUNED").sum()),
         feasible=len(front),
         non_dominated=int(front["non_dominated"].sum()) if len(front) else 0,
         hull_points=len(front[front["on_hull"]].drop_duplicates(["f1", "energy_fraction"]))

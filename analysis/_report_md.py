@@ -19,6 +19,7 @@ _SUMMARY_VIEW: tuple[tuple[str, str], ...] = (
     ("status", "status"),
     ("trials", "trials"),
     ("complete", "complete"),
+    ("pruned", "pruned"),
     ("feasible", "feasible"),
     ("non_dominated", "non-dom"),
     ("hull_points", "hull"),
@@ -264,7 +265,9 @@ def render_markdown(info: ReportInfo, figure_files: dict[str, list[Path]]) -> st
         "",
         f"Storage: `{storage_label}`; studies: {', '.join(sorted(trials['study'].unique()))}.",
         f"Trials: {len(trials)} ({int((trials['state'] == 'COMPLETE').sum())} complete, "
-        f"{int(trials['feasible'].sum())} feasible).",
+        f"{int(trials['feasible'].sum())} feasible"
+        + (f", {n_pruned} pruned by --pruner: never feasible, not on any front"
+           if (n_pruned := int((trials['state'] == 'PRUNED').sum())) else "") + ").",
         *demo_grade_lines(trials),
         "",
         "## Definitions",

@@ -132,7 +132,9 @@ class SB3Adapter(Adapter):
         t0 = time.perf_counter()
         callbacks = [StepsCallback(progress)] if progress is not None else []
         if validation is not None:  # (every, seeds): --eval-freq
-            callbacks.append(ValidationCallback(cfg, validation[1], validation[0], folder))
+            callbacks.append(ValidationCallback(cfg, validation[1], validation[0], folder,
+                                                prune=validation[2] if len(validation) > 2
+                                                else None))
         try:
             model.learn(total_timesteps=steps, progress_bar=False,
                         callback=CallbackList(callbacks) if callbacks else None)

@@ -19,6 +19,8 @@ from stable_baselines3.common.noise import NormalActionNoise
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 
+from linkadapt.study.core import PrunedTraining
+
 SB3_CLASSES: dict[str, type[BaseAlgorithm]] = {
     "sac": SAC, "ddpg": DDPG, "td3": TD3, "a2c": A2C, "ppo": PPO, "ppo-lstm": RecurrentPPO,
 }
@@ -290,14 +292,21 @@ class ValidationCallback(BaseCallback):
     never the test seeds) through the batched simulator. Each run is a row of
     ``evaluations.csv``; the model with the best validation reward so far is kept as
     ``best_model.zip``. Training itself is untouched (no RNG of it is drawn from), and the
-    trial is still tested on its final model, as the paper's Algorithm 1 does."""
+    trial is still tested on its final model, as the paper's Algorithm 1 does.
+
+    ``prune(step, (f1, energy, feasible fraction)) -> bool`` (``--pruner``) is asked after each
+    run; when it says so, training stops by ``TrialPruned`` with the runs so far (``runs``:
+    [timesteps, f1, energy, feasible fraction] each)."""
 
     COLUMNS = ("timesteps", "mean_reward", "energy_fraction", "f1", "feasible_episode_fraction")
 
-    def __init__(self, cfg: Any, seeds: list[int], every: int, folder: Path) -> None:
+    def __init__(self, cfg: Any, seeds: list[int], every: int, folder: Path,
+                 prune: Any = None) -> None:
         super().__init__()
         self.cfg, self.seeds, self.every, self.folder = cfg, list(seeds), int(every), folder
+        self.prune = prune
         self.best = -np.inf
+        self.runs: list[list[float]] = []
         (folder / "evaluations.csv").write_text(",".join(self.COLUMNS) + "\n")
 
     def _on_step(self) -> bool:
@@ -312,6 +321,11 @@ class ValidationCallback(BaseCallback):
         if s["mean_reward"] > self.best:
             self.best = float(s["mean_reward"])
             self.model.save(str(self.folder / "best_model.zip"))
+        point = [float(s["f1"]), float(s["energy_fraction"]),
+                 float(s["feasible_episode_fraction"])]
+        self.runs.append([int(self.num_timesteps), *point])
+        if self.prune is not None and self.prune(int(self.num_timesteps), point):
+            raise PrunedTraining(int(self.num_timesteps), self.runs)
         return True
 
 

@@ -50,6 +50,12 @@ def _agent_choices() -> list[str]:
     return list(AGENTS)
 
 
+def _pruner_choices() -> list[str]:
+    from linkadapt.study.run import PRUNERS
+
+    return list(PRUNERS)
+
+
 def _backend_choices() -> list[str]:
     from linkadapt.study.agents import BACKENDS
 
@@ -58,7 +64,8 @@ def _backend_choices() -> list[str]:
 
 #: Options whose values are a closed list, shown by ``--help`` and checked by argparse.
 _CHOICES = {"algo": _algo_choices, "preset": _preset_choices, "sampler": _sampler_choices,
-            "space": _space_choices, "agent": _agent_choices, "backend": _backend_choices}
+            "space": _space_choices, "agent": _agent_choices, "backend": _backend_choices,
+            "pruner": _pruner_choices}
 
 
 def add_study_config_args(p: argparse.ArgumentParser) -> None:

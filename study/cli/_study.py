@@ -20,7 +20,8 @@ def cmd_run(a: argparse.Namespace) -> int:
     res = run_study(cfg)
     c = res.counts
     line = (f"study {res.name} ({redact(cfg.storage)}): {c['complete']}/{cfg.target} complete, "
-            f"{c['feasible']} feasible, {c['fail']} failed, {c['surplus']} surplus")
+            f"{c['feasible']} feasible, {c['fail']} failed, {c['surplus']} surplus"
+            + (f", {c['pruned']} pruned" if c.get("pruned") else ""))
     print(line)
     if res.interrupted:
         print("interrupted: finished trials are kept; run the same command to resume",
@@ -57,7 +58,7 @@ def cmd_status(a: argparse.Namespace) -> int:
         print("no studies")
         return 0
     print(table(rows, ["study", "algo", "preset", "complete", "running", "failed", "surplus",
-                       "feasible"]))
+                       "pruned", "feasible"]))
     for r in rows:
         if r["best"]:
             print(f"\n{r['study']}: best feasible trade-offs (non-dominated, by energy)")

@@ -2,7 +2,7 @@
 table text, the installed version, a periodic beat thread, and this process's identity
 (host name and PID liveness). It imports nothing else of study/."""
 
-from ._errors import LinkadaptError, TrialError, has_control, one_line
+from ._errors import LinkadaptError, PrunedTraining, TrialError, has_control, one_line
 from ._format import fmt_value, key_value_table, table
 from ._periodic import every
 from ._process import host_name, host_tag, pid_alive, process_start, same_process_alive
@@ -10,6 +10,7 @@ from ._version import __version__
 
 __all__ = [
     "LinkadaptError",
+    "PrunedTraining",
     "TrialError",
     "__version__",
     "every",

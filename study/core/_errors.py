@@ -21,3 +21,13 @@ def has_control(text: str) -> bool:
 
 class TrialError(RuntimeError):
     """A trial failed for a reason worth storing (diverged agent, NaN parameters, …)."""
+
+
+class PrunedTraining(Exception):
+    """Raised inside training by the validation callback when ``--pruner`` says so; the worker
+    stores the validation runs so far and tells Optuna the trial is PRUNED."""
+
+    def __init__(self, step: int, runs: list[list[float]]) -> None:
+        super().__init__(f"pruned at step {step}: dominated by more than half of the "
+                         "completed trials validated there")
+        self.step, self.runs = step, runs

@@ -5,6 +5,7 @@ after crashes, and the progress bar."""
 from ._config import AGENTS, StudyConfig, check_study_name
 from ._open import open_study
 from ._presets import PRESETS, Preset, get_preset
+from ._pruning import PRUNERS, MedianPruner
 from ._recovery import recover
 from ._runner import StudyResult, run_study
 from ._sampling import SAMPLERS, make_sampler
@@ -14,6 +15,8 @@ from ._worker import WorkerReport, quiet_worker_process, run_worker
 __all__ = [
     "AGENTS",
     "PRESETS",
+    "PRUNERS",
+    "MedianPruner",
     "Preset",
     "SAMPLERS",
     "StudyConfig",

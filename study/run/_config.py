@@ -12,6 +12,7 @@ from linkadapt.study.core import LinkadaptError, has_control
 from linkadapt.study.storage import DEFAULT_STORAGE, StudyMeta, check_heartbeat, check_url
 
 from ._presets import Preset, get_preset
+from ._pruning import PRUNERS
 from ._sampling import SAMPLERS
 
 #: ``--agent``: how a study's learners are trained.
@@ -77,6 +78,14 @@ class StudyConfig:
         "folder, as SB3's EvalCallback; the trial is still tested on its final model "
         "(default: 0, none)")
     eval_episodes: int = _opt(10, "validation episodes of each --eval-freq run")
+    pruner: str = _opt(
+        "none", "none, or median: stop a trial at a validation run (--eval-freq) where more "
+        "than half of the completed trials validated there dominate it (f1, energy, "
+        "feasibility); a pruned trial is never feasible and does not count toward --trials "
+        "(default: none)")
+    pruner_startup: int = _opt(
+        5, "completed trials validated at a step before the median pruner prunes there "
+        "(Optuna's n_startup_trials)")
     tensorboard: str | None = _opt(
         None, "folder for SB3's TensorBoard logs of every trial (optional: pip install "
         "tensorboard; default: none)")
@@ -185,6 +194,14 @@ class StudyConfig:
         if self.eval_freq and (spec.kind != "sb3" or self.agent != "per-trial"):
             raise LinkadaptError("--eval-freq applies to SB3 learners trained per trial "
                                  f"(not '{self.algo}' with --agent {self.agent})")
+        if self.pruner not in PRUNERS:
+            raise LinkadaptError(
+                f"unknown pruner '{self.pruner}' (choose from {', '.join(PRUNERS)})")
+        if self.pruner != "none" and not self.eval_freq:
+            raise LinkadaptError(f"--pruner {self.pruner} prunes at validation runs: give "
+                                 "--eval-freq STEPS too")
+        if self.pruner_startup < 1:
+            raise LinkadaptError(f"--pruner-startup must be >= 1, got {self.pruner_startup}")
         if self.w1 is not None:
             if not 0.0 < self.w1 < 1.0:
                 raise LinkadaptError(f"--w1 must lie in (0, 1), got {self.w1:g}")

@@ -22,6 +22,8 @@ from linkadapt.study.agents import AlgoSpec
 from linkadapt.study.artifacts import artifact_hashes, partial_name, place, write_artifacts
 from linkadapt.study.core import TrialError
 
+from ._pruning import VALIDATION_ATTR
+
 
 @dataclass(frozen=True)
 class TrialSpec:
@@ -50,6 +52,8 @@ class TrialOutcome:
     write_seconds: float = 0.0
     diagnostics: dict[str, Any] = field(default_factory=dict)
     sha256: dict[str, str] = field(default_factory=dict)  # artifact file → its SHA-256
+    #: --eval-freq's validation runs, [timesteps, f1, energy, feasible fraction] each
+    validation: list[list[float]] = field(default_factory=list)
 
     def user_attrs(self) -> dict[str, Any]:
         s = self.result.summary
@@ -65,14 +69,31 @@ class TrialOutcome:
             test_seconds=self.test_seconds,
             write_seconds=self.write_seconds,
         )
+        if self.validation:  # what --pruner compares later trials with
+            attrs[VALIDATION_ATTR] = self.validation
         return attrs
 
 
+def validation_runs(folder: Path) -> list[list[float]]:
+    """The validation runs of ``folder/evaluations.csv`` (``--eval-freq``), as the pruner
+    reads them: [timesteps, f1, energy, feasible fraction] each; [] without the file."""
+    path = folder / "evaluations.csv"
+    if not path.exists():
+        return []
+    lines = path.read_text().splitlines()
+    head = lines[0].split(",")
+    cols = [head.index(c) for c in ("f1", "energy_fraction", "feasible_episode_fraction")]
+    rows = [line.split(",") for line in lines[1:] if line]
+    return [[int(r[0]), *(float(r[c]) for c in cols)] for r in rows]
+
+
 def _train(
-    spec: TrialSpec, tmp: Path, progress: Callable[[int], None] | None = None
+    spec: TrialSpec, tmp: Path, progress: Callable[[int], None] | None = None,
+    prune: Callable[[int, list[float]], bool] | None = None,
 ) -> tuple[Any, list[float], int, float]:
     """Train the agent through its kind's adapter; save its model into ``tmp``; return
-    (policy, curve, steps, seconds). ``progress(steps_done)`` is called as training goes."""
+    (policy, curve, steps, seconds). ``progress(steps_done)`` is called as training goes;
+    ``prune`` is asked at each validation run (``--pruner``)."""
     cfg = spec.scenario
     if spec.shared is not None:  # evaluate the study's conditioned agent at this trial's ω1
         from linkadapt.study.agents import AGENT_FILE
@@ -84,18 +105,21 @@ def _train(
         hp["tensorboard_log"] = spec.tensorboard
     if spec.device != "cpu" and spec.algo.kind == "sb3":  # not a hyperparameter: not stored
         hp["device"] = spec.device
-    val = (spec.validation[0], list(spec.validation[1])) if spec.validation else None
+    val = (spec.validation[0], list(spec.validation[1]), prune) if spec.validation else None
     t = spec.algo.adapter.train(spec.algo.name, cfg, spec.train_episodes * cfg.episode_slots,
                                 spec.train_seed, hp, spec.params, tmp, progress, validation=val)
     return t.policy, t.curve, t.steps, t.seconds
 
 
 def run_trial(spec: TrialSpec, artifact_dir: Path, meta: dict[str, Any],
-              before_place: Callable[[], None] | None = None) -> TrialOutcome:
+              before_place: Callable[[], None] | None = None,
+              prune: Callable[[int, list[float]], bool] | None = None) -> TrialOutcome:
     """Run one trial and place its artifacts atomically in ``artifact_dir``.
 
     ``before_place`` runs just before the folder is placed (the worker checks there that its
     study is still in the storage, so a deleted study's run never writes into a new one's).
+    ``prune`` (``--pruner``) may stop training at a validation run: ``PrunedTraining`` is
+    raised then, and nothing is placed.
     """
     artifact_dir.parent.mkdir(parents=True, exist_ok=True)
     tmp = artifact_dir.parent / partial_name(artifact_dir.name)
@@ -108,7 +132,7 @@ def run_trial(spec: TrialSpec, artifact_dir: Path, meta: dict[str, Any],
                                 spec.train_episodes * spec.scenario.episode_slots)
     try:
         policy, curve, steps, train_s = _train(spec, tmp,
-                                               reporter.update if reporter else None)
+                                               reporter.update if reporter else None, prune)
         t0 = time.perf_counter()
         res = simulate(policy, spec.scenario, seeds=list(spec.test_seeds), record=True)
         test_s = time.perf_counter() - t0
@@ -116,7 +140,8 @@ def run_trial(spec: TrialSpec, artifact_dir: Path, meta: dict[str, Any],
             raise TrialError("test phase produced non-finite energy")
         diag = trial_diagnostics(spec, res)
         res = SimResult(res.summary, res.episodes, res.bursts)  # drop the slot arrays
-        out = TrialOutcome(res, curve, steps, train_s, test_s, diagnostics=diag)
+        out = TrialOutcome(res, curve, steps, train_s, test_s, diagnostics=diag,
+                           validation=validation_runs(tmp))
         t1 = time.perf_counter()
         write_artifacts(tmp, out.result, out.curve, out.user_attrs(), meta)
         out.sha256 = artifact_hashes(tmp)

@@ -17,7 +17,7 @@ from optuna.trial import TrialState
 from linkadapt.envs import TEST_STREAM, VALIDATION_STREAM, episode_seeds, train_seed
 from linkadapt.study.agents import get_algo, hyperparameters
 from linkadapt.study.artifacts import artifact_store, seal
-from linkadapt.study.core import LinkadaptError, every, host_tag
+from linkadapt.study.core import LinkadaptError, PrunedTraining, every, host_tag
 from linkadapt.study.storage import (
     FAIL_REASON_ATTR,
     HEARTBEAT_ATTR,
@@ -39,6 +39,7 @@ from linkadapt.study.storage import (
 from ._config import StudyConfig
 from ._open import open_study
 from ._progress import discard_progress
+from ._pruning import PRUNED_AT_ATTR, VALIDATION_ATTR, MedianPruner
 from ._recovery import fail_stale, reap_dead_workers
 from ._trial import TrialOutcome, TrialSpec, run_trial
 
@@ -77,6 +78,10 @@ class _Objective:
         self.overrides = cfg.hp_overrides()
         self.validation = (cfg.eval_freq, tuple(episode_seeds(
             cfg.seed, cfg.eval_episodes, VALIDATION_STREAM))) if cfg.eval_freq else None
+        self.pruner = MedianPruner(
+            study, cfg.scenario.feasible_fraction,
+            self.preset.train_episodes * cfg.scenario.episode_slots, cfg.pruner_startup,
+        ) if cfg.pruner == "median" and cfg.eval_freq else None
         self.shared = None
         if cfg.agent == "conditioned":  # run_study built it before any worker started
             from linkadapt.study.agents import find_shared_agent
@@ -114,8 +119,15 @@ class _Objective:
             if is_journal(cfg.storage) else contextlib.nullcontext()
         try:
             with beat:
-                out = run_trial(tspec, artifact_dir, meta, before_place=self._still_there)
+                out = run_trial(tspec, artifact_dir, meta, before_place=self._still_there,
+                                prune=self.pruner)
                 self._record(trial, out, w1, train_seed, artifact_dir)
+        except PrunedTraining as e:  # PRUNED: no values, no constraint, never feasible
+            trial.set_user_attr(VALIDATION_ATTR, e.runs)
+            trial.set_user_attr(PRUNED_AT_ATTR, e.step)
+            trial.set_user_attr("w1", w1)
+            trial.set_user_attr("wall_seconds", time.perf_counter() - t_start)
+            raise optuna.TrialPruned(str(e)) from None
         except KeyboardInterrupt:
             trial.set_user_attr(FAIL_REASON_ATTR, "interrupted")
             raise
@@ -186,6 +198,7 @@ def _journal_heartbeat(trial: optuna.Trial, interval: float) -> contextlib.Abstr
 class WorkerReport:
     completed: int = 0
     failed: int = 0
+    pruned: int = 0
     interrupted: bool = False
     timed_out: bool = False  # stopped starting trials at --timeout
 
@@ -263,8 +276,11 @@ def run_worker(cfg: StudyConfig, on_trial: Any = None) -> WorkerReport:
         last = finished[-1]
         if last.state in (TrialState.COMPLETE, TrialState.FAIL):
             seal(objective.folder / f"trial-{last.number}", last.state == TrialState.COMPLETE)
+        if last.state.is_finished():
             discard_progress(objective.folder, last.number)
-        if last.state == TrialState.COMPLETE:
+        if last.state == TrialState.PRUNED:
+            report.pruned += 1  # not a failure: the loop runs another in its place
+        elif last.state == TrialState.COMPLETE:
             report.completed += 1
             consecutive_failures = 0
         elif last.state == TrialState.FAIL and last.user_attrs.get(SURPLUS_ATTR):
