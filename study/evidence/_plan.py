@@ -45,6 +45,8 @@ SCENARIO_ORDER = ("block", "ar1-100", "block-5", "ar1-500", "half-busy", "strong
 SCENARIO_SEEDS = 5
 OTHER_LEARNERS = ("td3", "ppo", "a2c", "ql")
 OTHER_SEEDS = 3
+#: QL's training episodes in the scenario plan: 200 × 500 = 100,000 slots a trial.
+QL_TRAIN_EPISODES = 200
 #: (learners, scenarios, seeds) of each phase, in order.
 SCENARIO_PHASES = ((SCENARIO_LEARNERS, SCENARIO_ORDER[:2], SCENARIO_SEEDS),
                    (OTHER_LEARNERS, SCENARIO_ORDER[:2], OTHER_SEEDS),
@@ -119,8 +121,10 @@ def scenario_plan(storage: str, results: str) -> list[PlannedStudy]:
                     cfg = dataclasses.replace(base, algo=algo, agent_seed=i,
                                               scenario=scenario_config(scen, aligned),
                                               study=scenario_study_name(algo, scen, i))
-                    if algo == "ql":  # 41 grid points per dimension, as docs/results.md's QL
+                    if algo == "ql":  # 41 grid points per dimension, as docs/results.md's QL;
+                        # 100,000 slots a trial, the budget issue 19 sets the fair QL
                         cfg = dataclasses.replace(cfg, agent="per-trial",
+                                                  train_episodes=QL_TRAIN_EPISODES,
                                                   scenario=cfg.scenario.replace(ql_bins=41))
                     out.append(PlannedStudy(f"{algo}/{scen}", cfg))
     return out

@@ -40,6 +40,7 @@ from ._judge import DEPENDENCE_DB, RefRow, judged_trial, reference_rows, trial_r
 from ._judge import fmt_fixed as _f
 from ._plan import (
     OTHER_SEEDS,
+    QL_TRAIN_EPISODES,
     SCENARIO_ORDER,
     SCENARIO_SEEDS,
     SCENARIO_TRIALS,
@@ -337,7 +338,10 @@ def scenarios_markdown(results: list[ScenarioResult], storage: str,
         f"{OTHER_SEEDS} on block and ar1-100), 200,000 slots each under the aligned "
         f"formulation; its front is the agent evaluated at {SCENARIO_TRIALS} ω1 points. QL, "
         f"which has no conditioned mode, trains {SCENARIO_TRIALS} trials over sampled ω1 per "
-        f"seed ({OTHER_SEEDS} seeds). `sac-sbx` and `ddpg-sbx` are the same learners on the "
+        f"seed ({OTHER_SEEDS} seeds), "
+        f"{QL_TRAIN_EPISODES * formulation('aligned').episode_slots:,} slots each, the fair "
+        "tabular learner of `--space aligned` (docs/model.md). `sac-sbx` and `ddpg-sbx` are "
+        "the same learners on the "
         "JAX backend (`--backend sbx`, `--plan backends`); `sac-h11` is SAC observing the last "
         "11 pilots (`obs_history=11`) and `ppo-lstm` sb3-contrib's RecurrentPPO, the learners "
         f"with memory (`--plan history`, {SCENARIO_SEEDS} seeds on block and ar1-500). "

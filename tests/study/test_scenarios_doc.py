@@ -34,6 +34,9 @@ def test_scenario_plan_covers_the_suite_seeds_outermost() -> None:
     for x in p:  # every seed of a scenario shares its test slots
         assert x.config.seed == 0
         assert x.config.agent == ("per-trial" if x.config.algo == "ql" else "conditioned")
+        # QL per trial at 100,000 slots (issue 19's budget); the others at the preset's
+        slots = x.config.resolved_preset().train_episodes * x.config.scenario.episode_slots
+        assert slots == (100_000 if x.config.algo == "ql" else 50_000)
         x.config.validate()
 
 
