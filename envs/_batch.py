@@ -171,7 +171,7 @@ def simulate(
             for name, val in (("action", a), ("obs", obs), ("zeta", s.zeta),
                               ("blocklength", s.m), ("sinr", s.sinr), ("eps", s.eps)):
                 rec.setdefault(name, []).append(val)
-        obs, window = observe_history(k, s.sinr, g, a, run, window)
+        obs, window = observe_history(k, s.sinr, g, a, run, window, t)
     res = summarize(cfg, outage.T, runs.T, energy.T, reward.T, seeds)
     res.summary["seed"] = seed
     if not record:

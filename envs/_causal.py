@@ -36,7 +36,6 @@ energy at its edge with 32 bins against 0.031 with back-offs; docs/model.md §3.
 from __future__ import annotations
 
 import dataclasses
-import math
 from functools import lru_cache
 from typing import NamedTuple
 
@@ -45,6 +44,11 @@ import numpy as np
 from ._batch import TRAIN_STREAM, draw_gains, episode_seeds
 from ._config import ScenarioConfig
 from ._link import LinkConstants, link_constants
+
+# the change context's kernels live with the observation's (obs_change_flag uses them too)
+from ._link import change_period as change_period
+from ._link import changed as changed
+from ._link import rounding_db as rounding_db
 from ._scenarios import PHYSICS_FIELDS
 
 #: Fields the fitted table reads besides the physics: the observation clip and the blocklength
@@ -82,25 +86,6 @@ def observed_db(cfg: ScenarioConfig, gain: np.ndarray) -> np.ndarray:
     """
     db = 10.0 * np.log10(np.maximum(np.asarray(gain, dtype=float), 1e-300))
     return np.clip(db, cfg.obs_low_db, cfg.obs_high_db)
-
-
-def change_period(cfg: ScenarioConfig) -> int:
-    """P [slots]: the period at which every change of g recurs under block fading with
-    back-to-back messages, lcm(coherence, l); l under Gauss–Markov fading (the interference's
-    part). Frame timing a synchronous transmitter knows."""
-    if cfg.fading == "block":
-        return math.lcm(int(cfg.coherence_slots), int(cfg.message_slots))
-    return int(cfg.message_slots)
-
-
-def changed(newer_db: np.ndarray, older_db: np.ndarray, tol_db: float) -> np.ndarray:
-    """Context 1 where the pilot moved by more than ``tol_db`` (or either is unknown, NaN), 0
-    where it held; the kernel both the fit and ``causal-h`` use.
-
-    The tolerance is ``rounding_db`` (16× the observation's float32 rounding): a new message of
-    a weak interferer can move g by less than 1e-3 dB, so any coarser test misses changes.
-    """
-    return ~(np.abs(np.asarray(newer_db) - np.asarray(older_db)) <= tol_db)
 
 
 def period_context(x_db: np.ndarray, period: int, tol_db: float) -> np.ndarray:
@@ -159,15 +144,6 @@ def give_up_action(k: LinkConstants) -> tuple[float, float]:
     """(ζ_min, m_min), the least energy; (ζ_min, M_max) when m is fixed."""
     c = k.cfg
     return float(c.zeta_min), float(c.m_max if k.fixed_m else c.m_min)
-
-
-def rounding_db(cfg: ScenarioConfig) -> float:
-    """δ [dB]: 16× the worst float32 rounding of the observation (fbl-la's guard, ``_quant``).
-
-    Every back-off is raised by δ, so that a zero back-off on an unchanged channel meets ε_th
-    in the table and on the air alike, instead of landing either side of it by rounding.
-    """
-    return (cfg.obs_high_db - cfg.obs_low_db) * 2.0**-21
 
 
 def change_tol_db(cfg: ScenarioConfig, jump_db: float = 0.0) -> float:

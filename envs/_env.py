@@ -35,6 +35,8 @@ class InXLinkEnv(gym.Env):
       5. [``obs_history_actions``] the power action of slots t−2, …, t−1−k (k columns), then,
          for a 2-D action, their blocklength action (k columns), clipped;
       6. [``obs_history_outages``] the outage flags 0/1 of slots t−2, …, t−1−k (k columns).
+      7. [``obs_change_flag``] 1 where the signal changed between slots t−1−P and t−P (or the
+         first is before the episode), else 0: ``causal-h``'s context (P = ``change_period``).
 
       A past slot before the episode is the pre-episode pilot: its signal, the action
       (1, 1) (ζ_max, M_max) and no outage (docs/model.md §1).
@@ -131,7 +133,7 @@ class InXLinkEnv(gym.Env):
         """
         if self._k.history:
             cols, self._window = observation_step(
-                self._k, cols, a0, a1, run, self._window, SCALAR
+                self._k, cols, a0, a1, run, self._window, SCALAR, done=self._t
             )
         return np.array(cols, dtype=np.float32)
 

@@ -9,6 +9,7 @@ per-link quantity (B,).
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 import numpy as np
@@ -52,6 +53,8 @@ class LinkConstants(NamedTuple):
     history: int = 0  # k, obs_history: past slots in the observation
     hist_actions: bool = False  # obs_history_actions
     hist_outages: bool = False  # obs_history_outages
+    change_period: int = 0  # P of obs_change_flag (0: no flag column)
+    change_tol: float = 0.0  # its tolerance in the scaled observation: 2·rounding_db/span
     energy_req: np.ndarray | None = None  # ρ_req(m)·m, the least ζ·m·g per blocklength
     # Sparse table, row l: argmin of energy_req on [i, i + 2^l); None when energy_req falls
     # strictly with m (fbl='normal'), where the argmin of any range is its last index.
@@ -111,6 +114,8 @@ def link_constants(cfg: ScenarioConfig) -> LinkConstants:
         history=int(cfg.obs_history),
         hist_actions=bool(cfg.obs_history_actions),
         hist_outages=bool(cfg.obs_history_outages),
+        change_period=change_period(cfg) if cfg.obs_change_flag else 0,
+        change_tol=2.0 * rounding_db(cfg) / (cfg.obs_high_db - cfg.obs_low_db),
         energy_req=energy_req,
         energy_argmin=None if decreasing else _argmin_table(energy_req),
         energy_level=level,
@@ -251,6 +256,41 @@ def observation_features(
     return cols
 
 
+# ---- the change context (docs/model.md §3.2): periodic changes of g -----------------------
+
+
+def change_period(cfg: ScenarioConfig) -> int:
+    """P [slots]: the period at which every change of g recurs under block fading with
+    back-to-back messages, lcm(coherence, l); l under Gauss–Markov fading (the interference's
+    part). Frame timing a synchronous transmitter knows."""
+    if cfg.fading == "block":
+        return math.lcm(int(cfg.coherence_slots), int(cfg.message_slots))
+    return int(cfg.message_slots)
+
+
+
+
+def rounding_db(cfg: ScenarioConfig) -> float:
+    """δ [dB]: 16× the worst float32 rounding of the observation (fbl-la's guard, ``_quant``).
+
+    Every back-off is raised by δ, so that a zero back-off on an unchanged channel meets ε_th
+    in the table and on the air alike, instead of landing either side of it by rounding.
+    """
+    return (cfg.obs_high_db - cfg.obs_low_db) * 2.0**-21
+
+
+
+
+def changed(newer_db: np.ndarray, older_db: np.ndarray, tol_db: float) -> np.ndarray:
+    """Context 1 where the pilot moved by more than ``tol_db`` (or either is unknown, NaN), 0
+    where it held; the kernel of ``causal-h``'s fit, its policy and ``obs_change_flag``.
+
+    The tolerance is ``rounding_db`` (16× the observation's float32 rounding): a new message of
+    a weak interferer can move g by less than 1e-3 dB, so any coarser test misses changes.
+    """
+    return ~(np.abs(np.asarray(newer_db) - np.asarray(older_db)) <= tol_db)
+
+
 # ---- observation history (docs/model.md §1) -------------------------------------------------
 # The history window is a list of R·k columns, like ``observation_features``' list: R quantities
 # (the signal feature, each clipped action component, the outage flag), each with its k lags
@@ -295,8 +335,24 @@ def push_history(k: LinkConstants, window: list, vals: list) -> list:
     return out
 
 
+def change_flag(k: LinkConstants, signal: list, done: int):
+    """``obs_change_flag``'s column: 1 where the signal changed one period P earlier.
+
+    ``signal`` is [x_{t−1}, x_{t−2}, …] of the observation acted on in slot t (column 0, then
+    the history's signal lags; scaled floats, scalars or (B,) arrays), ``done`` the slots
+    already played (t − 1). x_{t−P} and x_{t−1−P} are ``signal[P−1]`` and ``signal[P]``; the
+    second is the pre-episode pilot's copy until P slots were played, so the flag says 1 there
+    ("not known"), as ``causal-h``'s context does.
+    """
+    p = k.change_period
+    if done < p:
+        return 1.0
+    return 1.0 * changed(signal[p - 1], signal[p], k.change_tol)
+
+
 def observation_step(
-    k: LinkConstants, cols: list, a0, a1, run, window: list | None, ops: Ops = ARRAY
+    k: LinkConstants, cols: list, a0, a1, run, window: list | None, ops: Ops = ARRAY,
+    done: int = 0,
 ) -> tuple[list, list | None]:
     """(every observation column, the window for the next slot) of one slot.
 
@@ -306,14 +362,18 @@ def observation_step(
     on in slot t), then per action component the same k slots, then their outage flags.
     ``window`` holds the slots before this one; None at reset, where the pre-episode pilot
     fills it (the pilot is also the slot before the pilot, so the next window is the same).
+    ``done``: slots already played, for ``obs_change_flag``'s last column (:func:`change_flag`).
     """
     if not k.history:
         return cols, None
     vals = history_values(k, cols[0], a0, a1, run, ops)
-    if window is None:
+    fresh = window is None
+    if fresh:
         window = start_history(k, vals)
-        return cols + window, window
-    return cols + window, push_history(k, window, vals)
+    out = cols + window
+    if k.change_period:
+        out.append(change_flag(k, [cols[0], *window[: k.history]], done))
+    return out, (window if fresh else push_history(k, window, vals))
 
 
 def stack_columns(cols: list) -> np.ndarray:
@@ -331,16 +391,17 @@ def observe_history(
     prev_action: np.ndarray,
     run: np.ndarray,
     window: list | None,
+    done: int = 0,
 ) -> tuple[np.ndarray, list | None]:
     """(observation (B, obs_dim) float32, the window for the next slot) after a slot.
 
     ``sinr``, ``gain``, ``run`` (B,) and ``prev_action`` (B, A) are the slot's; ``window``
     (R·k columns of shape (B,)) holds the slots before it, None at reset and always None
-    without history.
+    without history; ``done`` the slots played so far (0 at reset).
     """
     p0, p1 = _columns(prev_action)
     cols = observation_features(k, sinr, gain, p0, p1, run)
-    cols, window = observation_step(k, cols, p0, p1, run, window)
+    cols, window = observation_step(k, cols, p0, p1, run, window, done=done)
     return stack_columns(cols), window
 
 

@@ -58,11 +58,15 @@ SCENARIO_TRIALS = 20
 BACKEND_LEARNERS = ("sac", "ddpg")
 #: ``--plan history`` (issue "learners that use history"): learners with memory on the
 #: scenarios where it should pay — SAC on the last 11 pilots (one period of 10 and one more,
-#: the information ``causal-h`` uses) and RecurrentPPO on the plain observation.
+#: the information ``causal-h`` uses), RecurrentPPO on the plain observation, and SAC (on SBX,
+#: the cheaper backend) given causal-h's context bit itself beside 10 pilots: a net reads an
+#: exact repeat of a pilot badly from raw dB values, the flag states it.
 HISTORY_SCENARIOS = ("block", "ar1-500")
-HISTORY_LEARNERS: dict[str, tuple[str, dict[str, object]]] = {
-    "sac-h11": ("sac", {"obs_history": 11}),
-    "ppo-lstm": ("ppo-lstm", {}),
+#: label -> (algorithm, scenario settings, study settings)
+HISTORY_LEARNERS: dict[str, tuple[str, dict[str, object], dict[str, object]]] = {
+    "sac-h11": ("sac", {"obs_history": 11}, {}),
+    "ppo-lstm": ("ppo-lstm", {}, {}),
+    "sac-sbx-h10f": ("sac", {"obs_history": 10, "obs_change_flag": True}, {"backend": "sbx"}),
 }
 PLANS = ("formulation", "scenarios", "backends", "history")
 
@@ -153,9 +157,9 @@ def history_plan(storage: str, results: str) -> list[PlannedStudy]:
     base = StudyConfig(storage=storage, results=results, progress=False, seed=0,
                        preset="aligned", space="aligned", agent="conditioned",
                        trials=SCENARIO_TRIALS)
-    return [_seed_study(label, algo, scen, i, base, extra)
+    return [_seed_study(label, algo, scen, i, base, extra, **kw)
             for i in range(SCENARIO_SEEDS) for scen in HISTORY_SCENARIOS
-            for label, (algo, extra) in HISTORY_LEARNERS.items()]
+            for label, (algo, extra, kw) in HISTORY_LEARNERS.items()]
 
 
 def seed_plans(storage: str, results: str) -> list[PlannedStudy]:

@@ -27,7 +27,7 @@ from linkadapt.envs import (
 )
 from linkadapt.envs._link import observe_history
 
-NEW = ("obs_history", "obs_history_actions", "obs_history_outages")
+NEW = ("obs_history", "obs_history_actions", "obs_history_outages", "obs_change_flag")
 FULL = {"obs_prev_action": True, "obs_run_length": True, "obs_history_actions": True,
         "obs_history_outages": True}
 ALIGNED = formulation("aligned")  # 1-D action, g observed, run length on
@@ -39,6 +39,8 @@ HISTORY_SCENARIOS = [
     {"obs_history": 2, "obs_prev_action": True, "obs_run_length": True},  # signal history only
     {"obs_history": 40, "activation": 0.3, "obs_run_length": True,
      "obs_history_outages": True, "obs_signal": "gain"},  # a history as long as the episode
+    {"obs_history": 10, "obs_change_flag": True, "obs_run_length": True,
+     "obs_signal": "gain"},  # causal-h's context bit as the last column
 ]
 POLICIES = [("fbl-la", {"margin_db": 1.0}), ("olla", {}), ("genie", {})]
 
@@ -91,6 +93,9 @@ def test_obs_dim_counts_the_history(over, dim):
     ({"obs_history": 2, "obs_history_actions": True}, "needs obs_prev_action"),
     ({"obs_history": 2, "obs_history_outages": True}, "needs obs_run_length"),
     ({"obs_history": 2, "obs_history_outages": 1, "obs_run_length": True}, "boolean"),
+    ({"obs_history": 9, "obs_change_flag": True}, r"P = 10 slots back: it needs obs_history >= 10"),
+    ({"obs_history": 4, "obs_change_flag": True, "fading": "ar1", "message_slots": 5},
+     "needs obs_history >= 5"),
 ])
 def test_bad_history_settings_are_refused(over, match):
     with pytest.raises(ConfigError, match=match):
@@ -282,3 +287,28 @@ def test_references_act_the_same_with_history(name, base):
     assert np.array_equal(a.eps, b.eps) and np.array_equal(a.reward, b.reward)
     assert np.array_equal(a.obs, b.obs[..., : cfg.obs_dim])  # present columns unmoved
     assert runs[0].summary == runs[1].summary
+
+
+def test_change_flag_is_causal_h_s_context_slot_for_slot():
+    """The flag column is ``period_context`` of the observed pilots (docs/model.md §3.2): 1
+    where the pilot changed one period before, and in the first P slots; under block fading a
+    0 means g_t = g_{t−1}. The same slots in env and simulator (above), and check_env passes."""
+    from linkadapt.envs._causal import observed_db, period_context, rounding_db
+
+    cfg = ALIGNED.replace(episode_slots=60, obs_history=10, obs_change_flag=True)
+    assert cfg.obs_dim == 2 + 10 + 1
+    seeds = episode_seeds(2, 6)
+    res = simulate(make_reference("fbl-la", cfg, margin_db=3.0), cfg, seeds=seeds, record=True)
+    flag = res.slots.obs[:, :, -1]
+    from linkadapt.envs import draw_gains
+
+    gain = draw_gains(cfg, seeds)  # (E, S + 1): slot 0 is the pilot before the episode
+    want = period_context(observed_db(cfg, gain), 10, rounding_db(cfg))
+    assert np.array_equal(flag == 1.0, want)
+    assert set(np.unique(flag)) == {0.0, 1.0} and (flag[:, :10] == 1.0).all()
+    held = flag == 0.0
+    same = np.isclose(gain[:, 1:], gain[:, :-1], rtol=1e-9)
+    # held ⇒ g_t = g_{t−1}, but where the clip (−30 dB) hides a change one period back
+    assert held.mean() > 0.3 and same[held].mean() > 0.95 and same[~held].mean() < 0.5
+    env = InXLinkEnv(cfg.replace(episode_slots=50))
+    check_env(env, skip_render_check=True)
