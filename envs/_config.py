@@ -94,7 +94,8 @@ class ScenarioConfig:
     obs_change_flag: bool = _f(
         False, "append 1 where the observed signal changed one period P earlier (between slots "
         "t−1−P and t−P; 1 while unknown), 0 where it held: causal-h's context bit "
-        "(P = lcm(coherence, l) under block fading, l otherwise; needs obs_history >= P)",
+        "(P = lcm(coherence, l) under block fading, l otherwise; the env keeps the P pilots "
+        "it needs, with or without obs_history)",
         sparse=True,
     )
     ql_bins: int = _f(10, "action grid points per dimension for discrete agents (QL)")
@@ -340,14 +341,6 @@ def _validate_history(c: ScenarioConfig) -> None:
         raise ConfigError(
             f"obs_history must lie in [0, episode_slots = {c.episode_slots}], got {c.obs_history}"
         )
-    if c.obs_change_flag:
-        import math
-
-        p = (math.lcm(int(c.coherence_slots), int(c.message_slots)) if c.fading == "block"
-             else int(c.message_slots))  # envs._link.change_period, which imports this module
-        if c.obs_history < p:
-            raise ConfigError(f"obs_change_flag compares the signal one period P = {p} slots "
-                              f"back: it needs obs_history >= {p}, got {c.obs_history}")
     for flag, needs in (("obs_history_actions", "obs_prev_action"),
                         ("obs_history_outages", "obs_run_length")):
         if getattr(c, flag) and c.obs_history < 1:

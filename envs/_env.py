@@ -131,7 +131,7 @@ class InXLinkEnv(gym.Env):
 
         ``_link.observation_step`` on Python scalars, as ``simulate`` runs it on (E,) arrays.
         """
-        if self._k.history:
+        if self._k.history or self._k.change_period:
             cols, self._window = observation_step(
                 self._k, cols, a0, a1, run, self._window, SCALAR, done=self._t
             )

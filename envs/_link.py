@@ -362,18 +362,30 @@ def observation_step(
     on in slot t), then per action component the same k slots, then their outage flags.
     ``window`` holds the slots before this one; None at reset, where the pre-episode pilot
     fills it (the pilot is also the slot before the pilot, so the next window is the same).
-    ``done``: slots already played, for ``obs_change_flag``'s last column (:func:`change_flag`).
+    ``done``: slots already played, for ``obs_change_flag``'s last column (:func:`change_flag`);
+    with the flag the window is a pair (history columns or None, the signal's last P lags).
     """
+    if k.change_period:
+        hist, lags = window if window is not None else (None, None)
+        out, hist = _history_step(k, cols, a0, a1, run, hist, ops)
+        fresh = lags is None
+        if fresh:  # the pre-episode pilot in every lag, as the history's reset rule
+            lags = [cols[0]] * k.change_period
+        out.append(change_flag(k, [cols[0], *lags], done))
+        return out, (hist, lags if fresh else [cols[0], *lags[:-1]])
+    return _history_step(k, cols, a0, a1, run, window, ops)
+
+
+def _history_step(k: LinkConstants, cols: list, a0, a1, run, window: list | None,
+                  ops: Ops) -> tuple[list, list | None]:
+    """The history columns' part of :func:`observation_step`."""
     if not k.history:
         return cols, None
     vals = history_values(k, cols[0], a0, a1, run, ops)
-    fresh = window is None
-    if fresh:
+    if window is None:
         window = start_history(k, vals)
-    out = cols + window
-    if k.change_period:
-        out.append(change_flag(k, [cols[0], *window[: k.history]], done))
-    return out, (window if fresh else push_history(k, window, vals))
+        return cols + window, window
+    return cols + window, push_history(k, window, vals)
 
 
 def stack_columns(cols: list) -> np.ndarray:

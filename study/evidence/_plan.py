@@ -59,14 +59,15 @@ BACKEND_LEARNERS = ("sac", "ddpg")
 #: ``--plan history`` (issue "learners that use history"): learners with memory on the
 #: scenarios where it should pay — SAC on the last 11 pilots (one period of 10 and one more,
 #: the information ``causal-h`` uses), RecurrentPPO on the plain observation, and SAC (on SBX,
-#: the cheaper backend) given causal-h's context bit itself beside 10 pilots: a net reads an
-#: exact repeat of a pilot badly from raw dB values, the flag states it.
+#: the cheaper backend) given causal-h's context bit itself, beside 10 pilots or alone: a net
+#: reads an exact repeat of a pilot badly from raw dB values, the flag states it.
 HISTORY_SCENARIOS = ("block", "ar1-500")
 #: label -> (algorithm, scenario settings, study settings)
 HISTORY_LEARNERS: dict[str, tuple[str, dict[str, object], dict[str, object]]] = {
     "sac-h11": ("sac", {"obs_history": 11}, {}),
     "ppo-lstm": ("ppo-lstm", {}, {}),
     "sac-sbx-h10f": ("sac", {"obs_history": 10, "obs_change_flag": True}, {"backend": "sbx"}),
+    "sac-sbx-flag": ("sac", {"obs_change_flag": True}, {"backend": "sbx"}),
 }
 PLANS = ("formulation", "scenarios", "backends", "history")
 

@@ -41,6 +41,8 @@ HISTORY_SCENARIOS = [
      "obs_history_outages": True, "obs_signal": "gain"},  # a history as long as the episode
     {"obs_history": 10, "obs_change_flag": True, "obs_run_length": True,
      "obs_signal": "gain"},  # causal-h's context bit as the last column
+    {"obs_history": 3, "obs_change_flag": True, "obs_prev_action": True,
+     "obs_history_actions": True},  # the flag's P = 10 lags beyond a 3-slot history
 ]
 POLICIES = [("fbl-la", {"margin_db": 1.0}), ("olla", {}), ("genie", {})]
 
@@ -93,9 +95,7 @@ def test_obs_dim_counts_the_history(over, dim):
     ({"obs_history": 2, "obs_history_actions": True}, "needs obs_prev_action"),
     ({"obs_history": 2, "obs_history_outages": True}, "needs obs_run_length"),
     ({"obs_history": 2, "obs_history_outages": 1, "obs_run_length": True}, "boolean"),
-    ({"obs_history": 9, "obs_change_flag": True}, r"P = 10 slots back: it needs obs_history >= 10"),
-    ({"obs_history": 4, "obs_change_flag": True, "fading": "ar1", "message_slots": 5},
-     "needs obs_history >= 5"),
+    ({"obs_change_flag": 1}, "boolean"),
 ])
 def test_bad_history_settings_are_refused(over, match):
     with pytest.raises(ConfigError, match=match):
@@ -295,8 +295,8 @@ def test_change_flag_is_causal_h_s_context_slot_for_slot():
     0 means g_t = g_{t−1}. The same slots in env and simulator (above), and check_env passes."""
     from linkadapt.envs._causal import observed_db, period_context, rounding_db
 
-    cfg = ALIGNED.replace(episode_slots=60, obs_history=10, obs_change_flag=True)
-    assert cfg.obs_dim == 2 + 10 + 1
+    cfg = ALIGNED.replace(episode_slots=60, obs_change_flag=True)  # no history columns
+    assert cfg.obs_dim == 2 + 1
     seeds = episode_seeds(2, 6)
     res = simulate(make_reference("fbl-la", cfg, margin_db=3.0), cfg, seeds=seeds, record=True)
     flag = res.slots.obs[:, :, -1]
@@ -312,3 +312,9 @@ def test_change_flag_is_causal_h_s_context_slot_for_slot():
     assert held.mean() > 0.3 and same[held].mean() > 0.95 and same[~held].mean() < 0.5
     env = InXLinkEnv(cfg.replace(episode_slots=50))
     check_env(env, skip_render_check=True)
+    obs, _, _ = _env_run(cfg, "fbl-la", {"margin_db": 3.0}, seeds)  # the env, slot for slot
+    assert np.array_equal(obs, res.slots.obs)
+    with_hist = cfg.replace(obs_history=10)  # the same flag beside 10 history columns
+    res10 = simulate(make_reference("fbl-la", with_hist, margin_db=3.0), with_hist, seeds=seeds,
+                     record=True)
+    assert np.array_equal(res10.slots.obs[:, :, -1], flag)

@@ -53,12 +53,14 @@ def test_backend_and_history_plans_twin_the_scenario_plan() -> None:
         assert dataclasses.replace(c, backend="sb3", study=orig.study) == orig
         assert x.label == f"{c.algo}-sbx/{c.study_name.split('-cond-')[1].rsplit('-s', 1)[0]}"
     hist = history_plan("sqlite:///x.db", "r")
-    assert {x.label.split("/")[0] for x in hist} == {"sac-h11", "ppo-lstm", "sac-sbx-h10f"}
+    assert {x.label.split("/")[0] for x in hist} == {"sac-h11", "ppo-lstm", "sac-sbx-h10f",
+                                                      "sac-sbx-flag"}
     assert {x.label.split("/")[1] for x in hist} == {"block", "ar1-500"}
     for x in hist:
         c = x.config
-        flag = x.label.startswith("sac-sbx-h10f")
-        assert c.scenario.obs_history == (10 if flag else 11 if c.algo == "sac" else 0)
+        flag = x.label.startswith(("sac-sbx-h10f", "sac-sbx-flag"))
+        k = 10 if "h10f" in x.label else 0 if flag else 11 if c.algo == "sac" else 0
+        assert c.scenario.obs_history == k
         assert c.scenario.obs_change_flag == flag and c.backend == ("sbx" if flag else "sb3")
         assert c.agent == "conditioned" and c.seed == 0 and c.trials == 20
         c.validate()
