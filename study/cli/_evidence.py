@@ -172,9 +172,10 @@ def add_evidence(sub: argparse._SubParsersAction) -> None:
     ev.add_argument("--plan", default="formulation", choices=list(PLANS),
                     help="formulation: docs/results.md's learners and ablations; scenarios: "
                          "conditioned SAC and DDPG, 5 training seeds on every scenario of the "
-                         "suite; backends: their SBX twins on block and ar1-100; history: SAC "
-                         "on 11 pilots and ppo-lstm on block and ar1-500 (the last three feed "
-                         "docs/scenarios.md; default: %(default)s)")
+                         "suite; backends: their SBX twins on block and ar1-100; history: the "
+                         "learners with memory on block and ar1-500 (the last three feed "
+                         "docs/scenarios.md); budget: PPO and A2C per trial at 200,000 slots "
+                         "(docs/results.md; default: %(default)s)")
     ev.set_defaults(func=cmd_evidence)
 
 

@@ -69,7 +69,11 @@ HISTORY_LEARNERS: dict[str, tuple[str, dict[str, object], dict[str, object]]] = 
     "sac-sbx-h10f": ("sac", {"obs_history": 10, "obs_change_flag": True}, {"backend": "sbx"}),
     "sac-sbx-flag": ("sac", {"obs_change_flag": True}, {"backend": "sbx"}),
 }
-PLANS = ("formulation", "scenarios", "backends", "history")
+#: ``--plan budget`` (issue 19): PPO and A2C per trial at 200,000 slots, the formulation plan's
+#: ω1 points, to tell the 4x budget from ω1-conditioning (docs/results.md).
+BUDGET_LEARNERS = ("a2c", "ppo")
+BUDGET_TRAIN_EPISODES = 400
+PLANS = ("formulation", "scenarios", "backends", "history", "budget")
 
 
 @dataclass(frozen=True)
@@ -163,6 +167,16 @@ def history_plan(storage: str, results: str) -> list[PlannedStudy]:
             for label, (algo, extra, kw) in HISTORY_LEARNERS.items()]
 
 
+def budget_plan(storage: str, results: str) -> list[PlannedStudy]:
+    """PPO and A2C per trial at 200,000 slots, one trial at each of ``ALIGNED_W1``."""
+    base = StudyConfig(storage=storage, results=results, progress=False, seed=0,
+                       preset="aligned", space="aligned", trials=1,
+                       train_episodes=BUDGET_TRAIN_EPISODES, scenario=formulation("aligned"))
+    return [PlannedStudy(f"{algo}/aligned-200k", dataclasses.replace(
+        base, algo=algo, w1=w1, study=f"{algo}-aligned-w1={w1:g}-200k"))
+        for algo in BUDGET_LEARNERS for w1 in ALIGNED_W1]
+
+
 def seed_plans(storage: str, results: str) -> list[PlannedStudy]:
     """Every per-scenario seed study of docs/scenarios.md: the scenario plan, then the
     backend and history plans (their labels name their learners: ``sac-sbx``, ``sac-h11``)."""
@@ -182,14 +196,14 @@ def run_evidence(storage: str, results: str, part: str = "1/1",
     """Run (or resume) this process's share of a plan; return the studies it ran.
 
     ``which``: ``formulation`` (docs/results.md's learners and ablations), ``scenarios``
-    (:func:`scenario_plan`), ``backends`` (:func:`backends_plan`) or ``history``
-    (:func:`history_plan`).
+    (:func:`scenario_plan`), ``backends`` (:func:`backends_plan`), ``history``
+    (:func:`history_plan`) or ``budget`` (:func:`budget_plan`).
     """
     k, n = parse_part(part)
     if which not in PLANS:
         raise LinkadaptError(f"unknown plan '{which}' (choose from {', '.join(PLANS)})")
     studies = {"formulation": plan, "scenarios": scenario_plan, "backends": backends_plan,
-               "history": history_plan}[which](storage, results)
+               "history": history_plan, "budget": budget_plan}[which](storage, results)
     share = [p for i, p in enumerate(studies) if i % n == k - 1]
     done = []
     for i, p in enumerate(share, 1):

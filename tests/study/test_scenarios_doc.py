@@ -187,3 +187,17 @@ def test_a_study_off_the_plan_is_refused(tmp_path: Path, cli_in) -> None:
                        "--out", str(tmp_path / "x.md"))
     assert rc == 2 and "not the plan's" in se and len(se.strip().splitlines()) == 1, se
     assert not (tmp_path / "x.md").exists()
+
+
+def test_budget_plan_is_per_trial_at_200k_slots_on_the_formulation_points() -> None:
+    from linkadapt.study.evidence._plan import ALIGNED_W1, budget_plan
+
+    p = budget_plan("sqlite:///x.db", "r")
+    assert [(x.config.algo, x.config.w1) for x in p] == [
+        (a, w) for a in ("a2c", "ppo") for w in ALIGNED_W1]
+    for x in p:
+        c = x.config
+        assert c.agent == "per-trial" and c.trials == 1 and c.seed == 0
+        assert c.resolved_preset().train_episodes * c.scenario.episode_slots == 200_000
+        assert c.study_name == f"{c.algo}-aligned-w1={c.w1:g}-200k"
+        c.validate()
