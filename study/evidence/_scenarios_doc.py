@@ -32,10 +32,11 @@ from linkadapt.analysis import (
     reference_verdict,
     seed_interval,
 )
-from linkadapt.envs import SCENARIOS, episode_seeds, formulation, scenario_config
+from linkadapt.envs import SCENARIOS, ScenarioConfig, episode_seeds, formulation, scenario_config
 from linkadapt.study.core import LinkadaptError
 from linkadapt.study.storage import open_studies
 
+from ._agent_edge import W1_TOL, conditioned_edge
 from ._judge import DEPENDENCE_DB, RefRow, judged_trial, reference_rows, trial_row, verdict
 from ._judge import fmt_fixed as _f
 from ._plan import (
@@ -64,12 +65,17 @@ class SeedScore:
     feasible_trials: int
     judged: dict[str, Any] | None  # its judged trial (None: the study has no complete trial)
     cpu_seconds: float = 0.0  # its agent's training plus every trial's evaluation (wall, 1 core)
+    bisected: dict[str, Any] | None = None  # a conditioned agent's ω1-bisected edge point
 
     @property
     def edge(self) -> float | None:
-        """The seed's edge energy, None when no trial of it is feasible."""
+        """The seed's edge energy: the least of its feasible trials and of its agent's
+        ω1-bisected edge (``_agent_edge``); None when nothing of it is feasible."""
         j = self.judged
-        return float(j["energy_fraction"]) if j and j["feasible"] else None
+        e = [float(j["energy_fraction"])] if j and j["feasible"] else []
+        if self.bisected is not None:
+            e.append(float(self.bisected["energy_fraction"]))
+        return min(e) if e else None
 
 
 @dataclass
@@ -199,8 +205,13 @@ def scenario_result(storage_url: str, scenario: str, results: str = "") -> Scena
             continue
         cpu = float(rows[0].get("shared_agent_seconds") or 0.0) + sum(
             float(r.get("wall_seconds") or 0.0) for r in rows)
+        edge = conditioned_edge(ls.study, rows, ScenarioConfig.from_dict(m["scenario"]),
+                                episode_seeds(int(m["seed"]), n))
         per_algo[algo].append(SeedScore(name, i, len(rows), sum(r["feasible"] for r in rows),
-                                        judged_trial(rows), cpu))
+                                        judged_trial(rows), cpu, edge))
+        if edge is not None:
+            points.append({"algo": algo, "seed": i, "energy_fraction": edge["energy_fraction"],
+                           "f1": edge["f1"], "feasible": True})
         points += [{"algo": algo, "seed": i, "energy_fraction": r["energy_fraction"],
                     "f1": r["f1"], "feasible": r["feasible"]} for r in rows]
     # No seed trained yet: no test slots to measure the bars on (and nothing to compare).
@@ -349,7 +360,12 @@ def scenarios_markdown(results: list[ScenarioResult], storage: str,
         f"with memory (`--plan history`, {SCENARIO_SEEDS} seeds on block and ar1-500). "
         "A learner gets a verdict once all its planned seeds have "
         "landed; before that its interval is marked preliminary. A seed's score is the "
-        "energy of its least-energy feasible point (its feasibility edge). All seeds and all "
+        "energy of its least-energy feasible point (its feasibility edge): for a conditioned "
+        "agent, the least of its trials and of a bisection of its ω1 to "
+        f"{W1_TOL:g} between its cheapest feasible trial and the next infeasible ω1 below it, "
+        "on the same test slots, as the references' parameters are bisected (the 20 sampled "
+        "ω1 points leave a gap from 0.036 to 0.331, where the edges of the learners with "
+        "memory lie). All seeds and all "
         "references of a scenario face the same 1000 × 500 unseen test slots (study seed 0). "
         "Intervals: 95 % stratified bootstrap over seeds (scipy, "
         f"{N_RESAMPLES:,} resamples, seed {BOOT_SEED}); IQM = interquartile mean. A learner "

@@ -1,0 +1,34 @@
+"""The ω1 bisection of a conditioned agent's edge (study/evidence/_agent_edge.py), checked on
+a real policy whose feasibility is monotone in its parameter: fbl-la with margin 20·ω1."""
+
+from __future__ import annotations
+
+from linkadapt.envs import (
+    episode_seeds,
+    feasibility_edge,
+    formulation,
+    make_reference,
+    simulate,
+)
+from linkadapt.study.evidence._agent_edge import bisect_w1
+
+CFG = formulation("aligned").replace(episode_slots=100)
+
+
+def _policy(w1: float):
+    return make_reference("fbl-la", CFG, margin_db=20.0 * w1)
+
+
+def test_bisection_finds_the_edge_fbl_la_finds_and_its_point_replays() -> None:
+    seeds = episode_seeds(4, 40)
+    ref = feasibility_edge("fbl-la", CFG, seeds, low=0.0, high=20.0, tol=0.02)
+    assert ref.value is not None and 1.0 < ref.value < 19.0  # an edge inside the bracket
+    got = bisect_w1(_policy, CFG, seeds, lo=0.0, hi=1.0, tol=0.001)
+    assert got is not None and got["feasible"] and got["evaluations"] > 5
+    assert abs(20.0 * got["w1"] - ref.value) <= 0.04  # the same edge, to both tolerances
+    again = simulate(_policy(got["w1"]), CFG.replace(w1=got["w1"]), seeds=seeds).summary
+    assert again["energy_fraction"] == got["energy_fraction"]
+    assert got["energy_fraction"] <= simulate(_policy(1.0), CFG, seeds=seeds).summary[
+        "energy_fraction"]  # never dearer than the feasible end it started from
+    # nothing to bisect from when the upper end is infeasible
+    assert bisect_w1(_policy, CFG, seeds, lo=0.0, hi=0.5 * ref.value / 20.0) is None
