@@ -34,6 +34,7 @@ from linkadapt.envs import simulate as _simulate
 from linkadapt.study.core import LinkadaptError
 from linkadapt.study.storage import is_feasible, open_studies, redact
 
+from ._agent_edge import W1_TOL, conditioned_edge
 from ._table import algo_kind, learner_label
 
 #: The default second test set: a study seed no study of the evidence uses.
@@ -118,6 +119,24 @@ class Judgement:
     #: Rules that could not bite (a bar feasible nowhere in its range on these slots).
     notes: list[str] = field(default_factory=list)
     scenario: str | None = None  # the study's channel in the suite (envs.SCENARIOS)
+    #: a conditioned study's agent at its ω1-bisected edge on the same slots (_agent_edge)
+    agent_edge: dict[str, Any] | None = None
+
+    def agent_edge_line(self) -> str | None:
+        """The conditioned agent's own edge beside the references' (None: not conditioned,
+        or no feasible trial to bisect from)."""
+        e = self.agent_edge
+        if e is None:
+            return None
+        ratios = ", ".join(f"{e['energy_fraction'] / r.summary['energy_fraction']:.2f}× {n}"
+                           for n, r in self.refs.items()
+                           if n in ("fbl-la", "causal", "causal-h")
+                           and r.summary["energy_fraction"] > 0)
+        return (f"Its agent's own edge, ω1 bisected to {W1_TOL:g} on these slots as the "
+                f"references' parameters are: ω1 {e['w1']:.3f}, energy "
+                f"{e['energy_fraction']:.4f} ({ratios}), f1 {e['f1']:.5f}, "
+                f"{e['feasible_episode_fraction']:.3f} of episodes feasible (the verdict "
+                "above judges the trial; the 20 trials' ω1 can leave the edge between them).")
 
     @property
     def versus_causal(self) -> float | None:
@@ -232,7 +251,9 @@ def judge_studies(url: str, studies: Sequence[str] | None = None,
                       verdict(best, refs) if best is not None else ["no complete trial"],
                       notes=[f"{n} is feasible nowhere in its range on these slots: the rule "
                              f"to beat it cannot bite" for n in ("const", "fbl-la")
-                             if n not in refs], scenario=scenario_of(cfg))
+                             if n not in refs], scenario=scenario_of(cfg),
+                      agent_edge=conditioned_edge(st, rows, cfg, seeds)
+                      if meta.get("agent") == "conditioned" else None)
         if best is None:
             j.holdout_verdict = list(j.verdict)
         elif holdout_seed is not None:
@@ -312,6 +333,8 @@ def judgement_markdown(js: Sequence[Judgement]) -> str:
                 j.causal_line(), ""]
         if (hist := j.history_line()) is not None:
             out += [hist, ""]
+        if (edge := j.agent_edge_line()) is not None:
+            out += [edge, ""]
         out += [f"Note: {n}." for n in j.notes] + ([""] if j.notes else [])
         if j.holdout:
             ho = j.holdout["best trial"]
@@ -340,6 +363,7 @@ def judgement_dict(j: Judgement) -> dict[str, Any]:
         "study": j.study, "algo": j.algo, "trials": j.trials, "feasible": j.feasible,
         "scenario": j.scenario, "counts": j.counts, "verdict": j.verdict,
         "versus_causal": j.versus_causal,
+        "agent_edge": j.agent_edge,
         "best": None if j.best is None else {k: j.best.get(k) for k in _BEST_KEYS},
         "references": {n: {"param": r.params, "energy_fraction": r.summary["energy_fraction"],
                            "f1": r.summary["f1"],
