@@ -3,6 +3,8 @@ a real policy whose feasibility is monotone in its parameter: fbl-la with margin
 
 from __future__ import annotations
 
+import pytest
+
 from linkadapt.envs import (
     episode_seeds,
     feasibility_edge,
@@ -34,6 +36,8 @@ def test_bisection_finds_the_edge_fbl_la_finds_and_its_point_replays() -> None:
     assert bisect_w1(_policy, CFG, seeds, lo=0.0, hi=0.5 * ref.value / 20.0) is None
 
 
+# slow: make test reaches the same code through docs/scenarios.md's CLI test (real agents)
+@pytest.mark.slow
 def test_judge_reports_a_conditioned_agents_bisected_edge_that_evaluate_replays(
         run_cli, tmp_path) -> None:
     import json
