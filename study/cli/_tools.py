@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 
 from linkadapt.study.core import key_value_table
 
@@ -38,8 +39,25 @@ def cmd_evaluate(a: argparse.Namespace) -> int:
         print(json.dumps(out, allow_nan=False))
     else:
         shown = {k: v for k, v in out.items() if k not in ("params",)}
-        print(key_value_table(shown, title=f"evaluate {out['policy']} {req.params or ''}"))
+        used = " ".join(f"{k}={v:g}" if isinstance(v, float) else f"{k}={v}"
+                        for k, v in (out.get("params") or {}).items())
+        print(key_value_table(shown, title=f"evaluate {out['policy']} {used}".rstrip()))
+        if a.policy and not out["feasible"]:
+            _infeasible_hint(a.policy, out.get("params") or {})
     return 0
+
+
+def _infeasible_hint(policy: str, params: dict) -> None:
+    """A reference run infeasible (often at a default parameter): say which way to move."""
+    from linkadapt.envs import SWEEP_PARAMS
+
+    sweep = SWEEP_PARAMS.get(policy)
+    if sweep is None or sweep.name not in params:
+        return
+    print(f"note: {policy} at {sweep.name}={params[sweep.name]:g} is infeasible on these "
+          f"episodes; feasibility rises with {sweep.name} (range {sweep.low:g} to "
+          f"{sweep.high:g}): try --param {sweep.name}=..., or see its feasibility edge in "
+          "`linkadapt judge`", file=sys.stderr)
 
 
 def cmd_scenario(a: argparse.Namespace) -> int:

@@ -128,3 +128,12 @@ def test_trials_lists_every_trial_as_table_csv_and_json(tmp_path: Path) -> None:
     assert r.returncode == 2 and "no column nope" in r.stderr
     r = _cli(["trials", "--storage", db, "--study", "missing"], tmp_path)
     assert r.returncode == 2 and r.stderr.strip() == f"linkadapt: error: no study 'missing' in {db}"
+
+
+def test_evaluate_names_the_parameter_it_ran_and_says_when_that_is_infeasible(run_cli) -> None:
+    rc, out, err = run_cli("evaluate", "--policy", "fbl-la", "--episodes", "20")
+    assert rc == 0, err
+    assert out.splitlines()[0].strip() == "evaluate fbl-la margin_db=3"  # the default it used
+    assert "note: fbl-la at margin_db=3 is infeasible" in err and "--param margin_db=" in err
+    rc, out, err = run_cli("evaluate", "--policy", "mr", "--episodes", "20")
+    assert rc == 0 and "note:" not in err  # feasible (and parameterless): nothing to say
