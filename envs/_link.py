@@ -268,8 +268,6 @@ def change_period(cfg: ScenarioConfig) -> int:
     return int(cfg.message_slots)
 
 
-
-
 def rounding_db(cfg: ScenarioConfig) -> float:
     """δ [dB]: 16× the worst float32 rounding of the observation (fbl-la's guard, ``_quant``).
 
@@ -277,8 +275,6 @@ def rounding_db(cfg: ScenarioConfig) -> float:
     in the table and on the air alike, instead of landing either side of it by rounding.
     """
     return (cfg.obs_high_db - cfg.obs_low_db) * 2.0**-21
-
-
 
 
 def changed(newer_db: np.ndarray, older_db: np.ndarray, tol_db: float) -> np.ndarray:

@@ -11,7 +11,7 @@ import json
 import time
 import zipfile
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, ClassVar
 
@@ -23,12 +23,14 @@ Progress = Callable[[int], None] | None
 
 @dataclass(frozen=True)
 class Trained:
-    """What training gives: the batched policy, its curve, steps and seconds."""
+    """What training gives: the batched policy, its curve, steps and seconds, and the
+    ``--eval-freq`` validation runs ([timesteps, f1, energy, feasible fraction] each)."""
 
     policy: Any
     curve: list[float]
     steps: int
     seconds: float
+    validation: list[list[float]] = field(default_factory=list)
 
 
 class Adapter:
@@ -40,12 +42,13 @@ class Adapter:
     def train(self, name: str, cfg: ScenarioConfig, steps: int, seed: int,
               hp: dict[str, Any], params: dict[str, float], folder: Path,
               progress: Progress = None, condition: tuple[float, float] | None = None,
-              validation: tuple[int, list[int]] | None = None) -> Trained:
+              validation: tuple[int, list[int], Any] | None = None) -> Trained:
         """Train from scratch and save the model into ``folder / model_file``.
 
         ``condition=(low, high)``: train one ω1-conditioned agent (envs.OmegaConditioned).
-        ``validation=(every, seeds)``: run it on those validation episodes every ``every``
-        steps (``--eval-freq``; SB3 learners)."""
+        ``validation=(every, seeds, prune)``: run it on those validation episodes every
+        ``every`` steps (``--eval-freq``; SB3 learners), asking ``prune`` (``--pruner``; None:
+        never) after each run."""
         raise NotImplementedError
 
     def load(self, name: str, path: Path, scenario: ScenarioConfig, seed: int) -> Any:
@@ -131,10 +134,11 @@ class SB3Adapter(Adapter):
         model = build_model(name, menv, hp, seed, steps, log_folder=folder)
         t0 = time.perf_counter()
         callbacks = [StepsCallback(progress)] if progress is not None else []
-        if validation is not None:  # (every, seeds): --eval-freq
-            callbacks.append(ValidationCallback(cfg, validation[1], validation[0], folder,
-                                                prune=validation[2] if len(validation) > 2
-                                                else None))
+        val = None
+        if validation is not None:  # (every, seeds, prune or None): --eval-freq, --pruner
+            val = ValidationCallback(cfg, validation[1], validation[0], folder,
+                                     prune=validation[2])
+            callbacks.append(val)
         try:
             model.learn(total_timesteps=steps, progress_bar=False,
                         callback=CallbackList(callbacks) if callbacks else None)
@@ -151,7 +155,8 @@ class SB3Adapter(Adapter):
             from ._sb3 import load_model
 
             model = load_model(name, folder / self.model_file)
-        return Trained(SB3Policy(model), curve, model.num_timesteps, seconds)
+        return Trained(SB3Policy(model), curve, model.num_timesteps, seconds,
+                       val.runs if val is not None else [])
 
     def load(self, name, path, scenario, seed) -> Any:
         from ._sb3 import SB3Policy, load_model

@@ -295,8 +295,8 @@ class ValidationCallback(BaseCallback):
     trial is still tested on its final model, as the paper's Algorithm 1 does.
 
     ``prune(step, (f1, energy, feasible fraction)) -> bool`` (``--pruner``) is asked after each
-    run; when it says so, training stops by ``TrialPruned`` with the runs so far (``runs``:
-    [timesteps, f1, energy, feasible fraction] each)."""
+    run; when it says so, training stops by ``PrunedTraining`` with the runs so far. ``runs``
+    holds every run as [timesteps, f1, energy, feasible fraction]: the trial stores them."""
 
     COLUMNS = ("timesteps", "mean_reward", "energy_fraction", "f1", "feasible_episode_fraction")
 

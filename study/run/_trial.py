@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 
 from linkadapt.envs import ScenarioConfig, SimResult, make_reference, policy_diagnostics, simulate
-from linkadapt.study.agents import AlgoSpec
+from linkadapt.study.agents import AlgoSpec, Trained
 from linkadapt.study.artifacts import artifact_hashes, partial_name, place, write_artifacts
 from linkadapt.study.core import TrialError
 
@@ -74,41 +74,28 @@ class TrialOutcome:
         return attrs
 
 
-def validation_runs(folder: Path) -> list[list[float]]:
-    """The validation runs of ``folder/evaluations.csv`` (``--eval-freq``), as the pruner
-    reads them: [timesteps, f1, energy, feasible fraction] each; [] without the file."""
-    path = folder / "evaluations.csv"
-    if not path.exists():
-        return []
-    lines = path.read_text().splitlines()
-    head = lines[0].split(",")
-    cols = [head.index(c) for c in ("f1", "energy_fraction", "feasible_episode_fraction")]
-    rows = [line.split(",") for line in lines[1:] if line]
-    return [[int(r[0]), *(float(r[c]) for c in cols)] for r in rows]
-
-
 def _train(
     spec: TrialSpec, tmp: Path, progress: Callable[[int], None] | None = None,
     prune: Callable[[int, list[float]], bool] | None = None,
-) -> tuple[Any, list[float], int, float]:
-    """Train the agent through its kind's adapter; save its model into ``tmp``; return
-    (policy, curve, steps, seconds). ``progress(steps_done)`` is called as training goes;
+) -> Trained:
+    """Train the agent through its kind's adapter; save its model into ``tmp``; return what
+    it gives (``Trained``). ``progress(steps_done)`` is called as training goes;
     ``prune`` is asked at each validation run (``--pruner``)."""
     cfg = spec.scenario
     if spec.shared is not None:  # evaluate the study's conditioned agent at this trial's ω1
         from linkadapt.study.agents import AGENT_FILE
 
         (tmp / AGENT_FILE).write_text(json.dumps(spec.shared.pointer(cfg.w1), indent=1))
-        return spec.shared.policy(cfg.w1), spec.shared.curve(), 0, 0.0
+        return Trained(spec.shared.policy(cfg.w1), spec.shared.curve(), 0, 0.0)
     hp = dict(spec.hyperparameters)
     if spec.tensorboard and spec.algo.kind == "sb3":
         hp["tensorboard_log"] = spec.tensorboard
     if spec.device != "cpu" and spec.algo.kind == "sb3":  # not a hyperparameter: not stored
         hp["device"] = spec.device
     val = (spec.validation[0], list(spec.validation[1]), prune) if spec.validation else None
-    t = spec.algo.adapter.train(spec.algo.name, cfg, spec.train_episodes * cfg.episode_slots,
-                                spec.train_seed, hp, spec.params, tmp, progress, validation=val)
-    return t.policy, t.curve, t.steps, t.seconds
+    return spec.algo.adapter.train(spec.algo.name, cfg, spec.train_episodes * cfg.episode_slots,
+                                   spec.train_seed, hp, spec.params, tmp, progress,
+                                   validation=val)
 
 
 def run_trial(spec: TrialSpec, artifact_dir: Path, meta: dict[str, Any],
@@ -131,8 +118,8 @@ def run_trial(spec: TrialSpec, artifact_dir: Path, meta: dict[str, Any],
         reporter = StepReporter(artifact_dir.parent, int(meta.get("number", -1)),
                                 spec.train_episodes * spec.scenario.episode_slots)
     try:
-        policy, curve, steps, train_s = _train(spec, tmp,
-                                               reporter.update if reporter else None, prune)
+        t = _train(spec, tmp, reporter.update if reporter else None, prune)
+        policy, curve, steps, train_s = t.policy, t.curve, t.steps, t.seconds
         t0 = time.perf_counter()
         res = simulate(policy, spec.scenario, seeds=list(spec.test_seeds), record=True)
         test_s = time.perf_counter() - t0
@@ -141,7 +128,7 @@ def run_trial(spec: TrialSpec, artifact_dir: Path, meta: dict[str, Any],
         diag = trial_diagnostics(spec, res)
         res = SimResult(res.summary, res.episodes, res.bursts)  # drop the slot arrays
         out = TrialOutcome(res, curve, steps, train_s, test_s, diagnostics=diag,
-                           validation=validation_runs(tmp))
+                           validation=t.validation)
         t1 = time.perf_counter()
         write_artifacts(tmp, out.result, out.curve, out.user_attrs(), meta)
         out.sha256 = artifact_hashes(tmp)
