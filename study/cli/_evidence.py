@@ -62,8 +62,14 @@ def cmd_results(a: argparse.Namespace) -> int:
 
 def cmd_evidence(a: argparse.Namespace) -> int:
     from linkadapt.study.evidence import run_evidence
+    from linkadapt.study.evidence._plan import plan_progress, plan_studies, progress_lines
 
-    run_evidence(a.storage, a.results, a.part, a.plan)
+    only = tuple(a.only or ())
+    if a.list:
+        studies = plan_studies(a.storage, a.results, a.plan, only)
+        print("\n".join(progress_lines(plan_progress(a.storage, studies))))
+        return 0
+    run_evidence(a.storage, a.results, a.part, a.plan, only)
     return 0
 
 
@@ -176,6 +182,11 @@ def add_evidence(sub: argparse._SubParsersAction) -> None:
                          "learners with memory on block and ar1-500 (the last three feed "
                          "docs/scenarios.md); budget: PPO and A2C per trial at 200,000 slots "
                          "(docs/results.md; default: %(default)s)")
+    ev.add_argument("--only", action="append", metavar="PATTERN",
+                    help="run only the plan's studies whose name or label matches this shell "
+                         "pattern ('sac-sbx-h10f-*', '*/block'); repeatable")
+    ev.add_argument("--list", action="store_true",
+                    help="print each selected study's progress in the storage; train nothing")
     ev.set_defaults(func=cmd_evidence)
 
 

@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
+from fnmatch import fnmatch
+from pathlib import Path
 
 from linkadapt.envs import SCENARIOS, formulation, scenario_config
 from linkadapt.study.core import LinkadaptError
@@ -191,19 +193,78 @@ def parse_part(text: str) -> tuple[int, int]:
     return int(k), int(n)
 
 
+def select(studies: list[PlannedStudy], only: tuple[str, ...] = ()) -> list[PlannedStudy]:
+    """The studies whose name or label matches one of the shell patterns ``only`` (all when
+    empty): ``sac-sbx-h10f-*`` or ``*/block``. A pattern that matches nothing is an error, so a
+    typo never runs an empty plan as if it were complete."""
+    if not only:
+        return studies
+    for pat in only:
+        if not any(fnmatch(p.config.study, pat) or fnmatch(p.label, pat) for p in studies):
+            raise LinkadaptError(f"--only '{pat}' matches no study of this plan "
+                                 f"(names look like '{studies[0].config.study}', "
+                                 f"labels like '{studies[0].label}')")
+    return [p for p in studies
+            if any(fnmatch(p.config.study, pat) or fnmatch(p.label, pat) for pat in only)]
+
+
+def plan_studies(storage: str, results: str, which: str = "formulation",
+                 only: tuple[str, ...] = ()) -> list[PlannedStudy]:
+    """The studies of plan ``which`` (see :data:`PLANS`), filtered by ``only``."""
+    if which not in PLANS:
+        raise LinkadaptError(f"unknown plan '{which}' (choose from {', '.join(PLANS)})")
+    return select({"formulation": plan, "scenarios": scenario_plan, "backends": backends_plan,
+                   "history": history_plan, "budget": budget_plan}[which](storage, results),
+                  only)
+
+
+def plan_progress(storage: str, studies: list[PlannedStudy]) -> list[dict[str, object]]:
+    """Per planned study: its label, complete trials and target; a study not yet created in
+    ``storage`` has 0 (``linkadapt evidence --list``; reads only, trains nothing)."""
+    from linkadapt.study.evidence._status import study_status
+
+    have = {s["study"]: s for s in study_status(storage)} if _storage_exists(storage) else {}
+    out: list[dict[str, object]] = []
+    for p in studies:
+        s = have.get(p.config.study, {})
+        out.append({"study": p.config.study, "label": p.label, "target": p.config.target,
+                    "complete": s.get("complete", 0), "feasible": s.get("feasible", 0),
+                    "failed": s.get("failed", 0)})
+    return out
+
+
+def _storage_exists(storage: str) -> bool:
+    """False for an SQLite file that is not there (reading must not create it)."""
+    prefix = "sqlite:///"
+    return not storage.startswith(prefix) or Path(storage[len(prefix):]).is_file()
+
+
+def progress_lines(rows: list[dict[str, object]]) -> list[str]:
+    """``evidence --list``'s text: one line per study, then the count done."""
+    width = max((len(str(r["study"])) for r in rows), default=0)
+    lwidth = max((len(str(r["label"])) for r in rows), default=0)
+    lines = []
+    for r in rows:
+        c, t = int(r["complete"]), int(r["target"])  # type: ignore[call-overload]
+        state = "done" if c >= t else ("partial" if c else "to run")
+        lines.append(f"{str(r['study']):<{width}}  {str(r['label']):<{lwidth}}  {c}/{t} complete, "
+                     f"{r['feasible']} feasible  [{state}]")
+    done = sum(int(r["complete"]) >= int(r["target"]) for r in rows)  # type: ignore[call-overload]
+    lines.append(f"{done} of {len(rows)} studies done")
+    return lines
+
+
 def run_evidence(storage: str, results: str, part: str = "1/1",
-                 which: str = "formulation") -> list[str]:
+                 which: str = "formulation", only: tuple[str, ...] = ()) -> list[str]:
     """Run (or resume) this process's share of a plan; return the studies it ran.
 
     ``which``: ``formulation`` (docs/results.md's learners and ablations), ``scenarios``
     (:func:`scenario_plan`), ``backends`` (:func:`backends_plan`), ``history``
-    (:func:`history_plan`) or ``budget`` (:func:`budget_plan`).
+    (:func:`history_plan`) or ``budget`` (:func:`budget_plan`). ``only``: shell patterns on
+    study names or labels (:func:`select`); the shares of ``part`` split what they select.
     """
     k, n = parse_part(part)
-    if which not in PLANS:
-        raise LinkadaptError(f"unknown plan '{which}' (choose from {', '.join(PLANS)})")
-    studies = {"formulation": plan, "scenarios": scenario_plan, "backends": backends_plan,
-               "history": history_plan, "budget": budget_plan}[which](storage, results)
+    studies = plan_studies(storage, results, which, only)
     share = [p for i, p in enumerate(studies) if i % n == k - 1]
     done = []
     for i, p in enumerate(share, 1):

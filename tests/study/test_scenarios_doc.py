@@ -201,3 +201,31 @@ def test_budget_plan_is_per_trial_at_200k_slots_on_the_formulation_points() -> N
         assert c.resolved_preset().train_episodes * c.scenario.episode_slots == 200_000
         assert c.study_name == f"{c.algo}-aligned-w1={c.w1:g}-200k"
         c.validate()
+
+
+def test_evidence_only_selects_and_list_reads_progress_without_training(run_cli) -> None:
+    from linkadapt.study.evidence._plan import history_plan, select
+
+    hist = history_plan("sqlite:///x.db", "r")
+    picked = select(hist, ("sac-sbx-h10f-*", "*/ar1-500"))
+    assert picked and all(p.config.study.startswith("sac-sbx-h10f-") or
+                          p.label.endswith("/ar1-500") for p in picked)
+    assert len(picked) == len([p for p in hist if p.label.startswith("sac-sbx-h10f/")
+                               or p.label.endswith("/ar1-500")])
+    # a real study in the storage under a planned name: --list counts its trials, trains nothing
+    url = "sqlite:///ev.db"
+    name = "sac-sbx-h10f-cond-block-s0"
+    rc, _, se = run_cli("run", "--algo", "const", "--trials", "2", "--test-episodes", "4",
+                        "--study", name, "--storage", url, "--no-progress")
+    assert rc == 0, se
+    rc, so, se = run_cli("evidence", "--plan", "history", "--list", "--storage", url,
+                         "--only", "sac-sbx-h10f/block")
+    assert rc == 0, se
+    lines = so.strip().splitlines()
+    assert lines[0].split()[:2] == [name, "sac-sbx-h10f/block"] and "2/20 complete" in lines[0]
+    assert lines[-1] == "0 of 5 studies done" and len(lines) == 6
+    # a pattern matching nothing: one line naming it, exit 2, and the storage untouched
+    rc, so, se = run_cli("evidence", "--plan", "history", "--only", "sac-hist*",
+                         "--storage", url)
+    assert rc == 2 and "--only 'sac-hist*' matches no study" in se, se
+    assert len(se.strip().splitlines()) == 1
