@@ -1,6 +1,7 @@
 """linkadapt.study.artifacts — a trial's folder on disk: written aside and renamed into place
 atomically, sealed once its trial is COMPLETE, set aside otherwise, hashed, checked against the
-stored hashes, and registered with Optuna's artifact store."""
+stored hashes, found again beside a storage that moved with it, and registered with Optuna's
+artifact store."""
 
 from ._folder import (
     COMPLETE_MARKER,
@@ -18,6 +19,7 @@ from ._folder import (
     set_aside,
 )
 from ._hashes import artifact_hashes, sha256_bytes, sha256_file
+from ._locate import locate_artifact_dir, storage_folder
 from ._store import ARTIFACTS_DIR, artifact_store
 from ._verify import ARTIFACT_FILES, LEARNER_ARTIFACT_FILES, find_missing_artifacts
 from ._write import write_artifacts, write_curve
@@ -34,6 +36,7 @@ __all__ = [
     "check_owner",
     "claim_folder",
     "find_missing_artifacts",
+    "locate_artifact_dir",
     "fsync_path",
     "fsync_tree",
     "parse_partial",
@@ -44,6 +47,7 @@ __all__ = [
     "set_aside",
     "sha256_bytes",
     "sha256_file",
+    "storage_folder",
     "write_artifacts",
     "write_curve",
 ]

@@ -31,6 +31,7 @@ from linkadapt.envs import (
     scenario_of,
 )
 from linkadapt.envs import simulate as _simulate
+from linkadapt.study.artifacts import locate_artifact_dir
 from linkadapt.study.core import LinkadaptError
 from linkadapt.study.storage import is_feasible, open_studies, redact
 
@@ -180,9 +181,11 @@ class Judgement:
         return self.counts and bool(self.holdout) and not self.holdout_verdict
 
 
-def trial_row(t: optuna.trial.FrozenTrial) -> dict[str, Any]:
-    """A complete trial's attributes, its number and its stored feasibility."""
-    return {**t.user_attrs, "number": t.number, "feasible": is_feasible(t.constraints)}
+def trial_row(t: optuna.trial.FrozenTrial, study: str, url: str | None) -> dict[str, Any]:
+    """A complete trial's attributes, its number and its stored feasibility; its artifact
+    folder found again if the storage ``url`` moved with its results (``locate_artifact_dir``)."""
+    return {**t.user_attrs, "number": t.number, "feasible": is_feasible(t.constraints),
+            "artifact_dir": locate_artifact_dir(t.user_attrs, url, study, t.number)}
 
 
 def _learner_studies(url: str, studies: Sequence[str] | None
@@ -243,7 +246,7 @@ def judge_studies(url: str, studies: Sequence[str] | None = None,
                 f"{meta['seed']}")
             edges[key] = reference_rows(cfg, seeds, JUDGED_REFS)
         refs = edges[key]
-        rows = [trial_row(t) for t in st.get_trials(deepcopy=False,
+        rows = [trial_row(t, st.study_name, url) for t in st.get_trials(deepcopy=False,
                                                      states=(TrialState.COMPLETE,))]
         best = judged_trial(rows)
         j = Judgement(st.study_name, learner_label(meta, str(meta["algo"])), len(rows),

@@ -188,7 +188,7 @@ def scenario_result(storage_url: str, scenario: str, results: str = "") -> Scena
                                  f"scenario {scenario}, aligned, study seed 0, agent seed {i}); "
                                  "rename it")
         every = ls.study.get_trials(deepcopy=False)
-        rows = [trial_row(t) for t in every if t.state == TrialState.COMPLETE]
+        rows = [trial_row(t, name, storage_url) for t in every if t.state == TrialState.COMPLETE]
         pending = any(t.state in (TrialState.RUNNING, TrialState.WAITING) for t in every)
         stopped = not pending and any(t.state == TrialState.FAIL for t in every)
         if len(rows) < c.target and not stopped:

@@ -10,6 +10,7 @@ from optuna.trial import TrialState
 
 from linkadapt.analysis import non_dominated
 from linkadapt.envs import ScenarioConfig
+from linkadapt.study.artifacts import locate_artifact_dir
 from linkadapt.study.storage import (
     AVAILABILITY,
     LEGACY_CONSTRAINTS_KEY,
@@ -57,13 +58,14 @@ def study_status(storage_url: str, study: str | None = None, best: int = 5) -> l
     return out
 
 
-def verify_trial(t: optuna.trial.FrozenTrial, feasible_fraction: float) -> list[str]:
+def verify_trial(t: optuna.trial.FrozenTrial, feasible_fraction: float, study: str = "",
+                 storage_url: str | None = None) -> list[str]:
     """What is wrong with a COMPLETE trial: its stored objectives and constraint must equal
     its own ``metrics.json``, and its folder must be in place (empty list when all is well)."""
     import json
     from pathlib import Path
 
-    folder = t.user_attrs.get("artifact_dir")
+    folder = locate_artifact_dir(t.user_attrs, storage_url, study, t.number)
     if not folder:
         return ["no artifact_dir recorded"]
     path = Path(folder) / "metrics.json"
@@ -97,6 +99,6 @@ def verify_study(storage_url: str, study: str | None = None) -> list[dict[str, A
         scen = st.user_attrs.get(META_KEY, {}).get("scenario", {})
         ff = float(scen.get("feasible_fraction", ScenarioConfig().feasible_fraction))
         for t in st.get_trials(deepcopy=False, states=(TrialState.COMPLETE,)):
-            for p in verify_trial(t, ff):
+            for p in verify_trial(t, ff, name, storage_url):
                 out.append({"study": name, "number": t.number, "problem": p})
     return out

@@ -17,6 +17,7 @@ from linkadapt.analysis import ALGO_COLUMNS, BASE_COLUMNS, ReportError
 from linkadapt.envs import ScenarioConfig
 
 from ..agents import ALGORITHMS
+from ..artifacts import locate_artifact_dir
 from ..core import LinkadaptError
 from ..storage import AVAILABILITY, META_KEY, is_feasible, open_storage, open_studies
 
@@ -95,7 +96,8 @@ def _study_meta(study: optuna.Study) -> dict[str, Any]:
     }
 
 
-def _trial_row(study_name: str, meta: dict[str, Any], t: optuna.trial.FrozenTrial) -> dict:
+def _trial_row(study_name: str, meta: dict[str, Any], t: optuna.trial.FrozenTrial,
+               url: str | None = None) -> dict:
     attrs = {k: _scalar(v) for k, v in t.user_attrs.items()}
     if isinstance(t.user_attrs.get("artifact_sha256"), dict):  # kept whole, for the check
         attrs["artifact_sha256"] = json.dumps(t.user_attrs["artifact_sha256"], sort_keys=True)
@@ -127,7 +129,7 @@ def _trial_row(study_name: str, meta: dict[str, Any], t: optuna.trial.FrozenTria
     constraint = (t.constraints or {}).get(AVAILABILITY)
     row["constraint"] = _float(constraint)
     row["feasible"] = constraint is not None and is_feasible(t.constraints)
-    row["artifact_dir"] = attrs.get("artifact_dir")
+    row["artifact_dir"] = locate_artifact_dir(t.user_attrs, url, study_name, t.number)
     row["train_ms_per_step"] = _float(attrs.get("train_ms_per_step"))
     for key in ("scenario_w1", "availability_th", "feasible_fraction_th", "burst_th",
                 *ALGO_COLUMNS):
@@ -166,7 +168,8 @@ def load_trials(
     rows: list[dict] = []
     for ls in opened:
         meta = _study_meta(ls.study)
-        rows.extend(_trial_row(ls.name, meta, t) for t in ls.study.get_trials(deepcopy=False))
+        url = storage if isinstance(storage, str) else None
+        rows.extend(_trial_row(ls.name, meta, t, url) for t in ls.study.get_trials(deepcopy=False))
     df = pd.DataFrame(rows)
     for col in BASE_COLUMNS:
         if col not in df.columns:

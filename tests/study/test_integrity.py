@@ -357,3 +357,32 @@ def test_report_lists_artifacts_changed_since_their_trial_completed(tmp_path, ru
     md = (tmp_path / "rep" / "REPORT.md").read_text()
     assert "episodes.csv changed since its trial completed" in md
     assert "1 trial(s) have missing artifacts" in out
+
+
+def test_a_storage_moved_with_its_results_finds_its_trials_and_no_stranger(tmp_path, run_cli):
+    """A storage and its results copied elsewhere (a clone, another machine) keep their old
+    absolute ``artifact_dir``s: readers find each trial beside the storage file instead, and only
+    the folder whose metrics.json has the trial's recorded SHA-256."""
+    old = tmp_path / "old"
+    args = [*FBL, "--trials", "2", "--study", "moved"]
+    rc, _, err = run_cli("run", "--storage", f"sqlite:///{old / 's.db'}", "--results",
+                         str(old), *args)
+    assert rc == 0, err
+    new = tmp_path / "new"
+    shutil.copytree(old, new)
+    shutil.rmtree(old)
+    url = f"sqlite:///{new / 's.db'}"
+    rc, out, err = run_cli("status", "--storage", url, "--verify")
+    assert rc == 0 and "problem" not in out.lower(), out + err
+    from linkadapt.study.evidence import load_trials
+
+    df = load_trials(url)
+    assert sorted(df["artifact_dir"]) == [str(new / "moved" / f"trial-{i}") for i in (0, 1)]
+    # another trial's folder in trial-1's place is not taken for it: trial-1 is missing
+    shutil.rmtree(new / "moved" / "trial-1")
+    shutil.copytree(new / "moved" / "trial-0", new / "moved" / "trial-1")
+    df = load_trials(url)
+    assert str(df.set_index("number").loc[1, "artifact_dir"]).startswith(str(old))
+    rc, out, err = run_cli("status", "--storage", url, "--verify")
+    assert rc == 2 and f"moved trial 1: {old / 'moved' / 'trial-1'}" in out, out + err
+    assert "moved trial 0" not in out
