@@ -152,7 +152,7 @@ def test_results_cli_writes_markdown_csv_and_figure(seeded: tuple[str, Path], cl
     url, root = seeded
     out = root / "docs" / "scenarios.md"
     rc, so, se = cli_in(root, "results", "--plan", "scenarios", "--storage", url,
-                        "--out", str(out), "--robustness-episodes", "5", timeout=900)
+                        "--out", str(out), timeout=900)
     assert rc == 0, se
     assert "1 of 6 scenarios trained" in so
     text = out.read_text()
@@ -163,16 +163,43 @@ def test_results_cli_writes_markdown_csv_and_figure(seeded: tuple[str, Path], cl
     assert "](img/scenario-block.png)" in text
     if "| const (power_db" in text:  # the HV box is const's edge: there whenever it is
         assert "Hypervolume of each seed's feasible front in the box bounded by const" in text
-    robust = text[text.index("## Robustness"):]
-    assert "### fbl-la" in robust and "### causal" in robust
-    assert robust.count("| block |") >= 2  # a row trained on block for each reference
-    assert "| trained on ↓ / run on → | block | ar1-100 |" in robust
+    assert "## Robustness" not in text  # asked for with --robustness-episodes only
     cost = text[text.index("## The plan's cost"):]
     assert "| sac | 2 | 30 |" in cost and "| td3 | 0 | 6 | – | not measured yet |" in cost
     table = pd.read_csv(out.with_suffix(".csv"))
     sac = table[table["policy"] == "sac"]
     assert list(sac["agent_seed"]) == [0, 1] and set(table["scenario"]) == {"block"}
     assert {"genie"} <= set(table["policy"])
+
+
+# The matrix itself is tested in test_robustness; this only repeats it through the doc, at the
+# cost of 3 references' edges on all 6 scenarios (the make-test suite's slowest call).
+@pytest.mark.slow
+def test_results_cli_carries_the_robustness_matrix(seeded: tuple[str, Path], cli_in) -> None:
+    url, root = seeded
+    out = root / "docs-r" / "scenarios.md"
+    rc, _, se = cli_in(root, "results", "--plan", "scenarios", "--storage", url,
+                       "--out", str(out), "--robustness-episodes", "5", timeout=900)
+    assert rc == 0, se
+    robust = out.read_text()[out.read_text().index("## Robustness"):]
+    assert "### fbl-la" in robust and "### causal" in robust
+    assert robust.count("| block |") >= 2  # a row trained on block for each reference
+    assert "| trained on ↓ / run on → | block | ar1-100 |" in robust
+    assert "### sac (best seed of each training scenario)" in robust
+
+
+def test_robustness_section_names_every_policy_and_marks_infeasible_cells() -> None:
+    from linkadapt.study.evidence._robustness import Cell
+    from linkadapt.study.evidence._scenarios_doc import robustness_section
+
+    assert robustness_section([], 5) == []
+    cells = [Cell("fbl-la", "block", t, e, f, f >= 0.9)
+             for t, e, f in (("block", 0.07, 0.91), ("ar1-100", 0.05, 0.62))]
+    text = "\n".join(robustness_section(cells, 5))
+    assert text.startswith("## Robustness: chosen on one scenario, run unchanged on every other")
+    assert "first 5 test episodes" in text and "### fbl-la" in text
+    assert "| trained on ↓ / run on → | block | ar1-100 |" in text
+    assert "| block | 0.0700 / 0.910 | **0.0500 / 0.620 infeasible** |" in text
 
 
 def test_a_study_off_the_plan_is_refused(tmp_path: Path, cli_in) -> None:
