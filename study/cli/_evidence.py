@@ -48,7 +48,8 @@ def cmd_results(a: argparse.Namespace) -> int:
         from linkadapt.study.evidence import write_scenarios
 
         out = a.out or "docs/scenarios.md"
-        done = write_scenarios(a.storage, out, robustness_episodes=a.robustness_episodes)
+        done = write_scenarios(a.storage, out, robustness_episodes=a.robustness_episodes,
+                               progress=_eta_printer())
         trained = sum(bool(r.learners) for r in done)
         print(f"scenarios written to {out} ({trained} of {len(done)} scenarios trained)")
         return 0
@@ -122,22 +123,31 @@ def _write_generated(out: str, argv: list[str], text: str) -> None:
     print(f"written to {out}", file=sys.stderr)
 
 
-def cmd_judge(a: argparse.Namespace) -> int:
+def _eta_printer() -> Any:
+    """``say(step, steps, what)`` for long library calls: the step, the time spent and an ETA
+    on stderr. A new count (``steps`` changes, or step 0 again) restarts the clock."""
     import time
 
+    state = {"t0": time.monotonic(), "steps": -1}
+
+    def say(step: int, steps: int, what: str) -> None:
+        if step == 0 or steps != state["steps"]:
+            state["t0"], state["steps"] = time.monotonic(), steps
+        spent = time.monotonic() - state["t0"]
+        eta = f", ETA {spent / step * (steps - step):.0f} s" if step else ""
+        print(f"[{step + 1}/{steps}, {spent:.0f} s{eta}] {what}", file=sys.stderr, flush=True)
+
+    return say
+
+
+def cmd_judge(a: argparse.Namespace) -> int:
     from linkadapt.study.evidence import judge_studies, judgement_dict, judgement_markdown
 
     if a.out and a.json:
         raise LinkadaptError("--out writes the Markdown; it cannot be combined with --json")
     if a.out and not Path(a.out).resolve().parent.is_dir():
         raise LinkadaptError(f"--out {a.out}: its folder does not exist")
-    t0 = time.monotonic()
-
-    def say(step: int, steps: int, what: str) -> None:
-        spent = time.monotonic() - t0
-        eta = f", ETA {spent / step * (steps - step):.0f} s" if step else ""
-        print(f"[{step + 1}/{steps}, {spent:.0f} s{eta}] {what}", file=sys.stderr, flush=True)
-
+    say = _eta_printer()
     js = judge_studies(a.storage, a.studies, None if a.no_holdout else a.holdout_seed,
                        progress=None if a.json else say)
     if a.json:
@@ -241,9 +251,7 @@ def cmd_robustness(a: argparse.Namespace) -> int:
     from linkadapt.study.evidence import matrix_markdown, robustness_matrix
     from linkadapt.study.evidence._robustness import ROBUSTNESS_REFS
 
-    def say(step: int, steps: int, what: str) -> None:
-        print(f"[{step + 1}/{steps}] {what}", file=sys.stderr, flush=True)
-
+    say = _eta_printer()
     refs = a.reference if a.reference is not None else ROBUSTNESS_REFS
     cells = robustness_matrix(refs, a.model, a.formulation, a.scenario or None, a.episodes,
                               a.seed, a.storage, say)

@@ -17,6 +17,7 @@ from __future__ import annotations
 import datetime
 import os
 import platform
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -236,9 +237,18 @@ def scenario_result(storage_url: str, scenario: str, results: str = "") -> Scena
     return res
 
 
-def scenarios_info(storage_url: str, scenarios: tuple[str, ...] = SCENARIO_ORDER
-                   ) -> list[ScenarioResult]:
-    return [scenario_result(storage_url, s) for s in scenarios]
+Progress = Callable[[int, int, str], None]
+
+
+def scenarios_info(storage_url: str, scenarios: tuple[str, ...] = SCENARIO_ORDER,
+                   progress: Progress | None = None) -> list[ScenarioResult]:
+    """Every scenario's result; ``progress(step, steps, what)`` before each."""
+    out = []
+    for i, name in enumerate(scenarios):
+        if progress is not None:
+            progress(i, len(scenarios), f"scenario {name}: references and seeds")
+        out.append(scenario_result(storage_url, name))
+    return out
 
 
 # ---- rendering ----------------------------------------------------------------------------
@@ -489,16 +499,19 @@ def seed_rows(results: list[ScenarioResult]) -> list[dict[str, Any]]:
 def write_scenarios(storage_url: str, out: str = "docs/scenarios.md",
                     img_dir: str | None = None,
                     scenarios: tuple[str, ...] = SCENARIO_ORDER,
-                    robustness_episodes: int = 0) -> list[ScenarioResult]:
+                    robustness_episodes: int = 0,
+                    progress: Progress | None = None) -> list[ScenarioResult]:
     """docs/scenarios.md, its CSV (same stem) and one Pareto figure per scenario; with
-    ``robustness_episodes`` > 0 also the robustness matrix of the judged policies."""
+    ``robustness_episodes`` > 0 also the robustness matrix of the judged policies.
+    ``progress(step, steps, what)`` is called before each scenario, then before each policy of
+    the matrix (a second count, its ``what`` starting with "robustness")."""
     import pandas as pd
 
     from linkadapt.analysis import write_seed_fronts
 
     path = Path(out)
     img = Path(img_dir) if img_dir else path.parent / "img"
-    results = scenarios_info(storage_url, scenarios)
+    results = scenarios_info(storage_url, scenarios, progress)
     figures = {}
     for r in results:
         if not r.learners:
@@ -527,8 +540,14 @@ def write_scenarios(storage_url: str, out: str = "docs/scenarios.md",
         from ._robustness import robustness_matrix
 
         models = judged_models(results)
+
+        def after_scenarios(i: int, n: int, what: str) -> None:
+            if progress is not None:
+                progress(i, n, f"robustness: {what}")
+
         cells = robustness_matrix(models=list(models), scenarios=scenarios,
-                                  episodes=robustness_episodes, storage=storage_url)
+                                  episodes=robustness_episodes, storage=storage_url,
+                                  progress=after_scenarios)
         # one table per learner, each row its best seed on that row's training scenario
         names = {label.split(",")[0] for label in models.values()}
         by_train = {label.rsplit(" on ", 1)[1]: label for label in models.values()}

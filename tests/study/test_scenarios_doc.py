@@ -155,6 +155,10 @@ def test_results_cli_writes_markdown_csv_and_figure(seeded: tuple[str, Path], cl
                         "--out", str(out), timeout=900)
     assert rc == 0, se
     assert "1 of 6 scenarios trained" in so
+    # progress on stderr, one line a scenario, with an ETA once a step has been timed
+    steps = [ln for ln in se.splitlines() if ln.startswith("[")]
+    assert [ln.split(",")[0] for ln in steps] == [f"[{i}/6" for i in range(1, 7)], se
+    assert "scenario block: references and seeds" in steps[0] and "ETA" in steps[1]
     text = out.read_text()
     assert "## block:" in text and "| scenario | answer |" in text
     assert "ar1-100 | not trained yet" in text
@@ -212,7 +216,9 @@ def test_a_study_off_the_plan_is_refused(tmp_path: Path, cli_in) -> None:
     run_study(cfg)
     rc, _, se = cli_in(tmp_path, "results", "--plan", "scenarios", "--storage", url,
                        "--out", str(tmp_path / "x.md"))
-    assert rc == 2 and "not the plan's" in se and len(se.strip().splitlines()) == 1, se
+    errors = [ln for ln in se.strip().splitlines() if not ln.startswith("[")]  # not progress
+    assert rc == 2 and "not the plan's" in se and len(errors) == 1, se
+    assert "Traceback" not in se
     assert not (tmp_path / "x.md").exists()
 
 
