@@ -18,17 +18,23 @@ from ..storage import is_journal, resolve_url, sqlite_path
 from ._hashes import sha256_file
 
 
-def storage_folder(url: str) -> Path | None:
-    """The folder of a file storage (SQLite or journal); None for a server or an odd URL."""
+def storage_file(url: str) -> Path | None:
+    """The file of a file storage (SQLite or journal, ``env:`` resolved, no query); None for a
+    server or a URL the storage layer refuses."""
     try:
         url = resolve_url(url)
-        path = Path(url) if is_journal(url) else sqlite_path(url)
-    except Exception:  # noqa: BLE001 - a URL the storage layer refuses has no folder
+        return Path(url) if is_journal(url) else sqlite_path(url)
+    except Exception:  # noqa: BLE001 - a URL the storage layer refuses has no file
         return None
-    return None if path is None else path.absolute().parent
 
 
-def _is_this_trial(folder: Path, attrs: dict[str, Any]) -> bool:
+def _is_this_trial(folder: Path, attrs: dict[str, Any], study: str, number: int) -> bool:
+    try:
+        t = json.loads((folder / "trial.json").read_text())
+    except (OSError, ValueError):
+        return False
+    if not isinstance(t, dict) or t.get("study") != study or t.get("number") != number:
+        return False
     hashes = attrs.get("artifact_sha256")
     if isinstance(hashes, str):
         try:
@@ -38,27 +44,25 @@ def _is_this_trial(folder: Path, attrs: dict[str, Any]) -> bool:
     if isinstance(hashes, dict) and "metrics.json" in hashes:
         f = folder / "metrics.json"
         return f.is_file() and sha256_file(f) == hashes["metrics.json"]
-    try:
-        t = json.loads((folder / "trial.json").read_text())
-    except (OSError, ValueError):
-        return False
-    return isinstance(t, dict) and t.get("study") == attrs.get("_study") and \
-        t.get("number") == attrs.get("_number")
+    return True
 
 
 def locate_artifact_dir(attrs: dict[str, Any], storage_url: str | None, study: str,
-                        number: int) -> str | None:
+                        number: int, results: str | None = None) -> str | None:
     """A trial's artifact folder from its user attributes ``attrs``: the recorded
-    ``artifact_dir`` when it exists, else its moved copy beside the storage file (see the module
-    docstring), else the recorded path unchanged (reported missing by whoever reads it)."""
+    ``artifact_dir`` when it exists, else its moved copy (see the module docstring; ``results``:
+    a results root to look in first), else the recorded path unchanged (reported missing by
+    whoever reads it)."""
     recorded = attrs.get("artifact_dir")
     if not isinstance(recorded, str) or not recorded or Path(recorded).is_dir():
         return recorded if isinstance(recorded, str) else None
-    base = storage_folder(storage_url) if storage_url else None
-    if base is None:
-        return recorded
-    candidate = base / Path(recorded).parent.name / Path(recorded).name
-    if candidate.is_dir() and _is_this_trial(candidate, {**attrs, "_study": study,
-                                                         "_number": number}):
-        return str(candidate)
+    roots = [Path(results)] if results else []
+    db = storage_file(storage_url) if storage_url else None
+    if db is not None:
+        db = db.absolute()
+        roots += [db.parent, db.parent / db.stem]
+    for root in roots:
+        candidate = root / study / Path(recorded).name
+        if candidate.is_dir() and _is_this_trial(candidate, attrs, study, number):
+            return str(candidate)
     return recorded

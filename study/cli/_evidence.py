@@ -67,7 +67,7 @@ def cmd_evidence(a: argparse.Namespace) -> int:
 
     only = tuple(a.only or ())
     if a.list:
-        studies = plan_studies(a.storage, a.results, a.plan, only)
+        studies = plan_studies(a.storage, a.results, a.plan, only, a.part)
         print("\n".join(progress_lines(plan_progress(a.storage, studies))))
         return 0
     run_evidence(a.storage, a.results, a.part, a.plan, only)

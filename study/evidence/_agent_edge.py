@@ -67,13 +67,15 @@ def conditioned_edge(study: Any, rows: list[dict[str, Any]], cfg: ScenarioConfig
     from linkadapt.study.agents import find_shared_agent
 
     feasible = [r for r in rows if r["feasible"]]
-    if not feasible or not rows[0].get("shared_agent_sha256") or not rows[0].get("artifact_dir"):
+    # the agent lies beside any of the trials: the first whose folder is on this machine
+    placed = [r for r in rows if r.get("artifact_dir") and Path(str(r["artifact_dir"])).is_dir()]
+    if not feasible or not rows[0].get("shared_agent_sha256") or not placed:
         return None
     cheapest = min(feasible, key=lambda r: r["energy_fraction"])
     hi = float(cheapest["w1"])
     below = [float(r["w1"]) for r in rows if not r["feasible"] and float(r["w1"]) < hi]
     lo = max(below, default=W1_LOW)
-    agent = find_shared_agent(Path(str(rows[0]["artifact_dir"])).parent, study)
+    agent = find_shared_agent(Path(str(placed[0]["artifact_dir"])).parent, study)
     if agent is None:
         return None
     return bisect_w1(agent.policy, cfg, seeds, lo, hi)

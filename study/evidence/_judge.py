@@ -181,11 +181,13 @@ class Judgement:
         return self.counts and bool(self.holdout) and not self.holdout_verdict
 
 
-def trial_row(t: optuna.trial.FrozenTrial, study: str, url: str | None) -> dict[str, Any]:
+def trial_row(t: optuna.trial.FrozenTrial, study: str, url: str | None,
+              results: str | None = None) -> dict[str, Any]:
     """A complete trial's attributes, its number and its stored feasibility; its artifact
-    folder found again if the storage ``url`` moved with its results (``locate_artifact_dir``)."""
+    folder found again if the storage ``url`` moved with its results (``locate_artifact_dir``,
+    ``results``: the results root, when the caller knows it)."""
     return {**t.user_attrs, "number": t.number, "feasible": is_feasible(t.constraints),
-            "artifact_dir": locate_artifact_dir(t.user_attrs, url, study, t.number)}
+            "artifact_dir": locate_artifact_dir(t.user_attrs, url, study, t.number, results)}
 
 
 def _learner_studies(url: str, studies: Sequence[str] | None
@@ -246,8 +248,8 @@ def judge_studies(url: str, studies: Sequence[str] | None = None,
                 f"{meta['seed']}")
             edges[key] = reference_rows(cfg, seeds, JUDGED_REFS)
         refs = edges[key]
-        rows = [trial_row(t, st.study_name, url) for t in st.get_trials(deepcopy=False,
-                                                     states=(TrialState.COMPLETE,))]
+        rows = [trial_row(t, st.study_name, url)
+                for t in st.get_trials(deepcopy=False, states=(TrialState.COMPLETE,))]
         best = judged_trial(rows)
         j = Judgement(st.study_name, learner_label(meta, str(meta["algo"])), len(rows),
                       sum(r["feasible"] for r in rows), best, refs,

@@ -11,7 +11,6 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass
 from fnmatch import fnmatch
-from pathlib import Path
 
 from linkadapt.envs import SCENARIOS, formulation, scenario_config
 from linkadapt.study.core import LinkadaptError
@@ -193,63 +192,96 @@ def parse_part(text: str) -> tuple[int, int]:
     return int(k), int(n)
 
 
+def _matches(p: PlannedStudy, pattern: str) -> bool:
+    return fnmatch(p.config.study, pattern) or fnmatch(p.label, pattern)
+
+
 def select(studies: list[PlannedStudy], only: tuple[str, ...] = ()) -> list[PlannedStudy]:
     """The studies whose name or label matches one of the shell patterns ``only`` (all when
     empty): ``sac-sbx-h10f-*`` or ``*/block``. A pattern that matches nothing is an error, so a
     typo never runs an empty plan as if it were complete."""
-    if not only:
+    if not only or not studies:
         return studies
     for pat in only:
-        if not any(fnmatch(p.config.study, pat) or fnmatch(p.label, pat) for p in studies):
+        if not any(_matches(p, pat) for p in studies):
             raise LinkadaptError(f"--only '{pat}' matches no study of this plan "
                                  f"(names look like '{studies[0].config.study}', "
                                  f"labels like '{studies[0].label}')")
-    return [p for p in studies
-            if any(fnmatch(p.config.study, pat) or fnmatch(p.label, pat) for pat in only)]
+    return [p for p in studies if any(_matches(p, pat) for pat in only)]
 
 
 def plan_studies(storage: str, results: str, which: str = "formulation",
-                 only: tuple[str, ...] = ()) -> list[PlannedStudy]:
-    """The studies of plan ``which`` (see :data:`PLANS`), filtered by ``only``."""
+                 only: tuple[str, ...] = (), part: str = "1/1") -> list[PlannedStudy]:
+    """The studies of plan ``which`` (see :data:`PLANS`) matching ``only``, and of them the
+    K-th of N interleaved shares (``part`` "K/N")."""
+    k, n = parse_part(part)
     if which not in PLANS:
         raise LinkadaptError(f"unknown plan '{which}' (choose from {', '.join(PLANS)})")
-    return select({"formulation": plan, "scenarios": scenario_plan, "backends": backends_plan,
-                   "history": history_plan, "budget": budget_plan}[which](storage, results),
-                  only)
+    studies = select({"formulation": plan, "scenarios": scenario_plan,
+                      "backends": backends_plan, "history": history_plan,
+                      "budget": budget_plan}[which](storage, results), only)
+    return [p for i, p in enumerate(studies) if i % n == k - 1]
 
 
-def plan_progress(storage: str, studies: list[PlannedStudy]) -> list[dict[str, object]]:
-    """Per planned study: its label, complete trials and target; a study not yet created in
-    ``storage`` has 0 (``linkadapt evidence --list``; reads only, trains nothing)."""
-    from linkadapt.study.evidence._status import study_status
+#: What a stored study must share with its planned config to count as that study (its test
+#: slots and its learner); metadata written before a key existed holds that key's default.
+_SETUP_KEYS = {"algo": None, "agent": None, "agent_seed": 0, "seed": None, "scenario": None,
+               "backend": "sb3"}
 
-    have = {s["study"]: s for s in study_status(storage)} if _storage_exists(storage) else {}
-    out: list[dict[str, object]] = []
+
+def has_plan_setup(meta: dict[str, object], config: StudyConfig) -> bool:
+    """Whether a stored study's metadata ``meta`` is the setup the plan gives ``config``."""
+    want = config.metadata()
+    return all(meta.get(k, default) == want[k] for k, default in _SETUP_KEYS.items())
+
+
+@dataclass(frozen=True)
+class PlanProgress:
+    """What the storage holds of one planned study (``linkadapt evidence --list``)."""
+
+    study: str
+    label: str
+    target: int  # trials the plan asks for
+    complete: int = 0
+    feasible: int = 0
+    failed: int = 0
+    planned_setup: bool = True  # False: a study of that name with another setup (not the plan's)
+
+
+def plan_progress(storage: str, studies: list[PlannedStudy]) -> list[PlanProgress]:
+    """Per planned study, what ``storage`` holds of it; a study (or an SQLite or journal file)
+    not there yet holds nothing. Reads only: nothing is created or trained."""
+    from linkadapt.study.artifacts import storage_file
+    from linkadapt.study.storage import count_states, open_studies
+
+    file = storage_file(storage)
+    opened = {} if file is not None and not file.is_file() else {
+        ls.name: ls for ls in open_studies(storage, [p.config.study for p in studies],
+                                           missing_ok=True)}
+    out = []
     for p in studies:
-        s = have.get(p.config.study, {})
-        out.append({"study": p.config.study, "label": p.label, "target": p.config.target,
-                    "complete": s.get("complete", 0), "feasible": s.get("feasible", 0),
-                    "failed": s.get("failed", 0)})
+        ls = opened.get(p.config.study)
+        if ls is None:
+            out.append(PlanProgress(p.config.study, p.label, p.config.target))
+            continue
+        c = count_states(ls.study)
+        out.append(PlanProgress(p.config.study, p.label, p.config.target, c["complete"],
+                                c["feasible"], c["fail"], has_plan_setup(ls.meta, p.config)))
     return out
 
 
-def _storage_exists(storage: str) -> bool:
-    """False for an SQLite file that is not there (reading must not create it)."""
-    prefix = "sqlite:///"
-    return not storage.startswith(prefix) or Path(storage[len(prefix):]).is_file()
-
-
-def progress_lines(rows: list[dict[str, object]]) -> list[str]:
+def progress_lines(rows: list[PlanProgress]) -> list[str]:
     """``evidence --list``'s text: one line per study, then the count done."""
-    width = max((len(str(r["study"])) for r in rows), default=0)
-    lwidth = max((len(str(r["label"])) for r in rows), default=0)
+    width = max((len(r.study) for r in rows), default=0)
+    lwidth = max((len(r.label) for r in rows), default=0)
     lines = []
     for r in rows:
-        c, t = int(r["complete"]), int(r["target"])  # type: ignore[call-overload]
-        state = "done" if c >= t else ("partial" if c else "to run")
-        lines.append(f"{str(r['study']):<{width}}  {str(r['label']):<{lwidth}}  {c}/{t} complete, "
-                     f"{r['feasible']} feasible  [{state}]")
-    done = sum(int(r["complete"]) >= int(r["target"]) for r in rows)  # type: ignore[call-overload]
+        state = ("not the plan's setup: rename it" if not r.planned_setup else
+                 "done" if r.complete >= r.target else "partial" if r.complete else "to run")
+        failed = f", {r.failed} failed" if r.failed else ""
+        lines.append(f"{r.study:<{width}}  {r.label:<{lwidth}}  {r.complete}/{r.target} "
+                     f"complete, {r.feasible} feasible{failed}  [{state}]")
+    done = sum(r.planned_setup and r.complete >= r.target for r in rows)
     lines.append(f"{done} of {len(rows)} studies done")
     return lines
 
@@ -263,9 +295,7 @@ def run_evidence(storage: str, results: str, part: str = "1/1",
     (:func:`history_plan`) or ``budget`` (:func:`budget_plan`). ``only``: shell patterns on
     study names or labels (:func:`select`); the shares of ``part`` split what they select.
     """
-    k, n = parse_part(part)
-    studies = plan_studies(storage, results, which, only)
-    share = [p for i, p in enumerate(studies) if i % n == k - 1]
+    share = plan_studies(storage, results, which, only, part)
     done = []
     for i, p in enumerate(share, 1):
         res = run_study(p.config)

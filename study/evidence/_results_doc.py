@@ -92,7 +92,7 @@ def results_info(storage_url: str, results: str = "results/evidence") -> Results
         if name not in opened:
             continue
         st = opened[name]
-        rows = [{**trial_row(t, name, storage_url), "study": name}
+        rows = [{**trial_row(t, name, storage_url, results), "study": name}
                 for t in st.get_trials(deepcopy=False, states=(TrialState.COMPLETE,))]
         by_label.setdefault(p.label, []).extend(rows)
         per_study[name] = rows

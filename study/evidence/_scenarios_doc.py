@@ -46,6 +46,7 @@ from ._plan import (
     SCENARIO_ORDER,
     SCENARIO_SEEDS,
     SCENARIO_TRIALS,
+    has_plan_setup,
     seed_plans,
 )
 
@@ -182,14 +183,14 @@ def scenario_result(storage_url: str, scenario: str, results: str = "") -> Scena
         ls = opened.get(name)
         if ls is None:
             continue
-        m, want = ls.meta, c.metadata()
-        if any(m.get(k, {"agent_seed": 0, "backend": "sb3"}.get(k)) != want[k]
-               for k in ("algo", "agent", "agent_seed", "seed", "scenario", "backend")):
+        m = ls.meta
+        if not has_plan_setup(m, c):
             raise LinkadaptError(f"study '{name}' is not the plan's ({algo}, {c.agent}, "
                                  f"scenario {scenario}, aligned, study seed 0, agent seed {i}); "
                                  "rename it")
         every = ls.study.get_trials(deepcopy=False)
-        rows = [trial_row(t, name, storage_url) for t in every if t.state == TrialState.COMPLETE]
+        rows = [trial_row(t, name, storage_url, results or None) for t in every
+                if t.state == TrialState.COMPLETE]
         pending = any(t.state in (TrialState.RUNNING, TrialState.WAITING) for t in every)
         stopped = not pending and any(t.state == TrialState.FAIL for t in every)
         if len(rows) < c.target and not stopped:

@@ -58,14 +58,15 @@ def study_status(storage_url: str, study: str | None = None, best: int = 5) -> l
     return out
 
 
-def verify_trial(t: optuna.trial.FrozenTrial, feasible_fraction: float, study: str = "",
-                 storage_url: str | None = None) -> list[str]:
+def verify_trial(t: optuna.trial.FrozenTrial, feasible_fraction: float,
+                 study: str | None = None, storage_url: str | None = None) -> list[str]:
     """What is wrong with a COMPLETE trial: its stored objectives and constraint must equal
     its own ``metrics.json``, and its folder must be in place (empty list when all is well)."""
     import json
     from pathlib import Path
 
-    folder = locate_artifact_dir(t.user_attrs, storage_url, study, t.number)
+    folder = (locate_artifact_dir(t.user_attrs, storage_url, study, t.number) if study
+              else t.user_attrs.get("artifact_dir"))
     if not folder:
         return ["no artifact_dir recorded"]
     path = Path(folder) / "metrics.json"

@@ -166,9 +166,9 @@ def load_trials(
     except LinkadaptError as e:
         raise ReportError(str(e)) from None
     rows: list[dict] = []
+    url = storage if isinstance(storage, str) else None  # a storage object: nothing to locate by
     for ls in opened:
         meta = _study_meta(ls.study)
-        url = storage if isinstance(storage, str) else None
         rows.extend(_trial_row(ls.name, meta, t, url) for t in ls.study.get_trials(deepcopy=False))
     df = pd.DataFrame(rows)
     for col in BASE_COLUMNS:

@@ -359,30 +359,43 @@ def test_report_lists_artifacts_changed_since_their_trial_completed(tmp_path, ru
     assert "1 trial(s) have missing artifacts" in out
 
 
-def test_a_storage_moved_with_its_results_finds_its_trials_and_no_stranger(tmp_path, run_cli):
+@pytest.mark.parametrize("layout", ["beside", "stem", "journal"])
+def test_a_storage_moved_with_its_results_finds_its_trials_and_no_stranger(tmp_path, run_cli,
+                                                                          layout):
     """A storage and its results copied elsewhere (a clone, another machine) keep their old
-    absolute ``artifact_dir``s: readers find each trial beside the storage file instead, and only
-    the folder whose metrics.json has the trial's recorded SHA-256."""
+    absolute ``artifact_dir``s: readers find each trial beside the storage file instead (the
+    results folder its own folder, or named after its stem), and only the folder whose
+    trial.json and metrics.json are the trial's. The new storage is named relative to the cwd."""
     old = tmp_path / "old"
+    file = {"beside": "s.db", "stem": "s.db", "journal": "s.log"}[layout]
+    results = old / "s" if layout == "stem" else old
     args = [*FBL, "--trials", "2", "--study", "moved"]
-    rc, _, err = run_cli("run", "--storage", f"sqlite:///{old / 's.db'}", "--results",
-                         str(old), *args)
+    spell = (lambda d: str(d / file)) if layout == "journal" else \
+        (lambda d: f"sqlite:///{d / file}")
+    rc, _, err = run_cli("run", "--storage", spell(old), "--results", str(results), *args)
     assert rc == 0, err
     new = tmp_path / "new"
     shutil.copytree(old, new)
     shutil.rmtree(old)
-    url = f"sqlite:///{new / 's.db'}"
+    url = spell(Path("new"))  # relative to tmp_path, the cwd of run_cli
     rc, out, err = run_cli("status", "--storage", url, "--verify")
-    assert rc == 0 and "problem" not in out.lower(), out + err
+    assert rc == 0 and "verified:" in out, out + err
+    moved = new / "s" / "moved" if layout == "stem" else new / "moved"
     from linkadapt.study.evidence import load_trials
 
-    df = load_trials(url)
-    assert sorted(df["artifact_dir"]) == [str(new / "moved" / f"trial-{i}") for i in (0, 1)]
-    # another trial's folder in trial-1's place is not taken for it: trial-1 is missing
-    shutil.rmtree(new / "moved" / "trial-1")
-    shutil.copytree(new / "moved" / "trial-0", new / "moved" / "trial-1")
-    df = load_trials(url)
-    assert str(df.set_index("number").loc[1, "artifact_dir"]).startswith(str(old))
+    here = os.getcwd()
+    os.chdir(tmp_path)
+    try:
+        df = load_trials(url)
+        assert sorted(df["artifact_dir"]) == [str(Path(tmp_path, moved, f"trial-{i}"))
+                                              for i in (0, 1)]
+        # another trial's folder in trial-1's place is not taken for it: trial-1 is missing
+        shutil.rmtree(moved / "trial-1")
+        shutil.copytree(moved / "trial-0", moved / "trial-1")
+        df = load_trials(url)
+        assert str(df.set_index("number").loc[1, "artifact_dir"]).startswith(str(old))
+    finally:
+        os.chdir(here)
     rc, out, err = run_cli("status", "--storage", url, "--verify")
-    assert rc == 2 and f"moved trial 1: {old / 'moved' / 'trial-1'}" in out, out + err
+    assert rc == 2 and f"moved trial 1: {results / 'moved' / 'trial-1'}" in out, out + err
     assert "moved trial 0" not in out

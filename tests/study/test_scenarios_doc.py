@@ -236,29 +236,50 @@ def test_budget_plan_is_per_trial_at_200k_slots_on_the_formulation_points() -> N
         c.validate()
 
 
-def test_evidence_only_selects_and_list_reads_progress_without_training(run_cli) -> None:
+def test_evidence_only_selects_and_list_reads_progress_without_training(
+        seeded: tuple[str, Path], cli_in, tmp_path: Path) -> None:
     from linkadapt.study.evidence._plan import history_plan, select
 
     hist = history_plan("sqlite:///x.db", "r")
     picked = select(hist, ("sac-sbx-h10f-*", "*/ar1-500"))
-    assert picked and all(p.config.study.startswith("sac-sbx-h10f-") or
-                          p.label.endswith("/ar1-500") for p in picked)
-    assert len(picked) == len([p for p in hist if p.label.startswith("sac-sbx-h10f/")
-                               or p.label.endswith("/ar1-500")])
-    # a real study in the storage under a planned name: --list counts its trials, trains nothing
-    url = "sqlite:///ev.db"
-    name = "sac-sbx-h10f-cond-block-s0"
-    rc, _, se = run_cli("run", "--algo", "const", "--trials", "2", "--test-episodes", "4",
-                        "--study", name, "--storage", url, "--no-progress")
-    assert rc == 0, se
-    rc, so, se = run_cli("evidence", "--plan", "history", "--list", "--storage", url,
-                         "--only", "sac-sbx-h10f/block")
+    assert {p.label for p in picked} == {"sac-sbx-h10f/block", "sac-sbx-h10f/ar1-500",
+                                         "sac-h11/ar1-500", "ppo-lstm/ar1-500",
+                                         "sac-sbx-flag/ar1-500"}
+    assert len(picked) == 5 * 5  # 5 labels, 5 seeds each
+    # the seeded storage holds the plan's sac block seeds 0 and 1: --list counts them, and
+    # --part splits the selection as the run would
+    url, root = seeded
+    before = (root / "s.db").read_bytes()
+    rc, so, se = cli_in(root, "evidence", "--plan", "scenarios", "--list", "--storage", url,
+                        "--only", "sac-cond-block-s*")
     assert rc == 0, se
     lines = so.strip().splitlines()
-    assert lines[0].split()[:2] == [name, "sac-sbx-h10f/block"] and "2/20 complete" in lines[0]
-    assert lines[-1] == "0 of 5 studies done" and len(lines) == 6
-    # a pattern matching nothing: one line naming it, exit 2, and the storage untouched
-    rc, so, se = run_cli("evidence", "--plan", "history", "--only", "sac-hist*",
-                         "--storage", url)
+    assert [ln.split()[0] for ln in lines[:-1]] == [f"sac-cond-block-s{i}" for i in range(5)]
+    assert "20/20 complete" in lines[0] and lines[0].endswith("[done]")
+    assert lines[2].endswith("[to run]") and lines[-1] == "2 of 5 studies done"
+    rc, so, _ = cli_in(root, "evidence", "--plan", "scenarios", "--list", "--storage", url,
+                       "--only", "sac-cond-block-s*", "--part", "2/2")
+    assert [ln.split()[0] for ln in so.strip().splitlines()[:-1]] == [
+        "sac-cond-block-s1", "sac-cond-block-s3"]
+    assert (root / "s.db").read_bytes() == before  # read only
+    # a study of a planned name but another setup is not counted as the plan's
+    db = f"sqlite:///{tmp_path / 'ev.db'}"
+    name = "sac-sbx-h10f-cond-block-s0"
+    rc, _, se = cli_in(tmp_path, "run", "--algo", "const", "--trials", "2", "--test-episodes",
+                       "4", "--study", name, "--storage", db, "--no-progress")
+    assert rc == 0, se
+    rc, so, se = cli_in(tmp_path, "evidence", "--plan", "history", "--list", "--storage", db,
+                        "--only", "sac-sbx-h10f/block")
+    assert rc == 0, se
+    assert "2/20 complete" in so and "[not the plan's setup: rename it]" in so
+    assert so.strip().splitlines()[-1] == "0 of 5 studies done"
+    # a missing SQLite file lists nothing done and is not created
+    rc, so, se = cli_in(tmp_path, "evidence", "--plan", "history", "--list", "--storage",
+                        f"sqlite:///{tmp_path / 'none.db'}?timeout=5")
+    assert rc == 0 and so.strip().splitlines()[-1] == "0 of 50 studies done", se
+    assert not (tmp_path / "none.db").exists()
+    # a pattern matching nothing: one line naming it, exit 2
+    rc, so, se = cli_in(tmp_path, "evidence", "--plan", "history", "--only", "sac-hist*",
+                        "--storage", db)
     assert rc == 2 and "--only 'sac-hist*' matches no study" in se, se
     assert len(se.strip().splitlines()) == 1
