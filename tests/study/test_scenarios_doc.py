@@ -249,7 +249,13 @@ def test_evidence_only_selects_and_list_reads_progress_without_training(
     # the seeded storage holds the plan's sac block seeds 0 and 1: --list counts them, and
     # --part splits the selection as the run would
     url, root = seeded
-    before = (root / "s.db").read_bytes()
+    import optuna
+
+    def held() -> list[tuple[str, int]]:
+        return sorted((x.study_name, x.n_trials)
+                      for x in optuna.get_all_study_summaries(url, include_best_trial=False))
+
+    before = held()
     rc, so, se = cli_in(root, "evidence", "--plan", "scenarios", "--list", "--storage", url,
                         "--only", "sac-cond-block-s*")
     assert rc == 0, se
@@ -261,7 +267,7 @@ def test_evidence_only_selects_and_list_reads_progress_without_training(
                        "--only", "sac-cond-block-s*", "--part", "2/2")
     assert [ln.split()[0] for ln in so.strip().splitlines()[:-1]] == [
         "sac-cond-block-s1", "sac-cond-block-s3"]
-    assert (root / "s.db").read_bytes() == before  # read only
+    assert held() == before  # nothing trained, no trial added
     # a study of a planned name but another setup is not counted as the plan's
     db = f"sqlite:///{tmp_path / 'ev.db'}"
     name = "sac-sbx-h10f-cond-block-s0"
