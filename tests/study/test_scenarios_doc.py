@@ -282,7 +282,7 @@ def test_evidence_only_selects_and_list_reads_progress_without_training(
     # a missing SQLite file lists nothing done and is not created
     rc, so, se = cli_in(tmp_path, "evidence", "--plan", "history", "--list", "--storage",
                         f"sqlite:///{tmp_path / 'none.db'}?timeout=5")
-    assert rc == 0 and so.strip().splitlines()[-1] == "0 of 50 studies done", se
+    assert rc == 0 and so.strip().splitlines()[-1] == f"0 of {len(hist)} studies done", se
     assert not (tmp_path / "none.db").exists()
     # a pattern matching nothing: one line naming it, exit 2
     rc, so, se = cli_in(tmp_path, "evidence", "--plan", "history", "--only", "sac-hist*",
