@@ -267,6 +267,28 @@ def _said(v: str | None, bar: str) -> str:
             "tie": f"ties {bar}"}.get(v or "", f"no interval against {bar}")
 
 
+def backend_checks(r: ScenarioResult) -> list[str]:
+    """The SBX backend's adoption test, per learner with both backends on this scenario (each
+    ≥ 2 seeds): does the SBX twin's IQM lie inside the torch learner's 95 % interval (learns
+    as well), below it (better) or above it (worse)?"""
+    by = {lr.algo: lr for lr in r.learners}
+    out = []
+    for lr in r.learners:
+        twin = by.get(lr.algo.removesuffix("-sbx")) if lr.algo.endswith("-sbx") else None
+        if twin is None or lr.iqm is None or twin.iqm is None:
+            continue
+        x, iv = lr.iqm.point, twin.iqm
+        where = ("inside" if iv.low <= x <= iv.high else "below" if x < iv.low else "above")
+        meaning = {"inside": "learns as well", "below": "learns better",
+                   "above": "learns worse"}[where]
+        partial = "" if len(lr.seeds) >= lr.planned and len(twin.seeds) >= twin.planned else \
+            " (preliminary: not every planned seed has landed)"
+        out.append(f"Backend check: {lr.algo} IQM {x:.4f} ({len(lr.seeds)} seeds) lies {where} "
+                   f"{twin.algo}'s 95 % interval [{iv.low:.4f}, {iv.high:.4f}] "
+                   f"({len(twin.seeds)} seeds): SBX {meaning} here{partial}.")
+    return out
+
+
 def scenario_section(r: ScenarioResult, figure: str | None = None) -> list[str]:
     fbl, causal, genie = r.bar("fbl-la"), r.bar("causal"), r.bar("genie")
     lines = [f"## {r.name}: {r.meaning}", ""]
@@ -328,6 +350,7 @@ def scenario_section(r: ScenarioResult, figure: str | None = None) -> list[str]:
     for a, b, c in r.pairs:
         lines.append(f"{a} against {b}: {c.verdict} on the IQM "
                      f"({_iv(c.x)} vs {_iv(c.y)}), P({a} better) = {_poi(c.poi)}.")
+    lines += backend_checks(r)
     if genie and causal:
         lines.append(f"The genie sits at {genie / causal:.2f}× `causal`: the room left to any "
                      "policy that sees more than the last pilot.")

@@ -289,3 +289,32 @@ def test_evidence_only_selects_and_list_reads_progress_without_training(
                         "--storage", db)
     assert rc == 2 and "--only 'sac-hist*' matches no study" in se, se
     assert len(se.strip().splitlines()) == 1
+
+
+def test_backend_check_places_the_sbx_iqm_against_the_torch_interval() -> None:
+    from linkadapt.analysis import seed_interval
+    from linkadapt.study.evidence._scenarios_doc import (
+        LearnerResult,
+        ScenarioResult,
+        backend_checks,
+    )
+
+    def learner(algo: str, edges: list[float]) -> LearnerResult:
+        scores = _scores(edges)
+        iv = seed_interval({"block": np.array(edges)}, "iqm", rng=0, n_resamples=200)
+        return LearnerResult(algo, scores, iqm=iv)
+
+    torch = learner("sac", [0.030, 0.034, 0.036, 0.040, 0.033])
+    lo, hi = torch.iqm.low, torch.iqm.high
+    cases = {"inside": [0.034] * 5, "below": [lo * 0.5] * 5, "above": [hi * 2] * 5}
+    for where, edges in cases.items():
+        r = ScenarioResult("block", "", 20, 500, {}, [torch, learner("sac-sbx", edges)])
+        (line,) = backend_checks(r)
+        assert f"lies {where} sac's 95 % interval [{lo:.4f}, {hi:.4f}] (5 seeds)" in line
+        assert "preliminary" not in line
+    # a learner without its twin, or a twin of one seed, gets no line
+    one = learner("ddpg-sbx", [0.03, 0.031])
+    assert backend_checks(ScenarioResult("block", "", 20, 500, {}, [one])) == []
+    short = learner("sac-sbx", [0.03, 0.031])
+    (line,) = backend_checks(ScenarioResult("block", "", 20, 500, {}, [torch, short]))
+    assert line.endswith("(preliminary: not every planned seed has landed).")
