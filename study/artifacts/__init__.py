@@ -19,7 +19,7 @@ from ._folder import (
     set_aside,
 )
 from ._hashes import artifact_hashes, sha256_bytes, sha256_file
-from ._locate import locate_artifact_dir, storage_file
+from ._locate import locate_artifact_dir
 from ._store import ARTIFACTS_DIR, artifact_store
 from ._verify import ARTIFACT_FILES, LEARNER_ARTIFACT_FILES, find_missing_artifacts
 from ._write import write_artifacts, write_curve
@@ -47,7 +47,6 @@ __all__ = [
     "set_aside",
     "sha256_bytes",
     "sha256_file",
-    "storage_file",
     "write_artifacts",
     "write_curve",
 ]

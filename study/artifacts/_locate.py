@@ -14,18 +14,9 @@ import json
 from pathlib import Path
 from typing import Any
 
-from ..storage import is_journal, resolve_url, sqlite_path
+from ..core import LinkadaptError
+from ..storage import storage_file
 from ._hashes import sha256_file
-
-
-def storage_file(url: str) -> Path | None:
-    """The file of a file storage (SQLite or journal, ``env:`` resolved, no query); None for a
-    server or a URL the storage layer refuses."""
-    try:
-        url = resolve_url(url)
-        return Path(url) if is_journal(url) else sqlite_path(url)
-    except Exception:  # noqa: BLE001 - a URL the storage layer refuses has no file
-        return None
 
 
 def _is_this_trial(folder: Path, attrs: dict[str, Any], study: str, number: int) -> bool:
@@ -57,7 +48,10 @@ def locate_artifact_dir(attrs: dict[str, Any], storage_url: str | None, study: s
     if not isinstance(recorded, str) or not recorded or Path(recorded).is_dir():
         return recorded if isinstance(recorded, str) else None
     roots = [Path(results)] if results else []
-    db = storage_file(storage_url) if storage_url else None
+    try:
+        db = storage_file(storage_url) if storage_url else None
+    except LinkadaptError:  # a URL the storage layer refuses has no file to look beside
+        db = None
     if db is not None:
         db = db.absolute()
         roots += [db.parent, db.parent / db.stem]

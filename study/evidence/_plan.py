@@ -251,8 +251,7 @@ class PlanProgress:
 def plan_progress(storage: str, studies: list[PlannedStudy]) -> list[PlanProgress]:
     """Per planned study, what ``storage`` holds of it; a study (or an SQLite or journal file)
     not there yet holds nothing. Reads only: nothing is created or trained."""
-    from linkadapt.study.artifacts import storage_file
-    from linkadapt.study.storage import count_states, open_studies
+    from linkadapt.study.storage import count_states, open_studies, storage_file
 
     file = storage_file(storage)
     opened = {} if file is not None and not file.is_file() else {

@@ -65,8 +65,7 @@ def verify_trial(t: optuna.trial.FrozenTrial, feasible_fraction: float,
     import json
     from pathlib import Path
 
-    folder = (locate_artifact_dir(t.user_attrs, storage_url, study, t.number) if study
-              else t.user_attrs.get("artifact_dir"))
+    folder = locate_artifact_dir(t.user_attrs, storage_url, study or "", t.number)
     if not folder:
         return ["no artifact_dir recorded"]
     path = Path(folder) / "metrics.json"

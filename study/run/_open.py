@@ -5,7 +5,6 @@ from __future__ import annotations
 import time
 import uuid
 import warnings
-from pathlib import Path
 from typing import Any
 
 import optuna
@@ -15,11 +14,9 @@ from linkadapt.study.storage import (
     META_KEY,
     METRIC_NAMES,
     TOKEN_KEY,
-    is_journal,
     open_storage,
     redact,
-    resolve_url,
-    sqlite_path,
+    storage_file,
     with_retries,
 )
 
@@ -32,8 +29,7 @@ def existing_study(cfg: StudyConfig) -> tuple[str | None, dict[int, dict[str, An
     token (None when the storage file or the study does not exist yet, or predates tokens)
     and, per trial number, the training seed and parameters each trial recorded. A server that
     does not answer fails here, in one line, as it would in ``open_study``."""
-    url = resolve_url(cfg.storage)
-    path = Path(url) if is_journal(url) else sqlite_path(url)
+    path = storage_file(cfg.storage)
     if path is not None and not path.is_file():
         return None, {}
     storage = open_storage(cfg.storage, cfg.heartbeat_interval, cfg.grace_period, create=False)

@@ -42,11 +42,13 @@ from ._url import (
     redact,
     resolve_url,
     sqlite_path,
+    storage_file,
     storage_identity,
 )
 
 __all__ = [
     "storage_identity",
+    "storage_file",
     "TOKEN_KEY",
     "running_workers",
     "study_replaced",

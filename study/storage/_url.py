@@ -186,6 +186,13 @@ def storage_identity(url: str) -> str:
 _DEFAULT_PORTS = {"postgresql": 5432, "mysql": 3306, "mariadb": 3306}
 
 
+def storage_file(url: str) -> Path | None:
+    """The file of a file storage: a journal's path or a SQLite database's (``env:`` resolved,
+    no query); None for a server URL. Refuses what ``sqlite_path`` refuses."""
+    url = resolve_url(url)
+    return Path(url) if is_journal(url) else sqlite_path(url)
+
+
 def sqlite_path(url: str) -> Path | None:
     """The database file of a ``sqlite:///PATH[?query]`` URL; None for any other URL.
 
