@@ -93,13 +93,21 @@ def clean_partials(folder: Path, study: optuna.Study | None = None) -> None:
 
     Those of dead processes on this host, and (on any host) those of trials that are no longer
     RUNNING in ``study``: a live process on another host keeps its partial folder.
+
+    The folder is listed *before* the storage is read. A trial is RUNNING in the storage
+    before its partial folder exists, so a state read afterwards covers every partial seen;
+    read first, it would miss a trial another host started in between, and its folder would be
+    removed while that host writes into it (leaving a placed trial without some of its files).
     """
     if not folder.is_dir():
         return
+    partials = list(folder.glob(PARTIAL_GLOB))
+    if not partials:
+        return
     running = None
     if study is not None:
-        running = {t.number for t in study.get_trials(deepcopy=False, states=(TrialState.RUNNING,))}
-    for p in folder.glob(PARTIAL_GLOB):
+        running = _running(study)
+    for p in partials:
         host, pid = parse_partial(p.name)
         number = p.name[len(".trial-"):].partition(".partial-")[0]
         dead_here = host in (None, host_name()) and pid is not None and not pid_alive(pid)
@@ -108,14 +116,18 @@ def clean_partials(folder: Path, study: optuna.Study | None = None) -> None:
             shutil.rmtree(p, ignore_errors=True)
 
 
+def _running(study: optuna.Study) -> set[int]:
+    return {t.number for t in study.get_trials(deepcopy=False, states=(TrialState.RUNNING,))}
+
+
 def clean_progress(folder: Path, study: optuna.Study) -> None:
     """Remove the progress files of trials that are no longer RUNNING (a killed worker's)."""
     from ._progress import PROGRESS_DIR
 
-    files = list((folder / PROGRESS_DIR).glob("trial-*.json"))
+    files = list((folder / PROGRESS_DIR).glob("trial-*.json"))  # listed first: clean_partials
     if not files:
         return
-    running = {t.number for t in study.get_trials(deepcopy=False, states=(TrialState.RUNNING,))}
+    running = _running(study)
     for p in files:
         number = p.stem[len("trial-"):]
         if number.isdigit() and int(number) not in running:
@@ -141,15 +153,19 @@ def clean_joblib_folders(folder: Path) -> None:
 
 def seal_folders(study: optuna.Study, folder: Path) -> None:
     """Bring every ``trial-N/`` in line with the storage (a worker may have died in between):
-    COMPLETE trials get their marker, folders of FAIL or unknown trials are set aside."""
+    COMPLETE trials get their marker, folders of FAIL or unknown trials are set aside.
+
+    Listed before the storage is read, as in :func:`clean_partials`: a trial exists in the
+    storage before its folder is placed, so it is never taken for an unknown one."""
     if not folder.is_dir():
         return
+    folders = [p for p in folder.glob("trial-*")
+               if p.is_dir() and p.name[len("trial-"):].isdigit()]
+    if not folders:
+        return
     states = {t.number: t.state for t in study.get_trials(deepcopy=False)}
-    for p in folder.glob("trial-*"):
-        number = p.name[len("trial-"):]
-        if not p.is_dir() or not number.isdigit():
-            continue
-        state = states.get(int(number))
+    for p in folders:
+        state = states.get(int(p.name[len("trial-"):]))
         if state not in (TrialState.RUNNING, TrialState.WAITING):
             seal(p, state == TrialState.COMPLETE)
 

@@ -7,7 +7,9 @@ which is what workers on real separate machines see.
 
 from __future__ import annotations
 
+import os
 import time
+from pathlib import Path
 
 import optuna
 import pytest
@@ -147,6 +149,63 @@ def test_heartbeat_fails_dead_worker_of_other_host_and_requeues(
     assert not list(folder.glob(PARTIAL_GLOB))
     check_exact(load_trials(pg_url, study_name), 1, folder, TEST_EPISODES,
                 files=(*REF_FILES[:4], "model.npz", "train_curve.csv"))
+
+
+class _OtherHostActsAfterRead:
+    """A study whose first ``get_trials`` returns, then lets ``act`` run: another host acting
+    just after this process read the storage, the interleaving that once cost a trial files."""
+
+    def __init__(self, study: optuna.Study, act) -> None:  # noqa: ANN001
+        self._study, self._act = study, act
+
+    def get_trials(self, *args, **kwargs):  # noqa: ANN002, ANN003, ANN201
+        trials = self._study.get_trials(*args, **kwargs)
+        act, self._act = self._act, None
+        if act is not None:
+            act()
+        return trials
+
+    def __getattr__(self, name: str):  # noqa: ANN204
+        return getattr(self._study, name)
+
+
+def test_recovery_sweep_spares_what_another_host_starts_after_it_reads_the_storage(tmp_path):
+    """A run's start-up sweep read the storage, then listed the folder: a trial another host
+    started in between had its partial folder removed while that host wrote into it (the
+    placed trial then lacked ``episodes.csv``), and a trial placed in between was set aside
+    as unknown. Each sweep must list the folder first."""
+    from linkadapt.study.run._recovery import clean_partials, recover, seal_folders
+
+    storage = open_storage(f"sqlite:///{tmp_path / 's.db'}")
+    study = optuna.create_study(storage=storage, directions=["minimize", "minimize"])
+    folder = tmp_path / "res"
+    folder.mkdir()
+    study.ask()  # a trial of a live worker, so each sweep has something to read
+    (folder / f".trial-0.partial-{os.getpid()}-89abcdef@other-host").mkdir()
+    seen: dict[str, Path] = {}
+
+    def starts_a_trial() -> None:  # RUNNING in the storage before its folder exists
+        t = study.ask()
+        part = folder / f".trial-{t.number}.partial-{os.getpid()}-0123abcd@other-host"
+        part.mkdir()
+        (part / "episodes.csv").write_text("written by the other host\n")
+        seen["partial"] = part
+
+    def places_a_trial() -> None:  # placed before it is told COMPLETE, as run_trial does
+        t = study.ask()
+        placed = folder / f"trial-{t.number}"
+        placed.mkdir()
+        (placed / "trial.json").write_text("{}")
+        seen["placed"] = placed
+
+    (folder / "trial-0").mkdir()
+    clean_partials(folder, _OtherHostActsAfterRead(study, starts_a_trial))
+    seal_folders(_OtherHostActsAfterRead(study, places_a_trial), folder)
+    assert set(seen) == {"partial", "placed"}, "a sweep never read the storage"
+    assert (seen["partial"] / "episodes.csv").is_file(), "a live trial's partial was removed"
+    assert seen["placed"].is_dir(), "a RUNNING trial's placed folder was set aside"
+    recover(study, folder, grace_period=60)  # the whole sweep, run again: both still kept
+    assert (seen["partial"] / "episodes.csv").is_file() and seen["placed"].is_dir()
 
 
 @pytest.mark.filterwarnings("ignore:Heartbeat of storage")
