@@ -47,6 +47,19 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _stdout_closed() -> bool:
+    """Whether standard output is a pipe whose reader has gone (a broken pipe elsewhere, to a
+    worker or a server, is a real error). Linux polls such a pipe as POLLERR."""
+    import select
+
+    try:
+        poll = select.poll()
+        poll.register(sys.stdout.fileno(), select.POLLOUT)
+        return any(ev & select.POLLERR for _, ev in poll.poll(0))
+    except (OSError, ValueError, AttributeError):
+        return False
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     from linkadapt.envs import ConfigError
     from linkadapt.study.storage import redact
@@ -67,6 +80,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("linkadapt: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:
+        if not _stdout_closed():
+            raise
+        # `linkadapt ... | head`: the reader has what it wanted. Exit as a command killed by
+        # SIGPIPE would (128 + 13), without a word, and let nothing flush to the closed pipe.
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 141
     except Exception as e:  # never a traceback for the user; the cause in one line
         if os.environ.get("LINKADAPT_DEBUG"):
             raise

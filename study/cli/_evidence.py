@@ -189,7 +189,8 @@ def add_evidence(sub: argparse._SubParsersAction) -> None:
                     help="formulation: docs/results.md's learners and ablations; scenarios: "
                          "conditioned SAC and DDPG, 5 training seeds on every scenario of the "
                          "suite; backends: their SBX twins on block and ar1-100; history: the "
-                         "learners with memory on block and ar1-500 (the last three feed "
+                         "learners with memory on block and ar1-500; slots: SAC (SBX) at "
+                         "100,000 training slots on block and ar1-100 (the last four feed "
                          "docs/scenarios.md); budget: PPO and A2C per trial at 200,000 slots "
                          "(docs/results.md; default: %(default)s)")
     ev.add_argument("--only", action="append", metavar="PATTERN",

@@ -74,7 +74,12 @@ HISTORY_LEARNERS: dict[str, tuple[str, dict[str, object], dict[str, object]]] = 
 #: ω1 points, to tell the 4x budget from ω1-conditioning (docs/results.md).
 BUDGET_LEARNERS = ("a2c", "ppo")
 BUDGET_TRAIN_EPISODES = 400
-PLANS = ("formulation", "scenarios", "backends", "history", "budget")
+#: ``--plan slots`` (issue "a third of today's cost", item 2): SAC on SBX, the cheapest learner
+#: that learns as well, with half of the conditioned agent's 200,000 training slots, on phase
+#: 1's scenarios and seeds. Its interval against ``sac-sbx``'s says whether the suite's
+#: budget can halve (label -> training episodes of 500 slots).
+SLOTS_LEARNERS: dict[str, int] = {"sac-sbx-100k": 200}
+PLANS = ("formulation", "scenarios", "backends", "history", "budget", "slots")
 
 
 @dataclass(frozen=True)
@@ -168,6 +173,17 @@ def history_plan(storage: str, results: str) -> list[PlannedStudy]:
             for label, (algo, extra, kw) in HISTORY_LEARNERS.items()]
 
 
+def slots_plan(storage: str, results: str) -> list[PlannedStudy]:
+    """SAC (SBX) conditioned at fewer training slots (``SLOTS_LEARNERS``), 5 seeds on block
+    and ar1-100, seeds outermost."""
+    base = StudyConfig(storage=storage, results=results, progress=False, seed=0,
+                       preset="aligned", space="aligned", agent="conditioned",
+                       trials=SCENARIO_TRIALS, backend="sbx")
+    return [_seed_study(label, "sac", scen, i, base, shared_episodes=episodes)
+            for i in range(SCENARIO_SEEDS) for scen in SCENARIO_ORDER[:2]
+            for label, episodes in SLOTS_LEARNERS.items()]
+
+
 def budget_plan(storage: str, results: str) -> list[PlannedStudy]:
     """PPO and A2C per trial at 200,000 slots, one trial at each of ``ALIGNED_W1``."""
     base = StudyConfig(storage=storage, results=results, progress=False, seed=0,
@@ -180,9 +196,10 @@ def budget_plan(storage: str, results: str) -> list[PlannedStudy]:
 
 def seed_plans(storage: str, results: str) -> list[PlannedStudy]:
     """Every per-scenario seed study of docs/scenarios.md: the scenario plan, then the
-    backend and history plans (their labels name their learners: ``sac-sbx``, ``sac-h11``)."""
+    backend, history and slots plans (their labels name their learners: ``sac-sbx``,
+    ``sac-h11``, ``sac-sbx-100k``)."""
     return [*scenario_plan(storage, results), *backends_plan(storage, results),
-            *history_plan(storage, results)]
+            *history_plan(storage, results), *slots_plan(storage, results)]
 
 
 def parse_part(text: str) -> tuple[int, int]:
@@ -219,7 +236,7 @@ def plan_studies(storage: str, results: str, which: str = "formulation",
         raise LinkadaptError(f"unknown plan '{which}' (choose from {', '.join(PLANS)})")
     studies = select({"formulation": plan, "scenarios": scenario_plan,
                       "backends": backends_plan, "history": history_plan,
-                      "budget": budget_plan}[which](storage, results), only)
+                      "budget": budget_plan, "slots": slots_plan}[which](storage, results), only)
     return [p for i, p in enumerate(studies) if i % n == k - 1]
 
 
@@ -291,7 +308,8 @@ def run_evidence(storage: str, results: str, part: str = "1/1",
 
     ``which``: ``formulation`` (docs/results.md's learners and ablations), ``scenarios``
     (:func:`scenario_plan`), ``backends`` (:func:`backends_plan`), ``history``
-    (:func:`history_plan`) or ``budget`` (:func:`budget_plan`). ``only``: shell patterns on
+    (:func:`history_plan`), ``budget`` (:func:`budget_plan`) or ``slots``
+    (:func:`slots_plan`). ``only``: shell patterns on
     study names or labels (:func:`select`); the shares of ``part`` split what they select.
     """
     share = plan_studies(storage, results, which, only, part)

@@ -137,3 +137,16 @@ def test_evaluate_names_the_parameter_it_ran_and_says_when_that_is_infeasible(ru
     assert "note: fbl-la at margin_db=3 is infeasible" in err and "--param margin_db=" in err
     rc, out, err = run_cli("evaluate", "--policy", "mr", "--episodes", "20")
     assert rc == 0 and "note:" not in err  # feasible (and parameterless): nothing to say
+
+
+def test_a_reader_that_stops_early_gets_no_error(tmp_path: Path) -> None:
+    """`linkadapt evidence --list | head -4` printed "linkadapt: error: BrokenPipeError". The
+    reader's end is closed before the command starts, so its first line already meets it."""
+    r, w = os.pipe()
+    os.close(r)
+    try:
+        p = subprocess.run([sys.executable, "-m", "linkadapt", "scenario"], cwd=tmp_path,
+                           stdout=w, stderr=subprocess.PIPE, text=True, timeout=300)
+    finally:
+        os.close(w)
+    assert p.returncode == 141 and p.stderr == ""

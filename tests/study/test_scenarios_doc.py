@@ -41,7 +41,12 @@ def test_scenario_plan_covers_the_suite_seeds_outermost() -> None:
 
 
 def test_backend_and_history_plans_twin_the_scenario_plan() -> None:
-    from linkadapt.study.evidence._plan import backends_plan, history_plan, seed_plans
+    from linkadapt.study.evidence._plan import (
+        backends_plan,
+        history_plan,
+        seed_plans,
+        slots_plan,
+    )
 
     base = {x.config.study_name: x.config for x in scenario_plan("sqlite:///x.db", "r")}
     twins = backends_plan("sqlite:///x.db", "r")
@@ -64,6 +69,14 @@ def test_backend_and_history_plans_twin_the_scenario_plan() -> None:
         assert c.scenario.obs_change_flag == flag and c.backend == ("sbx" if flag else "sb3")
         assert c.agent == "conditioned" and c.seed == 0 and c.trials == 20
         c.validate()
+    sac_sbx = {x.config.study_name: x.config for x in twins}
+    slots = slots_plan("sqlite:///x.db", "r")
+    assert len(slots) == 2 * 5
+    for x in slots:  # sac-sbx on half its slots: the budget differs, nothing else
+        c = x.config
+        twin = sac_sbx[c.study_name.replace("-100k", "")]
+        assert c.shared_train_episodes == 200 and twin.shared_train_episodes == 400
+        assert dataclasses.replace(c, shared_episodes=None, study=twin.study) == twin
     names = [x.config.study_name for x in seed_plans("sqlite:///x.db", "r")]
     assert len(names) == len(set(names))  # one plan of distinct studies for the doc
 
