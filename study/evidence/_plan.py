@@ -80,6 +80,13 @@ BUDGET_TRAIN_EPISODES = 400
 #: budget can halve (label -> training episodes of 500 slots).
 SLOTS_LEARNERS: dict[str, int] = {"sac-sbx-100k": 200}
 PLANS = ("formulation", "scenarios", "backends", "history", "budget", "slots")
+#: A cheaper twin -> (the learner it stands in for, what differs, how docs/scenarios.md names
+#: it): the doc places the twin's IQM against that learner's interval on every scenario both
+#: have, and projects the plan's cost with each learner at its cheapest measured twin.
+CHEAPER_TWINS: dict[str, tuple[str, str, str]] = {
+    "sac-sbx": ("sac", "Backend", "SBX"), "ddpg-sbx": ("ddpg", "Backend", "SBX"),
+    **{label: ("sac-sbx", "Budget", f"{episodes * 500:,} slots")
+       for label, episodes in SLOTS_LEARNERS.items()}}
 
 
 @dataclass(frozen=True)

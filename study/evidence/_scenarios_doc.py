@@ -41,6 +41,7 @@ from ._agent_edge import W1_TOL, conditioned_edge
 from ._judge import DEPENDENCE_DB, RefRow, judged_trial, reference_rows, trial_row, verdict
 from ._judge import fmt_fixed as _f
 from ._plan import (
+    CHEAPER_TWINS,
     OTHER_SEEDS,
     QL_TRAIN_EPISODES,
     SCENARIO_ORDER,
@@ -268,24 +269,26 @@ def _said(v: str | None, bar: str) -> str:
 
 
 def backend_checks(r: ScenarioResult) -> list[str]:
-    """The SBX backend's adoption test, per learner with both backends on this scenario (each
-    ≥ 2 seeds): does the SBX twin's IQM lie inside the torch learner's 95 % interval (learns
-    as well), below it (better) or above it (worse)?"""
+    """The adoption test of each cheaper twin (``CHEAPER_TWINS``: the SBX backend, fewer
+    training slots) with its learner on this scenario (each ≥ 2 seeds): does the twin's IQM lie
+    inside the learner's 95 % interval (learns as well), below it (better) or above it
+    (worse)?"""
     by = {lr.algo: lr for lr in r.learners}
     out = []
     for lr in r.learners:
-        twin = by.get(lr.algo.removesuffix("-sbx")) if lr.algo.endswith("-sbx") else None
+        base, kind, what = CHEAPER_TWINS.get(lr.algo, (None, "", ""))
+        twin = by.get(base) if base else None
         if twin is None or lr.iqm is None or twin.iqm is None:
             continue
         x, iv = lr.iqm.point, twin.iqm
         where = ("inside" if iv.low <= x <= iv.high else "below" if x < iv.low else "above")
-        meaning = {"inside": "learns as well", "below": "learns better",
-                   "above": "learns worse"}[where]
+        meaning = {"inside": "as well", "below": "better", "above": "worse"}[where]
         partial = "" if len(lr.seeds) >= lr.planned and len(twin.seeds) >= twin.planned else \
             " (preliminary: not every planned seed has landed)"
-        out.append(f"Backend check: {lr.algo} IQM {x:.4f} ({len(lr.seeds)} seeds) lies {where} "
+        out.append(f"{kind} check: {lr.algo} IQM {x:.4f} ({len(lr.seeds)} seeds) lies {where} "
                    f"{twin.algo}'s 95 % interval [{iv.low:.4f}, {iv.high:.4f}] "
-                   f"({len(twin.seeds)} seeds): SBX {meaning} here{partial}.")
+                   f"({len(twin.seeds)} seeds): {what} learn{'s' if kind == 'Backend' else ''} "
+                   f"{meaning} here{partial}.")
     return out
 
 
@@ -465,34 +468,66 @@ def robustness_section(cells: list[Any], episodes: int) -> list[str]:
             matrix_markdown(cells)]
 
 
+def cheapest_twin(algo: str, cost: dict[str, float]) -> str | None:
+    """The cheapest measured learner that stands in for ``algo`` through ``CHEAPER_TWINS``
+    (a twin of a twin too: sac -> sac-sbx -> sac-sbx-100k); None if no twin is measured."""
+    found = [t for t in CHEAPER_TWINS if t in cost and _stands_for(t, algo)]
+    return min(found, key=lambda t: cost[t], default=None)
+
+
+def _stands_for(twin: str, algo: str) -> bool:
+    while twin in CHEAPER_TWINS:
+        twin = CHEAPER_TWINS[twin][0]
+        if twin == algo:
+            return True
+    return False
+
+
 def plan_section(results: list[ScenarioResult], storage: str) -> list[str]:
     """What the plan has cost and what it will: per learner, the measured core-seconds of a
-    seed study (its agent's training and its trials' evaluations) and the studies left."""
+    seed study (its agent's training and its trials' evaluations) and the studies left; then
+    the same plan with each learner at its cheapest measured twin (SBX, fewer slots), the
+    projection the twins' checks decide on."""
     plan = seed_plans(storage, "results")
     done: dict[str, list[float]] = {}
     for r in results:
         for lr in r.learners:
             done.setdefault(lr.algo, []).extend(s.cpu_seconds for s in lr.seeds if s.cpu_seconds)
     landed = {s.study for r in results for lr in r.learners for s in lr.seeds}
+    cost = {a: sum(x) / len(x) / 3600 for a, x in done.items() if x}
     lines = ["## The plan's cost", "",
              "Core-seconds per seed study as measured here, on a 2-core machine running both "
              "plan shares and other work (not an idle figure); the projection multiplies the "
-             "mean by the studies still to run.", "",
+             "mean by the studies still to run. The last columns run each learner's studies "
+             "left as its cheapest measured twin instead (the SBX backend, fewer training "
+             "slots), the twins' own studies left included: what the plan costs once the "
+             "backend and budget checks above allow the twin.", "",
              "| learner | studies landed | planned | core-hours per study (mean) | "
-             "projected core-hours left |", "|---|---|---|---|---|"]
-    total_left = 0.0
+             "projected core-hours left | cheapest twin (core-hours per study) | "
+             "projected on the twin |", "|---|---|---|---|---|---|---|"]
+    before = after = 0.0
+    unmeasured = []
     for algo in dict.fromkeys(p.label.split("/")[0] for p in plan):
         planned = [p for p in plan if p.label.split("/")[0] == algo]
         left = sum(p.config.study_name not in landed for p in planned)
-        secs = done.get(algo, [])
-        mean = sum(secs) / len(secs) / 3600 if secs else None
-        proj = f"{mean * left:.1f}" if mean is not None else "not measured yet"
-        if mean is not None:
-            total_left += mean * left
-        lines.append(f"| {algo} | {len(planned) - left} | {len(planned)} | "
-                     f"{f'{mean:.2f}' if mean is not None else '–'} | {proj} |")
-    lines += ["", f"Left, for the learners measured: {total_left:.1f} core-hours, about "
-              f"{total_left / 2:.1f} h on 2 cores.", ""]
+        mean = cost.get(algo)
+        twin = cheapest_twin(algo, cost)
+        on_twin = cost[twin] if twin else mean
+        if mean is None and left:
+            unmeasured.append(algo)
+        before += (mean or 0.0) * left
+        after += (on_twin or 0.0) * left
+        lines.append(
+            f"| {algo} | {len(planned) - left} | {len(planned)} | "
+            f"{f'{mean:.2f}' if mean is not None else '–'} | "
+            f"{f'{mean * left:.1f}' if mean is not None else 'not measured yet'} | "
+            f"{f'{twin} ({cost[twin]:.2f})' if twin else '–'} | "
+            f"{f'{on_twin * left:.1f}' if on_twin is not None else 'not measured yet'} |")
+    rest = (f" ({', '.join(unmeasured)}: not measured yet, not counted)" if unmeasured else "")
+    lines += ["", f"Left, for the learners measured{rest}: {before:.1f} core-hours, about "
+              f"{before / 2:.1f} h on 2 cores, as planned; {after:.1f} core-hours, about "
+              f"{after / 2:.1f} h on 2 cores, with each learner on its cheapest measured twin.",
+              ""]
     return lines
 
 

@@ -331,3 +331,51 @@ def test_backend_check_places_the_sbx_iqm_against_the_torch_interval() -> None:
     short = learner("sac-sbx", [0.03, 0.031])
     (line,) = backend_checks(ScenarioResult("block", "", 20, 500, {}, [torch, short]))
     assert line.endswith("(preliminary: not every planned seed has landed).")
+    # fewer training slots are checked against the same learner on all of them
+    full = learner("sac-sbx", [0.030, 0.034, 0.036, 0.040, 0.033])
+    half = learner("sac-sbx-100k", [hi * 2] * 5)
+    (line,) = backend_checks(ScenarioResult("block", "", 20, 500, {}, [torch, full, half])
+                             )[1:]
+    assert line.startswith("Budget check: sac-sbx-100k IQM") and "lies above sac-sbx's" in line
+    assert ": 100,000 slots learn worse here." in line
+
+
+def test_plan_cost_projects_each_learner_on_its_cheapest_measured_twin() -> None:
+    """sac's studies left are projected at sac-sbx-100k's cost (a twin of its twin), ddpg's at
+    ddpg-sbx's, and a learner with no twin measured keeps its own."""
+    import dataclasses
+
+    from linkadapt.study.evidence._plan import scenario_plan, seed_plans
+    from linkadapt.study.evidence._scenarios_doc import (
+        LearnerResult,
+        ScenarioResult,
+        plan_section,
+    )
+
+    hours = {"sac": 0.7, "ddpg": 0.6, "sac-sbx": 0.3, "sac-sbx-100k": 0.15, "ddpg-sbx": 0.2}
+    learners = []
+    for algo, h in hours.items():
+        (seed,) = _scores([0.03])
+        name = f"{algo}-cond-block-s0" if algo != "ql" else ""
+        learners.append(LearnerResult(algo, [dataclasses.replace(seed, study=name,
+                                                                 cpu_seconds=h * 3600)]))
+    text = "\n".join(plan_section([ScenarioResult("block", "", 20, 500, {}, learners)],
+                                  "sqlite:///x.db"))
+    plan = seed_plans("sqlite:///x.db", "r")
+    left = {a: sum(p.label.startswith(f"{a}/") for p in plan) - 1 for a in hours}
+    assert left["sac"] == len([p for p in scenario_plan("x", "r") if p.config.algo == "sac"]) - 1
+    row = {ln.split("|")[1].strip(): [c.strip() for c in ln.strip("|").split("|")]
+           for ln in text.splitlines() if ln.startswith("| ")}
+    assert row["sac"][4:] == [f"{0.7 * left['sac']:.1f}", "sac-sbx-100k (0.15)",
+                              f"{0.15 * left['sac']:.1f}"]
+    assert row["ddpg"][5:] == ["ddpg-sbx (0.20)", f"{0.2 * left['ddpg']:.1f}"]
+    assert row["sac-sbx"][5:] == ["sac-sbx-100k (0.15)", f"{0.15 * left['sac-sbx']:.1f}"]
+    assert row["sac-sbx-100k"][5] == "–" and row["td3"][4:] == ["not measured yet", "–",
+                                                                "not measured yet"]
+    before = sum(h * left[a] for a, h in hours.items())
+    after = (0.15 * (left["sac"] + left["sac-sbx"] + left["sac-sbx-100k"])
+             + 0.2 * (left["ddpg"] + left["ddpg-sbx"]))
+    assert f": {before:.1f} core-hours, about {before / 2:.1f} h on 2 cores, as planned; " \
+           f"{after:.1f} core-hours, about {after / 2:.1f} h on 2 cores, with each" in text
+    assert "(td3, ppo, a2c, ql, sac-h11, ppo-lstm, sac-sbx-h10f, sac-sbx-flag: not " \
+           "measured yet, not counted)" in text
