@@ -22,7 +22,7 @@ from ._batch import (
 )
 from ._causal import CausalTable, fit_causal
 from ._channel import EpisodeChannel, draw_episode, draw_episodes
-from ._conditioned import ConditionedPolicy, OmegaConditioned, omega_feature
+from ._conditioned import W1_SCALES, ConditionedPolicy, OmegaConditioned, draw_w1, omega_feature
 from ._config import (
     FORMULATIONS,
     ConfigError,
@@ -88,6 +88,8 @@ __all__ = [
     "ENV_ID",
     "ConditionedPolicy",
     "OmegaConditioned",
+    "W1_SCALES",
+    "draw_w1",
     "omega_feature",
     "FORMULATIONS",
     "Edge",

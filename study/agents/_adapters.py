@@ -41,11 +41,12 @@ class Adapter:
 
     def train(self, name: str, cfg: ScenarioConfig, steps: int, seed: int,
               hp: dict[str, Any], params: dict[str, float], folder: Path,
-              progress: Progress = None, condition: tuple[float, float] | None = None,
+              progress: Progress = None, condition: tuple[float, float, str] | None = None,
               validation: tuple[int, list[int], Any] | None = None) -> Trained:
         """Train from scratch and save the model into ``folder / model_file``.
 
-        ``condition=(low, high)``: train one ω1-conditioned agent (envs.OmegaConditioned).
+        ``condition=(low, high, scale)``: train one ω1-conditioned agent
+        (envs.OmegaConditioned; scale: envs.W1_SCALES).
         ``validation=(every, seeds, prune)``: run it on those validation episodes every
         ``every`` steps (``--eval-freq``; SB3 learners), asking ``prune`` (``--pruner``; None:
         never) after each run."""

@@ -69,6 +69,7 @@ class SharedAgent:
     high: float
     steps: int
     seconds: float
+    scale: str = "linear"  # how it trained over ω1 and sees it (envs.W1_SCALES)
 
     @property
     def model_file(self) -> Path:
@@ -79,13 +80,13 @@ class SharedAgent:
     def pointer(self, w1: float) -> dict[str, Any]:
         """What a trial's ``agent.json`` says: which agent it evaluated, at which ω1."""
         return {"shared_agent": f"../{SHARED_DIR}", "model_sha256": self.model_sha256,
-                "w1_range": [self.low, self.high], "w1": w1, "steps": self.steps}
+                "w1_range": [self.low, self.high], "w1_scale": self.scale, "w1": w1,
+                "steps": self.steps}
 
     def policy(self, w1: float) -> ConditionedPolicy:
         """The agent's batched policy at ``w1`` (the model is loaded once per process)."""
         model = load_agent_model(self.algo, str(self.model_file), self.model_sha256)
-        return ConditionedPolicy(model,
-                                 w1, self.low, self.high)
+        return ConditionedPolicy(model, w1, self.low, self.high, self.scale)
 
     def curve(self) -> list[float]:
         path = self.folder / "train_curve.csv"
@@ -124,9 +125,10 @@ def read_agent(folder: Path, stored: dict[str, str] | None, used: bool = False) 
         d = json.loads((folder / AGENT_FILE).read_text())
         low, high = (float(x) for x in d["w1_range"])
         algo, steps, seconds = str(d["algo"]), int(d["steps"]), float(d["seconds"])
+        scale = str(d.get("w1_scale", "linear"))  # agents from before scales: linear
     except (OSError, ValueError, KeyError, TypeError) as e:
         raise LinkadaptError(f"{folder / AGENT_FILE} is unreadable or incomplete ({e})") from None
-    agent = SharedAgent(folder, algo, "", low, high, steps, seconds)
+    agent = SharedAgent(folder, algo, "", low, high, steps, seconds, scale)
     sha = sha256_file(agent.model_file) if agent.model_file.is_file() else None
     if not stored or sha is None or stored.get(agent.model_file.name) != sha \
             or stored.get(AGENT_FILE) != sha256_file(folder / AGENT_FILE):
@@ -136,7 +138,7 @@ def read_agent(folder: Path, stored: dict[str, str] | None, used: bool = False) 
         raise LinkadaptError(
             f"refusing the shared agent in {folder}: its files are not the ones its study "
             f"stored (changed or half-written); {fix}")
-    return SharedAgent(folder, algo, sha, low, high, steps, seconds)
+    return SharedAgent(folder, algo, sha, low, high, steps, seconds, scale)
 
 
 def find_shared_agent(folder: Path, study: optuna.Study) -> SharedAgent | None:
@@ -224,13 +226,14 @@ def _build(cfg: Any, study: optuna.Study, folder: Path,
     try:
         report = (lambda n: progress(n, steps)) if progress is not None else None
         t = spec.adapter.train(spec.name, scenario, steps, seed, train_hp, {}, tmp, report,
-                               condition=(low, high))
+                               condition=(low, high, cfg.w1_scale))
         if progress is not None:
             progress(t.steps, steps)
         write_curve(tmp, t.curve)
         (tmp / AGENT_FILE).write_text(json.dumps({
             "algo": spec.name, "study": cfg.study_name, "storage": recorded_url(cfg.storage),
-            "w1_range": [low, high], "steps": t.steps, "seconds": t.seconds,
+            "w1_range": [low, high], "w1_scale": cfg.w1_scale, "steps": t.steps,
+            "seconds": t.seconds,
             "train_seed": seed, "hyperparameters": hp, "scenario": scenario.to_dict(),
             "built_by": f"{host_name()}:{os.getpid()}", "built_at": time.time()},
             indent=1, default=str))

@@ -127,13 +127,14 @@ def _conditioned(algo: str, pointer: Path, scenario: ScenarioConfig,
         p = json.loads(pointer.read_text())
         model_file = (pointer.parent / p["shared_agent"] / MODEL_FILES["sb3"]).resolve()
         low, high = (float(x) for x in p["w1_range"])
+        scale = str(p.get("w1_scale", "linear"))  # pointers from before scales: linear
         want = str(p["model_sha256"])
     except (OSError, ValueError, KeyError, TypeError) as e:
         raise LinkadaptError(f"{pointer} is unreadable or incomplete ({e})") from None
     if not model_file.is_file():
         raise LinkadaptError(f"the shared agent {model_file} that {pointer} names is missing")
     model = load_agent_model(algo, str(model_file), want)
-    policy = ConditionedPolicy(model, scenario.w1, low, high)
+    policy = ConditionedPolicy(model, scenario.w1, low, high, scale)
     return policy, scenario, label
 
 

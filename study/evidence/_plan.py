@@ -69,6 +69,10 @@ HISTORY_LEARNERS: dict[str, tuple[str, dict[str, object], dict[str, object]]] = 
     "ppo-lstm": ("ppo-lstm", {}, {}),
     "sac-sbx-h10f": ("sac", {"obs_history": 10, "obs_change_flag": True}, {"backend": "sbx"}),
     "sac-sbx-flag": ("sac", {"obs_change_flag": True}, {"backend": "sbx"}),
+    # h10f trained over log-uniform ω1 and seeing log ω1: its 5 linear seeds spread
+    # 0.0225–0.0468 on block, the worst where the edge sat at the thin end of its ω1 input
+    "sac-sbx-h10f-log": ("sac", {"obs_history": 10, "obs_change_flag": True},
+                         {"backend": "sbx", "w1_scale": "log"}),
 }
 #: ``--plan budget`` (issue 19): PPO and A2C per trial at 200,000 slots, the formulation plan's
 #: ω1 points, to tell the 4x budget from ω1-conditioning (docs/results.md).
@@ -250,7 +254,7 @@ def plan_studies(storage: str, results: str, which: str = "formulation",
 #: What a stored study must share with its planned config to count as that study (its test
 #: slots and its learner); metadata written before a key existed holds that key's default.
 _SETUP_KEYS = {"algo": None, "agent": None, "agent_seed": 0, "seed": None, "scenario": None,
-               "backend": "sb3"}
+               "backend": "sb3", "w1_scale": "linear"}
 
 
 def has_plan_setup(meta: dict[str, object], config: StudyConfig) -> bool:

@@ -6,7 +6,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from linkadapt.envs import DEFAULT_SCENARIO, ScenarioConfig, scenario_of
+from linkadapt.envs import DEFAULT_SCENARIO, W1_SCALES, ScenarioConfig, scenario_of
 from linkadapt.study.agents import SPACES, get_algo, parse_hyperparams
 from linkadapt.study.core import LinkadaptError, has_control
 from linkadapt.study.storage import DEFAULT_STORAGE, StudyMeta, check_heartbeat, check_url
@@ -62,6 +62,10 @@ class StudyConfig:
     shared_episodes: int | None = _opt(
         None, "training episodes of the conditioned agent (default: 4 × the preset's "
         "training episodes)")
+    w1_scale: str = _opt(
+        "linear", "how the conditioned agent trains over ω1 and sees it: linear (ω1 uniform, "
+        "observed linearly) or log (ω1 log-uniform, observed as log ω1: more of its training "
+        "and of its input near a small-ω1 feasibility edge; default: linear)")
     scenario: ScenarioConfig = field(default_factory=ScenarioConfig, metadata={"doc": "scenario"})
     device: str = _opt(
         "cpu", "torch device SB3 learners train on: cpu, cuda, cuda:N or auto (the test phase "
@@ -187,6 +191,12 @@ class StudyConfig:
         self.hp_overrides()  # an unknown name or a malformed item is refused here
         self._check_device()
         self._check_backend()
+        if self.w1_scale not in W1_SCALES:
+            raise LinkadaptError(f"unknown --w1-scale '{self.w1_scale}' (choose from "
+                                 f"{', '.join(W1_SCALES)})")
+        if self.w1_scale != "linear" and self.agent != "conditioned":
+            raise LinkadaptError("--w1-scale applies to --agent conditioned (a per-trial "
+                                 "agent trains at its trial's ω1 alone)")
         if self.timeout is not None and not self.timeout > 0:
             raise LinkadaptError(f"--timeout must be > 0 seconds, got {self.timeout:g}")
         if self.eval_freq < 0 or self.eval_episodes < 1:
@@ -260,6 +270,7 @@ class StudyConfig:
             "shared_episodes": self.shared_train_episodes if self.agent == "conditioned"
             else None,
             "backend": self.backend,
+            "w1_scale": self.w1_scale,
             "settings": self.resolved_settings(),
         }
 
@@ -313,13 +324,14 @@ def check_study_name(name: str, results: str) -> None:
 #: The sampler is locked too: a resume with another sampler would silently change how the
 #: remaining trials are drawn, and ``random`` promises trial n's parameters from (seed, n).
 _LOCKED = ("algo", "preset", "space", "hyperparams", "scenario", "fixed_w1", "seed",
-           "agent_seed", "sampler", "agent", "shared_episodes", "backend", "settings")
+           "agent_seed", "sampler", "agent", "shared_episodes", "backend", "w1_scale",
+           "settings")
 #: Locked keys a study made before them may lack; such a study is not checked on them (its
 #: resolved settings were never stored, so nothing says what they were).
 _UNCHECKED_IF_ABSENT = ("sampler", "settings")
 #: The value of a locked key in a study made before the key existed.
 _BEFORE = {"agent": "per-trial", "shared_episodes": None, "agent_seed": 0, "hyperparams": {},
-           "backend": "sb3"}
+           "backend": "sb3", "w1_scale": "linear"}
 
 
 def _said(v: Any) -> str:

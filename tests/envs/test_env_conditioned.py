@@ -11,6 +11,7 @@ from linkadapt.envs import (
     ConditionedPolicy,
     InXLinkEnv,
     OmegaConditioned,
+    draw_w1,
     formulation,
     omega_feature,
     simulate,
@@ -26,6 +27,49 @@ def test_omega_feature_hand_values():
     assert omega_feature(0.9, 0.2, 0.8) == 1.0  # clipped
     with pytest.raises(ValueError, match="low < high"):
         omega_feature(0.5, 0.6, 0.6)
+
+
+def test_log_scale_hand_values_and_draws():
+    """On the log scale the geometric middle of the range maps to 0, and half of the draws
+    fall below it (a tenth of [0.001, 0.1] in linear terms)."""
+    assert omega_feature(0.01, 0.001, 0.1, "log") == pytest.approx(0.0)
+    assert omega_feature(0.001, 0.001, 0.1, "log") == -1.0
+    assert omega_feature(0.1, 0.001, 0.1, "log") == pytest.approx(1.0)
+    assert omega_feature(1e-6, 0.001, 0.1, "log") == -1.0  # clipped, no log of a tiny value
+    assert omega_feature(0.0316, 0.001, 0.999, "log") == pytest.approx(
+        2 * (np.log(0.0316) - np.log(0.001)) / (np.log(0.999) - np.log(0.001)) - 1)
+    with pytest.raises(ValueError, match="0 < low"):
+        omega_feature(0.5, 0.0, 0.9, "log")
+    with pytest.raises(ValueError, match="unknown ω1 scale 'cubic'"):
+        omega_feature(0.5, 0.1, 0.9, "cubic")
+    x = np.array([draw_w1(np.random.default_rng(s), 0.001, 0.1, "log") for s in range(4000)])
+    assert x.min() >= 0.001 and x.max() <= 0.1
+    assert 0.47 < np.mean(x < 0.01) < 0.53  # linear draws would put 9 % there
+    lin = np.random.default_rng(5)
+    assert draw_w1(np.random.default_rng(5), 0.1, 0.9) == lin.uniform(0.1, 0.9)  # unchanged
+
+
+@pytest.mark.filterwarnings("ignore::UserWarning")
+def test_log_scale_wrapper_passes_check_env_and_observes_log_w1():
+    env = OmegaConditioned(InXLinkEnv(CFG), 0.001, 0.999, "log")
+    check_env(env, skip_render_check=True)
+    for seed in range(5):
+        obs, info = env.reset(seed=seed)
+        assert obs[-1] == pytest.approx(omega_feature(info["w1"], 0.001, 0.999, "log"),
+                                        abs=1e-6)
+    policy = ConditionedPolicy(_Echo(), 0.01, 0.001, 0.999, "log")
+    out = policy.act(np.zeros((3, CFG.obs_dim), np.float32))
+    assert np.allclose(out[:, -1], omega_feature(0.01, 0.001, 0.999, "log"))
+
+
+class _Echo:
+    """An inner policy that returns what it was given (to read the appended column)."""
+
+    def reset(self, n: int) -> None:
+        pass
+
+    def act(self, obs: np.ndarray, gain: np.ndarray | None = None) -> np.ndarray:
+        return obs
 
 
 @pytest.mark.filterwarnings("ignore::UserWarning")  # checker's notes on wrappers, render

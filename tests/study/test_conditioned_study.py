@@ -91,15 +91,19 @@ def test_two_workers_exact_n_and_resume_reuses_the_agent(
 # its test phase (one LSTM state per episode) must equal a standalone evaluate's. SBX's is slow
 # (test_backend covers its per-trial study and evaluate; this adds the shared agent).
 @pytest.mark.parametrize("algo, extra", [("sac", ()),
+                                         ("sac", ("--w1-scale", "log")),
                                          ("ppo-lstm", ("--set", "obs_history=2")),
                                          pytest.param("sac", ("--backend", "sbx"),
                                                       marks=pytest.mark.slow)],
-                         ids=["sac", "ppo-lstm", "sac-sbx"])
+                         ids=["sac", "sac-log", "ppo-lstm", "sac-sbx"])
 def test_trial_equals_a_standalone_evaluate_of_the_agent(tmp_path, study_name, run_cli,
                                                          load_trials, algo, extra):
     db, res = f"sqlite:///{tmp_path / 's.db'}", tmp_path / "res"
     rc, out, err = run_cli(*_args(db, res, study_name, 1, *extra, algo=algo))
     assert rc == 0, err
+    scale = "log" if "log" in extra else "linear"
+    assert json.loads((res / study_name / SHARED_DIR / AGENT_FILE).read_text())[
+        "w1_scale"] == scale
     for t in load_trials(db, study_name):
         m = json.loads((Path(t.user_attrs["artifact_dir"]) / "metrics.json").read_text())
         at_w1 = ["--set", f"w1={t.params['w1']!r}"]
@@ -134,6 +138,10 @@ def test_refused_combinations(tmp_path, run_cli, extra, message):
     assert rc == 2 and message in err and "Traceback" not in err, err
     rc, out, err = run_cli("run", "--algo", "sac", "--shared-episodes", "3", "--storage", db)
     assert rc == 2 and "--shared-episodes" in err
+    rc, out, err = run_cli("run", "--algo", "sac", "--w1-scale", "log", "--storage", db)
+    assert rc == 2 and "--w1-scale applies to --agent conditioned" in err
+    rc, out, err = run_cli(*args, "--w1-scale", "cubic")
+    assert rc == 2 and "unknown --w1-scale 'cubic' (choose from linear, log)" in err
 
 
 @pytest.mark.parametrize("point", ["shared-before-rename",
