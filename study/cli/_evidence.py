@@ -70,7 +70,7 @@ def cmd_evidence(a: argparse.Namespace) -> int:
         studies = plan_studies(a.storage, a.results, a.plan, only, a.part)
         print("\n".join(progress_lines(plan_progress(a.storage, studies))))
         return 0
-    run_evidence(a.storage, a.results, a.part, a.plan, only)
+    run_evidence(a.storage, a.results, a.part, a.plan, only, progress=_eta_printer())
     return 0
 
 

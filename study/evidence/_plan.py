@@ -9,6 +9,7 @@ on which ``linkadapt results`` then evaluates the references too (common random 
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
 from dataclasses import dataclass
 from fnmatch import fnmatch
 
@@ -71,7 +72,7 @@ HISTORY_LEARNERS: dict[str, tuple[str, dict[str, object], dict[str, object]]] = 
     "sac-sbx-flag": ("sac", {"obs_change_flag": True}, {"backend": "sbx"}),
     # h10f trained over log-uniform ω1 and seeing log ω1: its 5 linear seeds spread
     # 0.0225–0.0468 on block, the worst where the edge sat at the thin end of its ω1 input
-    "sac-sbx-h10f-log": ("sac", {"obs_history": 10, "obs_change_flag": True},
+    "sac-sbx-log-h10f": ("sac", {"obs_history": 10, "obs_change_flag": True},
                          {"backend": "sbx", "w1_scale": "log"}),
 }
 #: ``--plan budget`` (issue 19): PPO and A2C per trial at 200,000 slots, the formulation plan's
@@ -314,18 +315,28 @@ def progress_lines(rows: list[PlanProgress]) -> list[str]:
 
 
 def run_evidence(storage: str, results: str, part: str = "1/1",
-                 which: str = "formulation", only: tuple[str, ...] = ()) -> list[str]:
+                 which: str = "formulation", only: tuple[str, ...] = (),
+                 progress: Callable[[int, int, str], None] | None = None) -> list[str]:
     """Run (or resume) this process's share of a plan; return the studies it ran.
 
     ``which``: ``formulation`` (docs/results.md's learners and ablations), ``scenarios``
     (:func:`scenario_plan`), ``backends`` (:func:`backends_plan`), ``history``
     (:func:`history_plan`), ``budget`` (:func:`budget_plan`) or ``slots``
-    (:func:`slots_plan`). ``only``: shell patterns on
-    study names or labels (:func:`select`); the shares of ``part`` split what they select.
+    (:func:`slots_plan`). ``only``: shell patterns on study names or labels (:func:`select`);
+    the shares of ``part`` split what they select. ``progress(k, n, what)`` is told before
+    each of the n studies that still have trials to run (the ones done are only checked), so
+    an ETA counts real work.
     """
     share = plan_studies(storage, results, which, only, part)
+    left = {r.study for r in plan_progress(storage, share)
+            if not (r.planned_setup and r.complete >= r.target)}
+    todo = [p for p in share if p.config.study in left]
     done = []
     for i, p in enumerate(share, 1):
+        if progress is not None and p in todo:
+            k = todo.index(p)
+            progress(k, len(todo), f"{p.config.study}: training and testing "
+                                   f"({k} of {len(todo)} studies left to run done)")
         res = run_study(p.config)
         c = res.counts
         print(f"[{i}/{len(share)}] {res.name}: {c['complete']}/{p.config.target} complete, "

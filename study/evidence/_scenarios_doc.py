@@ -393,7 +393,7 @@ def scenarios_markdown(results: list[ScenarioResult], storage: str,
         "JAX backend (`--backend sbx`, `--plan backends`); `sac-h11` is SAC observing the last "
         "11 pilots (`obs_history=11`), `sac-sbx-h10f` SAC (SBX) on 10 pilots and causal-h's "
         "context bit (`obs_change_flag`), `sac-sbx-flag` on that bit alone, "
-        "`sac-sbx-h10f-log` the same as `sac-sbx-h10f` but trained over log-uniform ω1 and "
+        "`sac-sbx-log-h10f` the same as `sac-sbx-h10f` but trained over log-uniform ω1 and "
         "observing log ω1 (`--w1-scale log`), and `ppo-lstm` "
         "sb3-contrib's RecurrentPPO, the learners "
         f"with memory (`--plan history`, {SCENARIO_SEEDS} seeds on block and ar1-500); "

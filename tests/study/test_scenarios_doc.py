@@ -59,16 +59,16 @@ def test_backend_and_history_plans_twin_the_scenario_plan() -> None:
         assert x.label == f"{c.algo}-sbx/{c.study_name.split('-cond-')[1].rsplit('-s', 1)[0]}"
     hist = history_plan("sqlite:///x.db", "r")
     assert {x.label.split("/")[0] for x in hist} == {"sac-h11", "ppo-lstm", "sac-sbx-h10f",
-                                                      "sac-sbx-flag", "sac-sbx-h10f-log"}
+                                                      "sac-sbx-flag", "sac-sbx-log-h10f"}
     assert {x.label.split("/")[1] for x in hist} == {"block", "ar1-500"}
     for x in hist:
         c = x.config
-        flag = x.label.startswith(("sac-sbx-h10f", "sac-sbx-flag"))
+        flag = x.label.startswith(("sac-sbx-h10f", "sac-sbx-flag", "sac-sbx-log-h10f"))
         k = 10 if "h10f" in x.label else 0 if flag else 11 if c.algo == "sac" else 0
         assert c.scenario.obs_history == k
         assert c.scenario.obs_change_flag == flag and c.backend == ("sbx" if flag else "sb3")
         assert c.agent == "conditioned" and c.seed == 0 and c.trials == 20
-        assert c.w1_scale == ("log" if x.label.startswith("sac-sbx-h10f-log/") else "linear")
+        assert c.w1_scale == ("log" if x.label.startswith("sac-sbx-log-h10f/") else "linear")
         c.validate()
     sac_sbx = {x.config.study_name: x.config for x in twins}
     slots = slots_plan("sqlite:///x.db", "r")
@@ -379,4 +379,4 @@ def test_plan_cost_projects_each_learner_on_its_cheapest_measured_twin() -> None
     assert f": {before:.1f} core-hours, about {before / 2:.1f} h on 2 cores, as planned; " \
            f"{after:.1f} core-hours, about {after / 2:.1f} h on 2 cores, with each" in text
     assert "(td3, ppo, a2c, ql, sac-h11, ppo-lstm, sac-sbx-h10f, sac-sbx-flag, " \
-           "sac-sbx-h10f-log: not measured yet, not counted)" in text
+           "sac-sbx-log-h10f: not measured yet, not counted)" in text
