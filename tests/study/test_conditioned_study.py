@@ -87,15 +87,16 @@ def test_two_workers_exact_n_and_resume_reuses_the_agent(
     assert len(load_trials(db, study_name)) == len(trials)
 
 
+# SAC on the log ω1 scale: its trials and a standalone evaluate must see the same column (the
+# linear scale, the default, runs in every other conditioned test of the suite).
 # ppo-lstm: the recurrent learner, on a 2-pilot history, through the same conditioned path;
 # its test phase (one LSTM state per episode) must equal a standalone evaluate's. SBX's is slow
 # (test_backend covers its per-trial study and evaluate; this adds the shared agent).
-@pytest.mark.parametrize("algo, extra", [("sac", ()),
-                                         ("sac", ("--w1-scale", "log")),
+@pytest.mark.parametrize("algo, extra", [("sac", ("--w1-scale", "log")),
                                          ("ppo-lstm", ("--set", "obs_history=2")),
                                          pytest.param("sac", ("--backend", "sbx"),
                                                       marks=pytest.mark.slow)],
-                         ids=["sac", "sac-log", "ppo-lstm", "sac-sbx"])
+                         ids=["sac-log", "ppo-lstm", "sac-sbx"])
 def test_trial_equals_a_standalone_evaluate_of_the_agent(tmp_path, study_name, run_cli,
                                                          load_trials, algo, extra):
     db, res = f"sqlite:///{tmp_path / 's.db'}", tmp_path / "res"
