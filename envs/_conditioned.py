@@ -44,6 +44,8 @@ def draw_w1(rng: np.random.Generator, low: float, high: float, scale: str = "lin
     (one draw from ``rng`` either way)."""
     if scale == "log":
         return float(np.exp(rng.uniform(np.log(low), np.log(high))))
+    if scale != "linear":
+        raise ValueError(f"unknown ω1 scale '{scale}' (choose from {', '.join(W1_SCALES)})")
     return float(rng.uniform(low, high))
 
 

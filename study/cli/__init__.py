@@ -48,8 +48,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _stdout_closed() -> bool:
-    """Whether standard output is a pipe whose reader has gone (a broken pipe elsewhere, to a
-    worker or a server, is a real error). Linux polls such a pipe as POLLERR."""
+    """Whether standard output is a pipe whose reader has gone: Linux polls such a pipe as
+    POLLERR. It tells stdout's state, not where the error came from: a broken pipe to a
+    worker or a server while stdout is fine stays a real error; one that meets a closed
+    stdout too is taken for the reader's exit. A socket on stdout (POLLHUP) stays an error."""
     import select
 
     try:
@@ -80,14 +82,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("linkadapt: interrupted", file=sys.stderr)
         return 130
-    except BrokenPipeError:
-        if not _stdout_closed():
-            raise
-        # `linkadapt ... | head`: the reader has what it wanted. Exit as a command killed by
-        # SIGPIPE would (128 + 13), without a word, and let nothing flush to the closed pipe.
-        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
-        return 141
     except Exception as e:  # never a traceback for the user; the cause in one line
+        if isinstance(e, BrokenPipeError) and _stdout_closed():
+            # `linkadapt ... | head`: the reader has what it wanted. Exit as a command killed
+            # by SIGPIPE would (128 + 13), without a word, and flush nothing to the closed pipe.
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+            return 141
         if os.environ.get("LINKADAPT_DEBUG"):
             raise
         msg = str(e).splitlines()[0] if str(e) else ""

@@ -56,6 +56,12 @@ def _pruner_choices() -> list[str]:
     return list(PRUNERS)
 
 
+def _w1_scale_choices() -> list[str]:
+    from linkadapt.envs import W1_SCALES
+
+    return list(W1_SCALES)
+
+
 def _backend_choices() -> list[str]:
     from linkadapt.study.agents import BACKENDS
 
@@ -65,7 +71,7 @@ def _backend_choices() -> list[str]:
 #: Options whose values are a closed list, shown by ``--help`` and checked by argparse.
 _CHOICES = {"algo": _algo_choices, "preset": _preset_choices, "sampler": _sampler_choices,
             "space": _space_choices, "agent": _agent_choices, "backend": _backend_choices,
-            "pruner": _pruner_choices}
+            "pruner": _pruner_choices, "w1_scale": _w1_scale_choices}
 
 
 def add_study_config_args(p: argparse.ArgumentParser) -> None:

@@ -508,15 +508,20 @@ def plan_section(results: list[ScenarioResult], storage: str) -> list[str]:
              "projected core-hours left | cheapest twin (core-hours per study) | "
              "projected on the twin |", "|---|---|---|---|---|---|---|"]
     before = after = 0.0
-    unmeasured = []
+    unmeasured: list[str] = []  # no cost of its own: left out of the planned total
+    unknown: list[str] = []  # neither its own nor a twin's: left out of both
     for algo in dict.fromkeys(p.label.split("/")[0] for p in plan):
         planned = [p for p in plan if p.label.split("/")[0] == algo]
         left = sum(p.config.study_name not in landed for p in planned)
         mean = cost.get(algo)
         twin = cheapest_twin(algo, cost)
+        if twin is not None and mean is not None and cost[twin] >= mean:
+            twin = None  # a dearer twin is no saving: the learner stays itself
         on_twin = cost[twin] if twin else mean
         if mean is None and left:
             unmeasured.append(algo)
+        if on_twin is None and left:
+            unknown.append(algo)
         before += (mean or 0.0) * left
         after += (on_twin or 0.0) * left
         lines.append(
@@ -525,11 +530,13 @@ def plan_section(results: list[ScenarioResult], storage: str) -> list[str]:
             f"{f'{mean * left:.1f}' if mean is not None else 'not measured yet'} | "
             f"{f'{twin} ({cost[twin]:.2f})' if twin else '–'} | "
             f"{f'{on_twin * left:.1f}' if on_twin is not None else 'not measured yet'} |")
-    rest = (f" ({', '.join(unmeasured)}: not measured yet, not counted)" if unmeasured else "")
-    lines += ["", f"Left, for the learners measured{rest}: {before:.1f} core-hours, about "
-              f"{before / 2:.1f} h on 2 cores, as planned; {after:.1f} core-hours, about "
-              f"{after / 2:.1f} h on 2 cores, with each learner on its cheapest measured twin.",
-              ""]
+    def _rest(names: list[str]) -> str:
+        return f" ({', '.join(names)}: not measured yet, not counted)" if names else ""
+
+    lines += ["", f"Left, for the learners measured{_rest(unmeasured)}: {before:.1f} "
+              f"core-hours, about {before / 2:.1f} h on 2 cores, as planned. With each learner "
+              f"on its cheapest measured twin{_rest(unknown)}: {after:.1f} core-hours, about "
+              f"{after / 2:.1f} h on 2 cores.", ""]
     return lines
 
 

@@ -63,12 +63,17 @@ def algo_kind(meta: dict[str, Any]) -> str:
 
 def learner_label(meta: dict[str, Any], algo: str) -> str:
     """The name a study's trials report under: the algorithm, marked when it trained on
-    another backend (``sac-sbx``) or observed a history (``sac-h11``), so that a report never
+    another backend (``sac-sbx``), observed a history (``sac-h11``) or the change flag
+    (``sac-f``, ``sac-h10f``), or trained over log ω1 (``sac-log``), so that a report never
     merges two different learners into one front."""
     label = algo
-    k = int((meta.get("scenario") or {}).get("obs_history", 0) or 0)
-    if k:
-        label += f"-h{k}"
+    scenario = meta.get("scenario") or {}
+    k = int(scenario.get("obs_history", 0) or 0)
+    flag = "f" if scenario.get("obs_change_flag") else ""
+    if k or flag:
+        label += f"-h{k}{flag}" if k else f"-{flag}"
+    if (meta.get("w1_scale") or "linear") != "linear":
+        label += f"-{meta['w1_scale']}"
     backend = meta.get("backend") or "sb3"
     return label if backend == "sb3" else f"{label}-{backend}"
 

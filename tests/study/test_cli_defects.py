@@ -150,3 +150,17 @@ def test_a_reader_that_stops_early_gets_no_error(tmp_path: Path) -> None:
     finally:
         os.close(w)
     assert p.returncode == 141 and p.stderr == ""
+
+
+def test_a_broken_pipe_elsewhere_is_still_a_one_line_error(monkeypatch, capsys) -> None:
+    """Only a closed stdout ends quietly: a pipe to a worker that breaks is an error."""
+    from linkadapt.study import cli
+    from linkadapt.study.cli import _tools
+
+    def breaks(_a: object) -> int:
+        raise BrokenPipeError(32, "Broken pipe")
+
+    monkeypatch.setattr(_tools, "cmd_scenario", breaks)
+    assert cli.main(["scenario"]) == 1
+    err = capsys.readouterr().err
+    assert err == "linkadapt: error: BrokenPipeError: [Errno 32] Broken pipe\n"

@@ -379,3 +379,19 @@ def test_learner_label_keeps_backends_and_histories_apart() -> None:
     assert learner_label({"scenario": {"obs_history": 11}}, "sac") == "sac-h11"
     assert learner_label({"backend": "sbx", "scenario": {"obs_history": 3}}, "td3") \
         == "td3-h3-sbx"
+    flag = {"obs_history": 10, "obs_change_flag": True}
+    assert learner_label({"backend": "sbx", "scenario": flag}, "sac") == "sac-h10f-sbx"
+    assert learner_label({"backend": "sbx", "scenario": flag, "w1_scale": "log"}, "sac") \
+        == "sac-h10f-log-sbx"
+    assert learner_label({"scenario": {"obs_change_flag": True}, "w1_scale": "linear"},
+                         "sac") == "sac-f"
+    # every learner of the evidence plans reports under a label of its own
+    from linkadapt.study.evidence._plan import seed_plans
+
+    labels: dict[str, set[str]] = {}
+    for p in seed_plans("sqlite:///x.db", "r"):
+        c = p.config
+        if c.shared_train_episodes == 400:  # the slots plan differs in its budget alone
+            labels.setdefault(learner_label(c.metadata(), c.algo), set()).add(
+                p.label.split("/")[0])
+    assert all(len(v) == 1 for v in labels.values()), labels

@@ -376,7 +376,22 @@ def test_plan_cost_projects_each_learner_on_its_cheapest_measured_twin() -> None
     before = sum(h * left[a] for a, h in hours.items())
     after = (0.15 * (left["sac"] + left["sac-sbx"] + left["sac-sbx-100k"])
              + 0.2 * (left["ddpg"] + left["ddpg-sbx"]))
-    assert f": {before:.1f} core-hours, about {before / 2:.1f} h on 2 cores, as planned; " \
-           f"{after:.1f} core-hours, about {after / 2:.1f} h on 2 cores, with each" in text
-    assert "(td3, ppo, a2c, ql, sac-h11, ppo-lstm, sac-sbx-h10f, sac-sbx-flag, " \
-           "sac-sbx-log-h10f: not measured yet, not counted)" in text
+    rest = ("(td3, ppo, a2c, ql, sac-h11, ppo-lstm, sac-sbx-h10f, sac-sbx-flag, "
+            "sac-sbx-log-h10f: not measured yet, not counted)")
+    assert f"measured {rest}: {before:.1f} core-hours, about {before / 2:.1f} h on 2 cores, " \
+           f"as planned. With each learner on its cheapest measured twin {rest}: " \
+           f"{after:.1f} core-hours, about {after / 2:.1f} h on 2 cores." in text
+    # a learner measured only through its twin is projected on it, and named where it is
+    # left out; a twin dearer than its learner is no saving
+    only_twin = [lr for lr in learners if lr.algo in ("sac-sbx", "ddpg", "ddpg-sbx")]
+    only_twin = [dataclasses.replace(lr, seeds=[dataclasses.replace(
+        lr.seeds[0], cpu_seconds=3600 * {"sac-sbx": 0.3, "ddpg": 0.2, "ddpg-sbx": 0.6}[lr.algo])])
+        for lr in only_twin]
+    text = "\n".join(plan_section([ScenarioResult("block", "", 20, 500, {}, only_twin)],
+                                  "sqlite:///x.db"))
+    row = {ln.split("|")[1].strip(): [c.strip() for c in ln.strip("|").split("|")]
+           for ln in text.splitlines() if ln.startswith("| ")}
+    assert row["sac"][4:] == ["not measured yet", "sac-sbx (0.30)",
+                              f"{0.3 * (left['sac'] + 1):.1f}"]
+    assert row["ddpg"][5:] == ["–", f"{0.2 * left['ddpg']:.1f}"]
+    assert "measured (sac, td3," in text and "twin (td3, ppo," in text
