@@ -258,8 +258,8 @@ def test_evidence_only_selects_and_list_reads_progress_without_training(
     picked = select(hist, ("sac-sbx-h10f-*", "*/ar1-500"))
     assert {p.label for p in picked} == {"sac-sbx-h10f/block", "sac-sbx-h10f/ar1-500",
                                          "sac-h11/ar1-500", "ppo-lstm/ar1-500",
-                                         "sac-sbx-flag/ar1-500"}
-    assert len(picked) == 5 * 5  # 5 labels, 5 seeds each
+                                         "sac-sbx-flag/ar1-500", "sac-sbx-log-h10f/ar1-500"}
+    assert len(picked) == 6 * 5  # 6 labels, 5 seeds each
     # the seeded storage holds the plan's sac block seeds 0 and 1: --list counts them, and
     # --part splits the selection as the run would
     url, root = seeded
