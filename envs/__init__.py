@@ -22,7 +22,14 @@ from ._batch import (
 )
 from ._causal import CausalTable, fit_causal
 from ._channel import EpisodeChannel, draw_episode, draw_episodes
-from ._conditioned import W1_SCALES, ConditionedPolicy, OmegaConditioned, draw_w1, omega_feature
+from ._conditioned import (
+    W1_SCALES,
+    ConditionedPolicy,
+    OmegaConditioned,
+    check_w1_scale,
+    draw_w1,
+    omega_feature,
+)
 from ._config import (
     FORMULATIONS,
     ConfigError,
@@ -89,6 +96,7 @@ __all__ = [
     "ConditionedPolicy",
     "OmegaConditioned",
     "W1_SCALES",
+    "check_w1_scale",
     "draw_w1",
     "omega_feature",
     "FORMULATIONS",

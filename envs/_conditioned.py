@@ -25,14 +25,19 @@ from ._env import InXLinkEnv
 W1_SCALES = ("linear", "log")
 
 
+def check_w1_scale(scale: object) -> str:
+    """``scale`` if it is one of ``W1_SCALES``; ValueError naming the choices otherwise."""
+    if scale not in W1_SCALES:
+        raise ValueError(f"unknown ω1 scale {scale!r} (choose from {', '.join(W1_SCALES)})")
+    return str(scale)
+
+
 def omega_feature(w1: float, low: float, high: float, scale: str = "linear") -> float:
     """ω1 ∈ [low, high] mapped onto [−1, 1] (the appended observation column): linearly in
     ω1, or in log ω1 for ``scale="log"`` (then 0 < low)."""
     if not low < high:
         raise ValueError(f"the ω1 range needs low < high, got [{low}, {high}]")
-    if scale not in W1_SCALES:
-        raise ValueError(f"unknown ω1 scale '{scale}' (choose from {', '.join(W1_SCALES)})")
-    if scale == "log":
+    if check_w1_scale(scale) == "log":
         if not low > 0:
             raise ValueError(f"a log ω1 scale needs 0 < low, got [{low}, {high}]")
         w1, low, high = np.log(max(w1, low)), np.log(low), np.log(high)
@@ -42,10 +47,8 @@ def omega_feature(w1: float, low: float, high: float, scale: str = "linear") -> 
 def draw_w1(rng: np.random.Generator, low: float, high: float, scale: str = "linear") -> float:
     """One training episode's ω1: uniform on [low, high], or log-uniform for ``scale="log"``
     (one draw from ``rng`` either way)."""
-    if scale == "log":
+    if check_w1_scale(scale) == "log":
         return float(np.exp(rng.uniform(np.log(low), np.log(high))))
-    if scale != "linear":
-        raise ValueError(f"unknown ω1 scale '{scale}' (choose from {', '.join(W1_SCALES)})")
     return float(rng.uniform(low, high))
 
 

@@ -30,7 +30,7 @@ from typing import Any
 
 import optuna
 
-from linkadapt.envs import W1_SCALES, ConditionedPolicy, train_seed
+from linkadapt.envs import ConditionedPolicy, check_w1_scale, train_seed
 from linkadapt.study.artifacts import (
     COMPLETE_MARKER,
     fsync_path,
@@ -125,9 +125,7 @@ def read_agent(folder: Path, stored: dict[str, str] | None, used: bool = False) 
         d = json.loads((folder / AGENT_FILE).read_text())
         low, high = (float(x) for x in d["w1_range"])
         algo, steps, seconds = str(d["algo"]), int(d["steps"]), float(d["seconds"])
-        scale = d.get("w1_scale", "linear")  # agents from before scales: linear
-        if scale not in W1_SCALES:
-            raise ValueError(f"w1_scale {scale!r} is none of {', '.join(W1_SCALES)}")
+        scale = check_w1_scale(d.get("w1_scale", "linear"))  # agents from before scales: linear
     except (OSError, ValueError, KeyError, TypeError) as e:
         raise LinkadaptError(f"{folder / AGENT_FILE} is unreadable or incomplete ({e})") from None
     agent = SharedAgent(folder, algo, "", low, high, steps, seconds, scale)

@@ -119,7 +119,7 @@ def _conditioned(algo: str, pointer: Path, scenario: ScenarioConfig,
                  label: str) -> tuple[Any, ScenarioConfig, str]:
     """A conditioned trial's policy: the shared agent its ``agent.json`` names, checked
     against the hash recorded there, at the scenario's ω1 (the trial's, or ``--set w1=``)."""
-    from linkadapt.envs import W1_SCALES, ConditionedPolicy
+    from linkadapt.envs import ConditionedPolicy, check_w1_scale
 
     from ._conditioned import load_agent_model
 
@@ -127,9 +127,7 @@ def _conditioned(algo: str, pointer: Path, scenario: ScenarioConfig,
         p = json.loads(pointer.read_text())
         model_file = (pointer.parent / p["shared_agent"] / MODEL_FILES["sb3"]).resolve()
         low, high = (float(x) for x in p["w1_range"])
-        scale = p.get("w1_scale", "linear")  # pointers from before scales: linear
-        if scale not in W1_SCALES:
-            raise ValueError(f"w1_scale {scale!r} is none of {', '.join(W1_SCALES)}")
+        scale = check_w1_scale(p.get("w1_scale", "linear"))  # pointers from before scales: linear
         want = str(p["model_sha256"])
     except (OSError, ValueError, KeyError, TypeError) as e:
         raise LinkadaptError(f"{pointer} is unreadable or incomplete ({e})") from None
