@@ -1,5 +1,12 @@
 """Shared fixtures: the ``linkadapt`` CLI as a subprocess, and a PostgreSQL database per test.
 
+``run_cli`` / ``cli_in`` / ``cli_process`` calls in the default environment run in a child of
+this test process's fork server (tests/_forkcli.py), which saves each call the seconds of
+imports a fresh interpreter spends; tests/test_forkcli.py checks that such a call leaves what a
+fresh one leaves. ``start_cli`` (processes a test signals or kills) and calls with extra
+environment variables always start a fresh interpreter; ``LINKADAPT_TEST_FORK=0`` turns the
+server off.
+
 ``pg_url`` creates a fresh database on the server at ``LINKADAPT_TEST_PG`` (default
 ``postgresql://postgres@127.0.0.1:5432/test``) and drops it afterwards. Where the role may not
 create databases it falls back to the ``test`` database itself; tests then keep to study names
@@ -47,12 +54,42 @@ def cli_command(*args: str) -> list[str]:
     return [sys.executable, "-m", "linkadapt", *map(str, args)]
 
 
+_FORK: list[Any] = []  # this test process's fork server (tests/_forkcli.py), once started
+
+
+def _fork_server() -> Any:
+    if not _FORK:
+        import atexit
+        import tempfile
+
+        sys.path.insert(0, str(ROOT / "tests"))
+        from _forkcli import ForkServer
+
+        _FORK.append(ForkServer(tempfile.mkdtemp(prefix="linkadapt-forkcli-")))
+        atexit.register(_FORK[0].close)
+    return _FORK[0]
+
+
 def run_cli_in(cwd: Path, *args: str, env: dict[str, str] | None = None,
                timeout: float = 180) -> CliResult:
-    """Run ``python -m linkadapt ARGS`` in ``cwd``; return (exit code, stdout, stderr)."""
+    """Run ``python -m linkadapt ARGS`` in ``cwd``; return (exit code, stdout, stderr).
+
+    A call in the default environment runs in a child of the fork server (tests/_forkcli.py:
+    the same process, minus seconds of imports); one with extra variables, or with
+    ``LINKADAPT_TEST_FORK=0`` set, in a fresh interpreter.
+    """
+    if not env and os.environ.get("LINKADAPT_TEST_FORK", "1") != "0":
+        return _fork_server().run(str(cwd), [*cli_command(*args)[3:]], cli_env(), timeout)
     p = subprocess.run(cli_command(*args), cwd=cwd, env=cli_env(env), capture_output=True,
                        text=True, timeout=timeout)
     return p.returncode, p.stdout, p.stderr
+
+
+def cli_process(cwd: Path, *args: str, env: dict[str, str] | None = None,
+                timeout: float = 300) -> subprocess.CompletedProcess:
+    """``run_cli_in`` as a ``CompletedProcess`` (``returncode``, ``stdout``, ``stderr``)."""
+    rc, out, err = run_cli_in(cwd, *args, env=env, timeout=timeout)
+    return subprocess.CompletedProcess(cli_command(*args), rc, out, err)
 
 
 def start_cli_in(cwd: Path, *args: str, env: dict[str, str] | None = None,

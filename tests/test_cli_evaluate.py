@@ -1,8 +1,11 @@
 """``linkadapt evaluate`` through a subprocess: JSON output and one-line user errors."""
 
 import json
+import os
 import subprocess
 import sys
+
+from conftest import cli_process
 
 KEYS = {
     "energy_fraction", "f1", "feasible_episode_fraction", "feasible", "mean_unavailability",
@@ -11,9 +14,7 @@ KEYS = {
 
 
 def _cli(*args):
-    return subprocess.run(
-        [sys.executable, "-m", "linkadapt", *args], capture_output=True, text=True, timeout=120
-    )
+    return cli_process(os.getcwd(), *args, timeout=120)
 
 
 def test_evaluate_mr_json():

@@ -23,6 +23,7 @@ STUDY = "base"
 SCEN = ["--test-episodes", "20", "--set", "episode_slots=50", "--no-progress"]
 RUN = ["run", "--storage", "{db}", "--results", "{res}", "--study", STUDY, *SCEN]
 SECRET = "s3cret"
+MISSING_DB = f"postgresql://postgres:{SECRET}@127.0.0.1:5432/linkadapt_no_such_db"
 
 #: case id -> (argv template, text the one-line error must contain)
 CASES: dict[str, tuple[list[str], str]] = {
@@ -41,13 +42,13 @@ CASES: dict[str, tuple[list[str], str]] = {
                       "malformed storage URL"),
     "unreachable-db": ([*RUN, "--algo", "fbl-la", "--storage",
                         "postgresql://postgres@127.0.0.1:1/x"], "Connection refused"),
-    "unreachable-db-password": ([*RUN, "--algo", "fbl-la", "--storage",
-                                 f"postgresql://postgres:{SECRET}@127.0.0.1:1/x"],
-                                "postgresql://postgres:***@127.0.0.1:1/x"),
-    "status-password": (["status", "--storage", f"postgresql://postgres:{SECRET}@127.0.0.1:1/x"],
+    # A missing database fails at once (no retry can mend it); a refused connection above
+    # is retried for seconds first, as a restarting server would be.
+    "missing-db-password": ([*RUN, "--algo", "fbl-la", "--storage", MISSING_DB],
+                            "postgresql://postgres:***@127.0.0.1:5432/linkadapt_no_such_db"),
+    "status-password": (["status", "--storage", MISSING_DB], "postgres:***@"),
+    "report-password": (["report", "--storage", MISSING_DB, "--out", "{case}/report"],
                         "postgres:***@"),
-    "report-password": (["report", "--storage", f"postgresql://postgres:{SECRET}@127.0.0.1:1/x",
-                         "--out", "{case}/report"], "postgres:***@"),
     "study-exists-other-algorithm": ([*RUN, "--algo", "mr"], "different algo (fbl-la -> mr)"),
     "study-exists-other-scenario": ([*RUN, "--algo", "fbl-la", "--set", "episode_slots=60"],
                                     "different scenario (episode_slots: 50 -> 60)"),

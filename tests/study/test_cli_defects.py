@@ -8,13 +8,12 @@ import sys
 from pathlib import Path
 
 import pytest
+from conftest import cli_process
 
 
 def _cli(args: list[str], cwd: Path, env: dict[str, str] | None = None
          ) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "linkadapt", *args], cwd=cwd,
-                          env={**os.environ, **(env or {})}, capture_output=True, text=True,
-                          timeout=300)
+    return cli_process(cwd, *args, env=env)
 
 
 def test_report_refuses_an_unknown_format_at_once(tmp_path: Path) -> None:

@@ -3,18 +3,17 @@
 from __future__ import annotations
 
 import json
-import os
 import subprocess
 import sys
 from pathlib import Path
+
+from conftest import cli_process
 
 ROOT = Path(__file__).resolve().parents[2]
 
 
 def _cli(args: list[str], cwd: Path) -> subprocess.CompletedProcess:
-    env = dict(os.environ)
-    return subprocess.run([sys.executable, "-m", "linkadapt", *args], cwd=cwd, env=env,
-                          capture_output=True, text=True, timeout=300)
+    return cli_process(cwd, *args)
 
 
 def test_run_status_report_on_default_storage(tmp_path: Path) -> None:

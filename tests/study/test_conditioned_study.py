@@ -137,11 +137,15 @@ def test_refused_combinations(tmp_path, run_cli, extra, message):
             args += extra[i:i + 2]
     rc, out, err = run_cli(*args)
     assert rc == 2 and message in err and "Traceback" not in err, err
+
+
+def test_conditioned_options_are_refused_on_a_per_trial_study(tmp_path, run_cli):
+    db = f"sqlite:///{tmp_path / 's.db'}"
     rc, out, err = run_cli("run", "--algo", "sac", "--shared-episodes", "3", "--storage", db)
     assert rc == 2 and "--shared-episodes" in err
     rc, out, err = run_cli("run", "--algo", "sac", "--w1-scale", "log", "--storage", db)
     assert rc == 2 and "--w1-scale applies to --agent conditioned" in err
-    rc, out, err = run_cli(*args, "--w1-scale", "cubic")
+    rc, out, err = run_cli(*_args(db, tmp_path / "res", "x", 1), "--w1-scale", "cubic")
     assert rc == 2 and "unknown --w1-scale 'cubic' (choose from linear, log)" in err
 
 

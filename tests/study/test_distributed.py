@@ -33,7 +33,9 @@ def wait_all(procs, timeout: float = 150) -> list[tuple[int, str, str]]:
 
 
 @pytest.mark.postgres
-@pytest.mark.parametrize(("workers", "n"), [(2, 10), (3, 12), (3, 2)])
+# (2, 10) repeats (3, 12)'s case, more trials than hosts: kept for make test-slow
+@pytest.mark.parametrize(("workers", "n"), [pytest.param(2, 10, marks=pytest.mark.slow),
+                                            (3, 12), (3, 2)])
 def test_concurrent_hosts_on_postgres_complete_exactly_n(
     pg_url, study_name, start_cli, tmp_path, workers, n, load_trials, check_exact
 ):

@@ -14,6 +14,7 @@ import numpy as np
 import optuna
 import pandas as pd
 import pytest
+from conftest import cli_process
 from optuna.trial import TrialState
 
 from linkadapt.envs import ScenarioConfig
@@ -36,10 +37,8 @@ def _complete(cfg: StudyConfig) -> list[optuna.trial.FrozenTrial]:
     return [t for t in st.get_trials() if t.state == TrialState.COMPLETE]
 
 
-def _cli(args: list[str], cwd: Path, **kw) -> subprocess.CompletedProcess:
-    env = dict(os.environ)
-    return subprocess.run([sys.executable, "-m", "linkadapt", *args], cwd=cwd, env=env,
-                          capture_output=True, text=True, timeout=300, **kw)
+def _cli(args: list[str], cwd: Path) -> subprocess.CompletedProcess:
+    return cli_process(cwd, *args)
 
 
 @pytest.mark.parametrize("algo", list(ALGORITHMS))
