@@ -21,6 +21,7 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 import uuid
 from collections.abc import Callable
 from pathlib import Path
@@ -55,19 +56,24 @@ def cli_command(*args: str) -> list[str]:
 
 
 _FORK: list[Any] = []  # this test process's fork server (tests/_forkcli.py), once started
+_FORK_LOCK = threading.Lock()
 
 
 def _fork_server() -> Any:
-    if not _FORK:
-        import atexit
-        import tempfile
+    """The fork server, started on first use (and again if it died: its log says why)."""
+    with _FORK_LOCK:
+        if not _FORK or not _FORK[0].alive():
+            import atexit
 
-        sys.path.insert(0, str(ROOT / "tests"))
-        from _forkcli import ForkServer
+            if str(ROOT / "tests") not in sys.path:
+                sys.path.insert(0, str(ROOT / "tests"))
+            from _forkcli import ForkServer
 
-        _FORK.append(ForkServer(tempfile.mkdtemp(prefix="linkadapt-forkcli-")))
-        atexit.register(_FORK[0].close)
-    return _FORK[0]
+            if _FORK:
+                _FORK.pop().close()
+            _FORK.append(ForkServer())
+            atexit.register(_FORK[0].close)
+        return _FORK[0]
 
 
 def run_cli_in(cwd: Path, *args: str, env: dict[str, str] | None = None,
@@ -79,7 +85,7 @@ def run_cli_in(cwd: Path, *args: str, env: dict[str, str] | None = None,
     ``LINKADAPT_TEST_FORK=0`` set, in a fresh interpreter.
     """
     if not env and os.environ.get("LINKADAPT_TEST_FORK", "1") != "0":
-        return _fork_server().run(str(cwd), [*cli_command(*args)[3:]], cli_env(), timeout)
+        return _fork_server().run(str(cwd), [str(a) for a in args], cli_env(), timeout)
     p = subprocess.run(cli_command(*args), cwd=cwd, env=cli_env(env), capture_output=True,
                        text=True, timeout=timeout)
     return p.returncode, p.stdout, p.stderr

@@ -3,13 +3,19 @@
 from __future__ import annotations
 
 import json
+import socket
 import subprocess
 from pathlib import Path
 
+import optuna
+import pytest
 from conftest import _fork_server, cli_command, cli_env
 
+from linkadapt.study.storage import WORKER_ATTR
 
-def _both(tmp_path: Path, *args: str) -> list[tuple[int, str, str, list[str]]]:
+
+def _both(tmp_path: Path, *args: str, env: dict[str, str] | None = None
+          ) -> list[tuple[int, str, str, list[str]]]:
     """(rc, stdout, stderr, files left) of ``args`` forked and fresh, each in its own folder
     (``{d}`` in an argument is that folder)."""
     out = []
@@ -18,10 +24,10 @@ def _both(tmp_path: Path, *args: str) -> list[tuple[int, str, str, list[str]]]:
         d.mkdir(exist_ok=True)
         argv = [a.replace("{d}", str(d)) for a in args]
         if how == "fork":
-            rc, o, e = _fork_server().run(str(d), argv, cli_env(), 300)
+            rc, o, e = _fork_server().run(str(d), argv, cli_env(env), 300)
         else:
-            p = subprocess.run(cli_command(*argv), cwd=d, env=cli_env(), capture_output=True,
-                               text=True, timeout=300)
+            p = subprocess.run(cli_command(*argv), cwd=d, env=cli_env(env),
+                               capture_output=True, text=True, timeout=300)
             rc, o, e = p.returncode, p.stdout, p.stderr
         files = sorted(str(f.relative_to(d)) for f in d.rglob("*")
                        if f.is_file() and f.parent.name != ".artifacts")  # (uuid names)
@@ -48,3 +54,27 @@ def test_an_error_and_its_exit_code_are_the_fresh_ones(tmp_path):
     forked, fresh = _both(tmp_path, "run", "--algo", "nope", "--storage", "sqlite:///{d}/s.db")
     assert forked[:3] == fresh[:3] and forked[0] == 2
     assert forked[2].startswith("linkadapt: error: unknown algorithm 'nope'")
+
+
+def test_a_forked_call_runs_in_its_folder_with_its_environment(tmp_path):
+    """Relative paths resolve in the caller's folder; a variable the caller sets is seen."""
+    run = ["run", "--storage", "sqlite:///s.db", "--results", "res", "--study", "s", "--algo",
+           "mr", "--trials", "1", "--test-episodes", "5", "--set", "episode_slots=20",
+           "--no-progress"]
+    forked, fresh = _both(tmp_path, *run, env={"LINKADAPT_HOSTNAME": "forkhost"})
+    assert forked[0] == fresh[0] == 0 and forked[3] == fresh[3]
+    assert "s.db" in forked[3]
+    (trial,) = optuna.load_study(study_name="s",
+                                 storage=f"sqlite:///{tmp_path / 'fork' / 's.db'}").trials
+    assert trial.user_attrs[WORKER_ATTR].startswith("forkhost:")
+
+
+def test_the_server_outlives_a_timeout_and_a_caller_that_hangs_up(tmp_path):
+    server = _fork_server()
+    with pytest.raises(subprocess.TimeoutExpired):  # a study far longer than the timeout
+        server.run(str(tmp_path), ["evaluate", "--policy", "genie", "--episodes", "100000"],
+                   cli_env(), 2)
+    with socket.socket(socket.AF_UNIX, socket.SOCK_STREAM) as s:  # connects, sends nothing
+        s.connect(server.path)
+    rc, out, err = server.run(str(tmp_path), ["--version"], cli_env(), 60)
+    assert rc == 0 and out.startswith("linkadapt") and server.alive(), err
