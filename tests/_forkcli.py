@@ -84,9 +84,8 @@ def serve(path: str) -> int:
     child, with the exit code its interpreter must end with.
 
     A request is one message (length, JSON of cwd, argv and env) with the caller's stdin,
-    stdout and stderr attached; the server answers ``pid N`` after the fork and ``exit N`` once
-    the child ended. ``kill`` from the caller, or the caller hanging up before ``exit``, kills
-    the child's process group.
+    stdout and stderr attached; the server answers ``exit N`` once the child ended. ``kill``
+    from the caller, or the caller hanging up before that, kills the child's process group.
     """
     defaults = _preload()
     # A child's interpreter shutdown would otherwise collect (so touch, so copy) every object
@@ -99,9 +98,12 @@ def serve(path: str) -> int:
     sys.stdout.write("ready\n")
     sys.stdout.flush()
     children: dict[int, socket.socket] = {}
+    killed: set[int] = set()  # killed, not yet reaped: their callers' sockets stay readable
     while True:
-        ready, _, _ = select.select([listener, sys.stdin, *children.values()], [], [], 0.02)
+        watched = [c for pid, c in children.items() if pid not in killed]
+        ready, _, _ = select.select([listener, sys.stdin, *watched], [], [], 0.02)
         _report_ended(children)
+        killed &= children.keys()
         if sys.stdin in ready and not os.read(sys.stdin.fileno(), 1):  # the suite ended
             for pid in children:
                 _kill(pid)
@@ -111,6 +113,7 @@ def serve(path: str) -> int:
         for pid, conn in list(children.items()):
             if conn in ready:  # "kill", or the caller hung up (its timeout, its Ctrl-C)
                 _kill(pid)
+                killed.add(pid)
         if listener not in ready:
             continue
         got = _accept(listener)
@@ -135,10 +138,6 @@ def serve(path: str) -> int:
                 traceback.print_exc()
                 return 1
         _close(None, fds)
-        try:
-            conn.sendall(f"pid {pid}\n".encode())
-        except OSError:
-            _kill(pid)
         children[pid] = conn
 
 
@@ -299,11 +298,11 @@ class ForkServer:
                         sel.unregister(key.fd)
         finally:
             sel.close()
-        lines = b"".join(chunks[sock.fileno()]).decode().split()
-        if len(lines) < 4 or lines[2] != "exit":
-            raise RuntimeError(f"the test fork server answered {lines!r} for {argv}")
+        answer = b"".join(chunks[sock.fileno()]).decode().split()
+        if len(answer) != 2 or answer[0] != "exit":
+            raise RuntimeError(f"the test fork server answered {answer!r} for {argv}")
         # as subprocess.run(text=True) reads them: universal newlines
         out, err = (b"".join(chunks[fd]).decode().replace("\r\n", "\n").replace("\r", "\n")
                     for fd in (out_r, err_r))
-        return int(lines[3]), out, err
+        return int(answer[1]), out, err
 
