@@ -39,10 +39,14 @@ ABLATIONS: dict[str, dict[str, object]] = {
 #: ``agent_seed`` 0, 1, ...). SB3 learners train one ω1-conditioned agent per seed (its front);
 #: QL, which has no conditioned mode, trains per trial over sampled ω1. Three phases, most
 #: important first: SAC and DDPG with 5 seeds on the paper's channel and on ar1 at 100 Hz; TD3,
-#: PPO, A2C and QL with 3 seeds there; SAC and DDPG with 5 seeds on the other four. Within a
-#: phase the seed loop is outermost, so an interrupted plan holds n seeds of each of its
-#: scenarios rather than all seeds of one.
+#: PPO, A2C and QL with 3 seeds there; DDPG with 5 seeds on the other four, where SAC trains as
+#: its adopted twin ``sac-sbx-100k`` (``slots_plan``): SBX at 100,000 slots learnt as well as
+#: torch SAC at 200,000 on both phase-1 scenarios (docs/scenarios.md's adoption table), at
+#: about a fifth of the cost. Within a phase the seed loop is outermost, so an interrupted plan
+#: holds n seeds of each of its scenarios rather than all seeds of one.
 SCENARIO_LEARNERS = ("sac", "ddpg")
+#: Phase 3's learners: SAC's place there is taken by ``sac-sbx-100k``.
+LATER_LEARNERS = ("ddpg",)
 SCENARIO_ORDER = ("block", "ar1-100", "block-5", "ar1-500", "half-busy", "strong-inr")
 SCENARIO_SEEDS = 5
 OTHER_LEARNERS = ("td3", "ppo", "a2c", "ql")
@@ -52,7 +56,7 @@ QL_TRAIN_EPISODES = 200
 #: (learners, scenarios, seeds) of each phase, in order.
 SCENARIO_PHASES = ((SCENARIO_LEARNERS, SCENARIO_ORDER[:2], SCENARIO_SEEDS),
                    (OTHER_LEARNERS, SCENARIO_ORDER[:2], OTHER_SEEDS),
-                   (SCENARIO_LEARNERS, SCENARIO_ORDER[2:], SCENARIO_SEEDS))
+                   (LATER_LEARNERS, SCENARIO_ORDER[2:], SCENARIO_SEEDS))
 #: Trials of a conditioned study: ω1 points at which the one agent is evaluated (its front).
 SCENARIO_TRIALS = 20
 #: ``--plan backends`` (issue "a third of today's cost"): the SBX twins of phase 1, whose
@@ -82,7 +86,8 @@ BUDGET_TRAIN_EPISODES = 400
 #: ``--plan slots`` (issue "a third of today's cost", item 2): SAC on SBX, the cheapest learner
 #: that learns as well, with half of the conditioned agent's 200,000 training slots, on phase
 #: 1's scenarios and seeds. Its interval against ``sac-sbx``'s says whether the suite's
-#: budget can halve (label -> training episodes of 500 slots).
+#: budget can halve (label -> training episodes of 500 slots). Both checks passed, so it then
+#: trains SAC's 5 seeds on the suite's other four scenarios (phase 3 of the scenario plan).
 SLOTS_LEARNERS: dict[str, int] = {"sac-sbx-100k": 200}
 PLANS = ("formulation", "scenarios", "backends", "history", "budget", "slots")
 #: A cheaper twin -> (the learner it stands in for, what differs, how docs/scenarios.md names
@@ -187,12 +192,14 @@ def history_plan(storage: str, results: str) -> list[PlannedStudy]:
 
 def slots_plan(storage: str, results: str) -> list[PlannedStudy]:
     """SAC (SBX) conditioned at fewer training slots (``SLOTS_LEARNERS``), 5 seeds on block
-    and ar1-100, seeds outermost."""
+    and ar1-100 (the budget check), then 5 on the other four scenarios (SAC's phase 3); seeds
+    outermost within each part."""
     base = StudyConfig(storage=storage, results=results, progress=False, seed=0,
                        preset="aligned", space="aligned", agent="conditioned",
                        trials=SCENARIO_TRIALS, backend="sbx")
     return [_seed_study(label, "sac", scen, i, base, shared_episodes=episodes)
-            for i in range(SCENARIO_SEEDS) for scen in SCENARIO_ORDER[:2]
+            for scenarios in (SCENARIO_ORDER[:2], SCENARIO_ORDER[2:])
+            for i in range(SCENARIO_SEEDS) for scen in scenarios
             for label, episodes in SLOTS_LEARNERS.items()]
 
 

@@ -22,8 +22,10 @@ def test_scenario_plan_covers_the_suite_seeds_outermost() -> None:
 
     p = scenario_plan("sqlite:///x.db", "r")
     names = [x.config.study_name for x in p]
-    # SAC and DDPG: 5 seeds everywhere; TD3, PPO, A2C, QL: 3 seeds on block and ar1-100
-    assert len(names) == len(set(names)) == 2 * 5 * len(SCENARIOS) + 4 * 3 * 2
+    # SAC and DDPG: 5 seeds on block and ar1-100; TD3, PPO, A2C, QL: 3 seeds there; DDPG 5
+    # seeds on the other four (SAC trains there as sac-sbx-100k, in the slots plan)
+    assert len(names) == len(set(names)) == 2 * 5 * 2 + 4 * 3 * 2 + 5 * (len(SCENARIOS) - 2)
+    assert {x.config.algo for x in p[44:]} == {"ddpg"}
     # the first phase holds every seed of block and ar1-100 before any other scenario
     first = p[:20]
     assert {x.config.scenario.fading for x in first} == {"block", "ar1"}
@@ -72,8 +74,12 @@ def test_backend_and_history_plans_twin_the_scenario_plan() -> None:
         c.validate()
     sac_sbx = {x.config.study_name: x.config for x in twins}
     slots = slots_plan("sqlite:///x.db", "r")
-    assert len(slots) == 2 * 5
-    for x in slots:  # sac-sbx on half its slots: the budget differs, nothing else
+    assert len(slots) == 6 * 5
+    later = {x.config.scenario for x in slots[10:]}  # SAC's phase 3, after the budget check
+    assert later == {c.scenario for c in base.values() if c.algo == "ddpg"} - {
+        x.config.scenario for x in twins}
+    assert [x.config.agent_seed for x in slots[10::4]] == [0, 1, 2, 3, 4]
+    for x in slots[:10]:  # sac-sbx on half its slots: the budget differs, nothing else
         c = x.config
         twin = sac_sbx[c.study_name.replace("-100k", "")]
         assert c.shared_train_episodes == 200 and twin.shared_train_episodes == 400
