@@ -132,6 +132,37 @@ class ScenarioResult:
                 and not lr.fails and not lr.preliminary]
 
 
+    @property
+    def best_settled(self) -> LearnerResult | None:
+        """The learner of least IQM among those whose planned seeds have all landed, each
+        feasible (None when none has an interval yet): the scenario's answer so far."""
+        done = [lr for lr in self.learners if not lr.preliminary and lr.iqm is not None]
+        return min(done, key=lambda lr: lr.iqm.point, default=None)
+
+
+def answer(r: ScenarioResult) -> str:
+    """The scenario's answer in one line, drawn from the learners whose planned seeds have
+    all landed; the learners still landing are named, since one of them may change it."""
+    if not r.learners:
+        return "not trained yet"
+    pending = [f"{lr.algo} {len(lr.seeds)}/{lr.planned}" for lr in r.learners
+               if lr.preliminary]
+    best = r.best_settled
+    if best is None:
+        return f"not answered yet (preliminary: {', '.join(pending)})"
+    settled = sum(not lr.preliminary for lr in r.learners)
+    bars = [b for b in ("fbl-la", "causal", "causal-h") if b in best.verdicts]
+    ratios = ", ".join(f"{best.iqm.point / v:.2f}× {b}" for b in bars
+                       if (v := r.bar(b)))
+    said = "; ".join(_said(best.verdicts[b], b) for b in bars)
+    head = (f"yes: {', '.join(r.winners)}" if r.winners else
+            "no" if not pending else "no, so far")
+    line = (f"{head} (best of {settled} settled learner{'s' if settled != 1 else ''}: "
+            f"{best.algo}, edge energy IQM {_iv(best.iqm)}, {ratios}: {said}"
+            f"{'; its best seed fails: ' + ', '.join(best.fails) if best.fails else ''})")
+    return line + (f"; still landing: {', '.join(pending)}" if pending else "")
+
+
 def hv_box(refs: dict[str, RefRow]) -> tuple[float, float] | None:
     """The hypervolume box: bounded by const's edge (f1, energy), the trade-offs better than
     the best constant action in both objectives; None when const is feasible nowhere."""
@@ -300,11 +331,17 @@ def scenario_section(r: ScenarioResult, figure: str | None = None) -> list[str]:
     if r.winners:
         lines.append(f"**Yes: {', '.join(r.winners)} beat{'s' if len(r.winners) == 1 else ''} "
                      "both fbl-la and `causal` with 95 % confidence.**")
+    elif r.best_settled is None:
+        lines.append("**Not answered yet: no learner has all its planned seeds here; the "
+                     "intervals below are preliminary and no verdict is drawn.**")
     elif any(lr.preliminary for lr in r.learners):
-        lines.append("**Not answered yet: not every planned seed of a learner has landed; "
-                     "the intervals below are preliminary and no verdict is drawn.**")
+        lines.append("**No learner whose planned seeds have all landed beats both fbl-la and "
+                     "`causal` with 95 % confidence here; the learners marked preliminary may "
+                     "still change that.**")
     else:
         lines.append("**No learner beats both fbl-la and `causal` with 95 % confidence here.**")
+    if r.best_settled is not None:
+        lines += ["", f"Answer: {answer(r)}."]
     lines += ["", "| policy | seeds (feasible) | edge energy IQM [95 % CI] | mean [95 % CI] | "
               "× fbl-la (IQM) | × causal (IQM) | P(better than fbl-la) | P(better than causal) "
               "| P(better than causal-h) | verdict |", "|---|---|---|---|---|---|---|---|---|---|"]
@@ -382,8 +419,9 @@ def scenarios_markdown(results: list[ScenarioResult], storage: str,
         f" on {platform.machine()} with {os.cpu_count()} cores. Do not edit.",
         "",
         "Each SB3 learner trains one ω1-conditioned agent per training seed (`--agent-seed`; "
-        f"SAC and DDPG {SCENARIO_SEEDS} seeds on every scenario, TD3, PPO and A2C "
-        f"{OTHER_SEEDS} on block and ar1-100), 200,000 slots each under the aligned "
+        f"SAC and DDPG {SCENARIO_SEEDS} seeds on block and ar1-100, TD3, PPO and A2C "
+        f"{OTHER_SEEDS} there, DDPG {SCENARIO_SEEDS} on the other four), 200,000 slots each "
+        "under the aligned "
         f"formulation; its front is the agent evaluated at {SCENARIO_TRIALS} ω1 points. QL, "
         f"which has no conditioned mode, trains {SCENARIO_TRIALS} trials over sampled ω1 per "
         f"seed ({OTHER_SEEDS} seeds), "
@@ -398,9 +436,11 @@ def scenarios_markdown(results: list[ScenarioResult], storage: str,
         "sb3-contrib's RecurrentPPO, the learners "
         f"with memory (`--plan history`, {SCENARIO_SEEDS} seeds on block and ar1-500); "
         "`sac-sbx-100k` is `sac-sbx` trained on half the slots, 100,000 (`--plan slots`): "
-        "whether the suite's budget can halve. "
+        "whether the suite's budget can halve; it passed that check on both scenarios, so "
+        f"SAC's {SCENARIO_SEEDS} seeds on the other four train as `sac-sbx-100k`. "
         "A learner gets a verdict once all its planned seeds have "
-        "landed; before that its interval is marked preliminary. A seed's score is the "
+        "landed; before that its interval is marked preliminary, and a scenario's answer is "
+        "drawn from the settled learners alone. A seed's score is the "
         "energy of its least-energy feasible point (its feasibility edge): for a conditioned "
         "agent, the least of its trials and of a bisection of its ω1 to "
         f"{W1_TOL:g} between its cheapest feasible trial and the next infeasible ω1 below it, "
@@ -426,17 +466,7 @@ def scenarios_markdown(results: list[ScenarioResult], storage: str,
         "| scenario | answer |",
         "|---|---|",
     ]
-    for r in results:
-        if not r.learners:
-            ans = "not trained yet"
-        elif r.winners:
-            ans = f"yes: {', '.join(r.winners)}"
-        elif any(lr.preliminary for lr in r.learners):
-            ans = "not answered yet (preliminary)"
-        else:
-            ans = "no"
-        seeds = ", ".join(f"{lr.algo} {len(lr.seeds)}/{lr.planned}" for lr in r.learners)
-        head.append(f"| {r.name} | {ans}{f' (seeds landed: {seeds})' if seeds else ''} |")
+    head += [f"| {r.name} | {answer(r)} |" for r in results]
     body = [line for r in results for line in scenario_section(r, figures.get(r.name))]
     return "\n".join([*head, "", *body])
 

@@ -168,6 +168,29 @@ def test_fewer_seeds_than_planned_give_no_verdict_and_a_failed_seed_counts() -> 
     assert failed.iqm is None and not failed.all_feasible  # no flattering interval
 
 
+def test_a_scenario_is_answered_by_its_settled_learners_and_names_the_rest() -> None:
+    from linkadapt.study.evidence._scenarios_doc import ScenarioResult, _learner, answer
+
+    refs = _refs(fbl_la=0.072, causal=0.0313, const=0.24)
+    ties = _learner("sac", _scores([0.030, 0.033, 0.029, 0.034, 0.031]), refs)  # around causal
+    worse = _learner("td3", _scores([0.040, 0.041, 0.042, 0.043, 0.044]), refs)
+    landing = _learner("ddpg", _scores([0.020, 0.021]), refs)
+    assert answer(ScenarioResult("block", "", 1000, 500, refs, [])) == "not trained yet"
+    only = ScenarioResult("block", "", 1000, 500, refs, [landing])
+    assert answer(only) == "not answered yet (preliminary: ddpg 2/5)"
+    both = ScenarioResult("block", "", 1000, 500, refs, [worse, ties, landing])
+    text = answer(both)
+    # the best settled learner, never the better-looking preliminary one
+    assert text.startswith("no, so far (best of 2 settled learners: sac, edge energy IQM ")
+    assert f"{ties.iqm.point / 0.072:.2f}× fbl-la" in text and "beats fbl-la; ties causal" in text
+    assert text.endswith("; still landing: ddpg 2/5")
+    assert answer(ScenarioResult("block", "", 1000, 500, refs, [worse, ties])).startswith(
+        "no (best of 2")
+    wins = _learner("ddpg", _scores([0.020, 0.021, 0.019, 0.022, 0.020]), refs)
+    assert answer(ScenarioResult("block", "", 1000, 500, refs, [ties, wins])).startswith(
+        "yes: ddpg (best of 2 settled learners: ddpg")
+
+
 def test_results_cli_writes_markdown_csv_and_figure(seeded: tuple[str, Path], cli_in) -> None:
     url, root = seeded
     out = root / "docs" / "scenarios.md"
@@ -189,7 +212,7 @@ def test_results_cli_writes_markdown_csv_and_figure(seeded: tuple[str, Path], cl
         assert "Hypervolume of each seed's feasible front in the box bounded by const" in text
     assert "## Robustness" not in text  # asked for with --robustness-episodes only
     cost = text[text.index("## The plan's cost"):]
-    assert "| sac | 2 | 30 |" in cost and "| td3 | 0 | 6 | – | not measured yet |" in cost
+    assert "| sac | 2 | 10 |" in cost and "| td3 | 0 | 6 | – | not measured yet |" in cost
     table = pd.read_csv(out.with_suffix(".csv"))
     sac = table[table["policy"] == "sac"]
     assert list(sac["agent_seed"]) == [0, 1] and set(table["scenario"]) == {"block"}
