@@ -59,9 +59,9 @@ def _read_exact(sock: socket.socket, n: int, first: bytes = b"") -> bytes:
 
 
 def _preload() -> dict[str, str]:
-    """Import ``PRELOAD``; return the environment variables the imports set (the BLAS thread
-    counts of ``linkadapt.study.cli``, XLA's flag): a child gets them back as defaults, as a
-    fresh process that imports those modules gets them."""
+    """Import ``PRELOAD``; return the environment variables that sets (XLA's one-thread flag,
+    which ``sbx_classes`` writes): a child gets them back as defaults, as a fresh process that
+    loads SBX gets them. The BLAS thread counts are the child's own ``main`` to set."""
     import importlib
 
     before = dict(os.environ)

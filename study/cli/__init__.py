@@ -10,20 +10,19 @@ see the traceback of an unexpected one.
 
 from __future__ import annotations
 
+import argparse
 import os
+import signal
+import sys
+from collections.abc import Sequence
 
-# One BLAS/torch thread per process: with two workers on two cores more would oversubscribe.
-for _var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
-    os.environ.setdefault(_var, "1")
+from linkadapt.study.core import LinkadaptError, one_line
 
-import argparse  # noqa: E402
-import signal  # noqa: E402
-import sys  # noqa: E402
-from collections.abc import Sequence  # noqa: E402
+from . import _evidence, _study, _tools
 
-from linkadapt.study.core import LinkadaptError, one_line  # noqa: E402
-
-from . import _evidence, _study, _tools  # noqa: E402
+#: One BLAS/OpenMP thread per process unless the user set one: with two workers on two cores,
+#: more would oversubscribe them.
+_THREAD_VARS = ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS")
 
 
 class _Parser(argparse.ArgumentParser):
@@ -62,6 +61,23 @@ def _stdout_closed() -> bool:
         return False
 
 
+def one_blas_thread() -> None:
+    """Give this process and the workers it starts one BLAS thread, unless the user chose.
+
+    The variables reach the worker processes, which read them as they load numpy. This
+    process loaded numpy (and its BLAS pool) when ``linkadapt`` was imported, before any
+    variable could be set, so its own pool is cut at run time to what the workers get."""
+    for var in _THREAD_VARS:
+        os.environ.setdefault(var, "1")
+    try:
+        n = int(os.environ["OPENBLAS_NUM_THREADS"])  # OpenBLAS reads it before OMP_NUM_THREADS
+    except ValueError:  # a value the BLAS would ignore as well
+        return
+    from threadpoolctl import threadpool_limits
+
+    threadpool_limits(limits=max(n, 1), user_api="blas")
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     from linkadapt.envs import ConfigError
     from linkadapt.study.storage import redact
@@ -70,6 +86,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         raise KeyboardInterrupt
 
     signal.signal(signal.SIGTERM, _terminate)
+    one_blas_thread()
     try:
         from linkadapt.study.run import quiet_worker_process
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -67,15 +68,49 @@ def test_importing_the_packages_changes_no_global_state() -> None:
 import warnings, optuna, scipy.special, scipy.stats, gymnasium, matplotlib, torch, tqdm
 import pandas, stable_baselines3, matplotlib.figure, matplotlib.backends.backend_agg
 import stable_baselines3.common.base_class
+import os
 before, level = list(warnings.filters), optuna.logging.get_verbosity()
+env = dict(os.environ)
 import linkadapt, linkadapt.envs, linkadapt.analysis, linkadapt.study.run, linkadapt.study.storage
 import linkadapt.study.agents._sb3, linkadapt.study.cli
 assert warnings.filters == before, [f for f in warnings.filters if f not in before]
 assert optuna.logging.get_verbosity() == level
+assert dict(os.environ) == env, set(os.environ.items()) ^ set(env.items())
 """
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                       timeout=120)
+                       timeout=120, env=_no_thread_vars())
     assert r.returncode == 0, r.stderr
+
+
+def _no_thread_vars() -> dict[str, str]:
+    return {k: v for k, v in os.environ.items()
+            if k not in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS")}
+
+
+def test_the_command_runs_one_blas_thread_unless_the_user_set_more() -> None:
+    """``linkadapt`` loads numpy (and its BLAS pool, one thread per core) as it imports the
+    package, before it can set the thread variables: its own pool is cut at run time, to what
+    its worker processes get from the variables. A user's own choice is kept."""
+    code = """
+import json, os
+from threadpoolctl import threadpool_info
+from linkadapt.study.cli import main
+first = [i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas"]
+assert main(["scenario"]) == 0
+after = [i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas"]
+print(json.dumps([first, after, os.environ["OPENBLAS_NUM_THREADS"]]))
+"""
+    def run(**extra: str) -> list:
+        r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                           timeout=120, env={**_no_thread_vars(), **extra})
+        assert r.returncode == 0, r.stderr
+        return json.loads(r.stdout.strip().splitlines()[-1])
+
+    first, after, var = run()
+    assert first and after == [1] * len(first) and var == "1"
+    if (os.cpu_count() or 1) > 1:  # the pool the import made: one thread per core
+        assert max(first) > 1
+        assert run(OPENBLAS_NUM_THREADS="2")[1] == [2] * len(first)
 
 
 def test_progress_bar_counts_training_steps(tmp_path: Path) -> None:
