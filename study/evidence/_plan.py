@@ -79,6 +79,9 @@ HISTORY_LEARNERS: dict[str, tuple[str, dict[str, object], dict[str, object]]] = 
     "sac-sbx-log-h10f": ("sac", {"obs_history": 10, "obs_change_flag": True},
                          {"backend": "sbx", "w1_scale": "log"}),
 }
+#: The history learner that came closest to its targets, also on the suite's other scenarios:
+#: issue 19 asks that it show no loss against its memoryless version on any of them.
+HISTORY_SUITE_LEARNERS = ("sac-sbx-log-h10f",)
 #: ``--plan budget`` (issue 19): PPO and A2C per trial at 200,000 slots, the formulation plan's
 #: ω1 points, to tell the 4x budget from ω1-conditioning (docs/results.md).
 BUDGET_LEARNERS = ("a2c", "ppo")
@@ -181,13 +184,22 @@ def backends_plan(storage: str, results: str) -> list[PlannedStudy]:
 
 
 def history_plan(storage: str, results: str) -> list[PlannedStudy]:
-    """The learners with memory (``HISTORY_LEARNERS``) on ``HISTORY_SCENARIOS``, 5 seeds."""
+    """The learners with memory (``HISTORY_LEARNERS``) on ``HISTORY_SCENARIOS``, 5 seeds;
+    then ``HISTORY_SUITE_LEARNERS`` on the suite's other scenarios, 5 seeds (seeds outermost
+    within each part)."""
     base = StudyConfig(storage=storage, results=results, progress=False, seed=0,
                        preset="aligned", space="aligned", agent="conditioned",
                        trials=SCENARIO_TRIALS)
-    return [_seed_study(label, algo, scen, i, base, extra, **kw)
-            for i in range(SCENARIO_SEEDS) for scen in HISTORY_SCENARIOS
-            for label, (algo, extra, kw) in HISTORY_LEARNERS.items()]
+    others = tuple(s for s in SCENARIO_ORDER if s not in HISTORY_SCENARIOS)
+    parts = ((HISTORY_SCENARIOS, tuple(HISTORY_LEARNERS)), (others, HISTORY_SUITE_LEARNERS))
+    out = []
+    for scenarios, labels in parts:
+        for i in range(SCENARIO_SEEDS):
+            for scen in scenarios:
+                for label in labels:
+                    algo, extra, kw = HISTORY_LEARNERS[label]
+                    out.append(_seed_study(label, algo, scen, i, base, extra, **kw))
+    return out
 
 
 def slots_plan(storage: str, results: str) -> list[PlannedStudy]:

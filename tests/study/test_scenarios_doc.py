@@ -62,7 +62,12 @@ def test_backend_and_history_plans_twin_the_scenario_plan() -> None:
     hist = history_plan("sqlite:///x.db", "r")
     assert {x.label.split("/")[0] for x in hist} == {"sac-h11", "ppo-lstm", "sac-sbx-h10f",
                                                       "sac-sbx-flag", "sac-sbx-log-h10f"}
-    assert {x.label.split("/")[1] for x in hist} == {"block", "ar1-500"}
+    assert {x.label.split("/")[1] for x in hist[:50]} == {"block", "ar1-500"}
+    suite = hist[50:]  # the log-ω1 learner on the suite's other four, seeds outermost
+    assert {x.label.split("/")[0] for x in suite} == {"sac-sbx-log-h10f"}
+    assert [x.label.split("/")[1] for x in suite[:4]] == ["ar1-100", "block-5", "half-busy",
+                                                          "strong-inr"]
+    assert len(suite) == 4 * 5 and [x.config.agent_seed for x in suite[::4]] == [0, 1, 2, 3, 4]
     for x in hist:
         c = x.config
         flag = x.label.startswith(("sac-sbx-h10f", "sac-sbx-flag", "sac-sbx-log-h10f"))
