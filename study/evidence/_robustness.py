@@ -5,7 +5,7 @@ A cell that goes infeasible is the finding: either can fail, and only this table
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -66,8 +66,9 @@ def reference_cells(name: str, base: ScenarioConfig, scenarios: Sequence[str],
 
 
 def model_cells(path: Path, scenarios: Sequence[str], seeds: list[int],
-                storage: str | None = None) -> list[Cell]:
-    """A saved trial's policy on every scenario, everything else of its trial kept."""
+                storage: str | None = None, name: str | None = None) -> list[Cell]:
+    """A saved trial's policy on every scenario, everything else of its trial kept; its cells
+    are named ``name``, or the trial's own label (its algorithm and trial) by default."""
     from linkadapt.study.agents import load_trial_policy
 
     out = []
@@ -76,7 +77,7 @@ def model_cells(path: Path, scenarios: Sequence[str], seeds: list[int],
         policy, cfg, label = load_trial_policy(path, scenario_changes(test), storage)
         train = train or scenario_of(load_trial_policy(path, None, storage)[1]) or "custom"
         s = simulate(policy, cfg, seeds=seeds).summary
-        out.append(Cell(label, train, test, s["energy_fraction"],
+        out.append(Cell(name or label, train, test, s["energy_fraction"],
                         s["feasible_episode_fraction"], bool(s["feasible"])))
     return out
 
@@ -90,9 +91,12 @@ def robustness_matrix(references: Sequence[str] = ROBUSTNESS_REFS,
                       models: Sequence[str] = (), formulation_name: str = "aligned",
                       scenarios: Sequence[str] | None = None, episodes: int = 200,
                       seed: int = 0, storage: str | None = None,
-                      progress: Callable[[int, int, str], None] | None = None) -> list[Cell]:
+                      progress: Callable[[int, int, str], None] | None = None,
+                      model_names: Mapping[str, str] | None = None) -> list[Cell]:
     """Every (policy, train scenario) × test scenario cell, on ``episodes`` test episodes of
-    study seed ``seed`` (the same slots for every policy within a scenario)."""
+    study seed ``seed`` (the same slots for every policy within a scenario). ``model_names``:
+    a name for the cells of a model path (default: its trial's label), so that learners of
+    one algorithm (``sac``, ``sac-sbx-h10f``, ...) keep apart."""
     names = list(scenarios or SCENARIOS)
     for name in names:  # every name checked before any work
         get_scenario(name)
@@ -108,7 +112,8 @@ def robustness_matrix(references: Sequence[str] = ROBUSTNESS_REFS,
         if kind == "reference":
             out += reference_cells(what, base, names, seeds)
         else:
-            out += model_cells(Path(what), names, seeds, storage)
+            out += model_cells(Path(what), names, seeds, storage,
+                               (model_names or {}).get(what))
     return out
 
 

@@ -473,15 +473,16 @@ def scenarios_markdown(results: list[ScenarioResult], storage: str,
 
 def judged_models(results: list[ScenarioResult]) -> dict[str, str]:
     """The artifact folder of each learner's judged trial per trained scenario (its best
-    feasible seed) → its label in the robustness section, which says it is a best of N."""
+    feasible seed) → the table it goes to in the robustness section, named after the learner
+    (``sac-sbx-log-h10f``, not its algorithm) and saying it is a best of the seeds; each of
+    the learner's training scenarios is one row of it."""
     out = {}
     for r in results:
         for lr in r.learners:
             best = judged_trial([s.judged for s in lr.seeds if s.judged])
             if best is not None and best["feasible"] and best.get("artifact_dir"):
                 out[str(best["artifact_dir"])] = (
-                    f"{lr.algo}, best of {len(lr.seeds)} seed{'s' if len(lr.seeds) > 1 else ''}"
-                    f" on {r.name}")
+                    f"{lr.algo} (best seed of each training scenario)")
     return out
 
 
@@ -635,7 +636,6 @@ def write_scenarios(storage_url: str, out: str = "docs/scenarios.md",
     os.replace(csv.with_suffix(".csv.tmp"), csv)
     extra: list[str] = []
     if robustness_episodes > 0:
-        import dataclasses
 
         from ._robustness import robustness_matrix
 
@@ -645,16 +645,10 @@ def write_scenarios(storage_url: str, out: str = "docs/scenarios.md",
             if progress is not None:
                 progress(i, n, f"robustness: {what}")
 
+        # one table per learner, each row its best seed on that row's training scenario
         cells = robustness_matrix(models=list(models), scenarios=scenarios,
                                   episodes=robustness_episodes, storage=storage_url,
-                                  progress=after_scenarios)
-        # one table per learner, each row its best seed on that row's training scenario
-        names = {label.split(",")[0] for label in models.values()}
-        by_train = {label.rsplit(" on ", 1)[1]: label for label in models.values()}
-        cells = [dataclasses.replace(c, policy=f"{c.policy.split(':')[0]} (best seed of each "
-                                     "training scenario)")
-                 if c.policy.split(":")[0] in names and c.train in by_train else c
-                 for c in cells]
+                                  progress=after_scenarios, model_names=models)
         extra = robustness_section(cells, robustness_episodes)
     tmp = path.with_suffix(path.suffix + ".tmp")
     tmp.write_text("\n".join([scenarios_markdown(results, storage_url, figures), *extra,

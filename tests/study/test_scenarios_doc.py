@@ -240,6 +240,31 @@ def test_results_cli_carries_the_robustness_matrix(seeded: tuple[str, Path], cli
     assert "### sac (best seed of each training scenario)" in robust
 
 
+def test_learners_of_one_algorithm_keep_their_own_robustness_rows(seeded) -> None:
+    """Two SAC learners trained on one scenario (``sac`` and, say, ``sac-sbx-h10f``): each
+    keeps its own table and row, named by the doc, rather than one overwriting the other."""
+    from linkadapt.study.evidence._robustness import robustness_matrix
+    from linkadapt.study.evidence._scenarios_doc import judged_models, scenario_result
+
+    url, root = seeded
+    r = scenario_result(url, "block", str(root / "res"))
+    (sac,) = judged_models([r]).values()
+    assert sac == "sac (best seed of each training scenario)"
+    dirs = [str(x.judged["artifact_dir"]) for x in r.learners[0].seeds]
+    assert len(set(dirs)) == 2
+    names = dict(zip(dirs, ("sac", "sac-twin"), strict=True))
+    cells = robustness_matrix((), models=dirs, scenarios=("block", "ar1-100"), episodes=2,
+                              storage=url, model_names=names)
+    assert [(c.policy, c.train, c.test) for c in cells] == [
+        ("sac", "block", "block"), ("sac", "block", "ar1-100"),
+        ("sac-twin", "block", "block"), ("sac-twin", "block", "ar1-100")]
+    unnamed = robustness_matrix((), models=dirs[:1], scenarios=("block",), episodes=2,
+                                storage=url)
+    assert unnamed[0].policy.startswith("sac")  # the trial's own label by default
+    assert (unnamed[0].energy_fraction, unnamed[0].feasible) == (
+        cells[0].energy_fraction, cells[0].feasible)
+
+
 def test_robustness_section_names_every_policy_and_marks_infeasible_cells() -> None:
     from linkadapt.study.evidence._robustness import Cell
     from linkadapt.study.evidence._scenarios_doc import robustness_section
