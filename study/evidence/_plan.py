@@ -87,19 +87,28 @@ HISTORY_SUITE_LEARNERS = ("sac-sbx-log-h10f",)
 BUDGET_LEARNERS = ("a2c", "ppo")
 BUDGET_TRAIN_EPISODES = 400
 #: ``--plan slots`` (issue "a third of today's cost", item 2): SAC on SBX, the cheapest learner
-#: that learns as well, with half of the conditioned agent's 200,000 training slots, on phase
-#: 1's scenarios and seeds. Its interval against ``sac-sbx``'s says whether the suite's
-#: budget can halve (label -> training episodes of 500 slots). Both checks passed, so it then
-#: trains SAC's 5 seeds on the suite's other four scenarios (phase 3 of the scenario plan).
-SLOTS_LEARNERS: dict[str, int] = {"sac-sbx-100k": 200}
+#: that learns as well, on fewer training slots than the conditioned agent's 200,000, on phase
+#: 1's scenarios and seeds: label -> (the twin it is checked against, training episodes of 500
+#: slots, ``--hyperparams``). ``sac-sbx-100k`` against ``sac-sbx`` says whether the suite's
+#: budget can halve; both its checks passed, so it then trains SAC's 5 seeds on the suite's
+#: other four scenarios (``SLOTS_SUITE_LEARNER``, phase 3 of the scenario plan). Against it,
+#: ``sac-sbx-50k`` asks whether the budget halves again, and ``sac-sbx-50k-utd2`` whether two
+#: updates a slot (the same updates, so about the same cost) reach its front in half the slots.
+SLOTS_LEARNERS: dict[str, tuple[str, int, tuple[str, ...]]] = {
+    "sac-sbx-100k": ("sac-sbx", 200, ()),
+    "sac-sbx-50k": ("sac-sbx-100k", 100, ()),
+    "sac-sbx-50k-utd2": ("sac-sbx-100k", 100, ("gradient_steps=2",)),
+}
+SLOTS_SUITE_LEARNER = "sac-sbx-100k"
 PLANS = ("formulation", "scenarios", "backends", "history", "budget", "slots")
 #: A cheaper twin -> (the learner it stands in for, what differs, how docs/scenarios.md names
 #: it): the doc places the twin's IQM against that learner's interval on every scenario both
 #: have, and projects the plan's cost with each learner at its cheapest measured twin.
 CHEAPER_TWINS: dict[str, tuple[str, str, str]] = {
     "sac-sbx": ("sac", "Backend", "SBX"), "ddpg-sbx": ("ddpg", "Backend", "SBX"),
-    **{label: ("sac-sbx", "Budget", f"{episodes * 500:,} slots")
-       for label, episodes in SLOTS_LEARNERS.items()}}
+    **{label: (base, "Budget", f"{episodes * 500:,} slots"
+               + (" at 2 updates a slot" if "gradient_steps=2" in hp else ""))
+       for label, (base, episodes, hp) in SLOTS_LEARNERS.items()}}
 
 
 @dataclass(frozen=True)
@@ -203,16 +212,25 @@ def history_plan(storage: str, results: str) -> list[PlannedStudy]:
 
 
 def slots_plan(storage: str, results: str) -> list[PlannedStudy]:
-    """SAC (SBX) conditioned at fewer training slots (``SLOTS_LEARNERS``), 5 seeds on block
-    and ar1-100 (the budget check), then 5 on the other four scenarios (SAC's phase 3); seeds
+    """SAC (SBX) conditioned at fewer training slots (``SLOTS_LEARNERS``): 5 seeds of
+    ``sac-sbx-100k`` on block and ar1-100 (its budget check), then on the other four scenarios
+    (SAC's phase 3), then 5 seeds of the other slots learners on block and ar1-100; seeds
     outermost within each part."""
     base = StudyConfig(storage=storage, results=results, progress=False, seed=0,
                        preset="aligned", space="aligned", agent="conditioned",
                        trials=SCENARIO_TRIALS, backend="sbx")
-    return [_seed_study(label, "sac", scen, i, base, shared_episodes=episodes)
-            for scenarios in (SCENARIO_ORDER[:2], SCENARIO_ORDER[2:])
-            for i in range(SCENARIO_SEEDS) for scen in scenarios
-            for label, episodes in SLOTS_LEARNERS.items()]
+    rest = tuple(x for x in SLOTS_LEARNERS if x != SLOTS_SUITE_LEARNER)
+    parts = (((SLOTS_SUITE_LEARNER,), SCENARIO_ORDER[:2]),
+             ((SLOTS_SUITE_LEARNER,), SCENARIO_ORDER[2:]), (rest, SCENARIO_ORDER[:2]))
+    out = []
+    for labels, scenarios in parts:
+        for i in range(SCENARIO_SEEDS):
+            for scen in scenarios:
+                for label in labels:
+                    _, episodes, hp = SLOTS_LEARNERS[label]
+                    out.append(_seed_study(label, "sac", scen, i, base,
+                                           shared_episodes=episodes, hyperparams=hp))
+    return out
 
 
 def budget_plan(storage: str, results: str) -> list[PlannedStudy]:

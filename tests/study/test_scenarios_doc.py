@@ -79,7 +79,17 @@ def test_backend_and_history_plans_twin_the_scenario_plan() -> None:
         c.validate()
     sac_sbx = {x.config.study_name: x.config for x in twins}
     slots = slots_plan("sqlite:///x.db", "r")
-    assert len(slots) == 6 * 5
+    assert len(slots) == 6 * 5 + 2 * 2 * 5
+    more = slots[30:]  # a quarter of the slots, at one and at two updates a slot
+    for x in more:
+        c, label = x.config, x.label.split("/")[0]
+        twin = sac_sbx[c.study_name.replace(label, "sac-sbx")]
+        assert c.shared_train_episodes == 100 and c.scenario == twin.scenario
+        assert c.hyperparams == (("gradient_steps=2",) if label.endswith("-utd2") else ())
+        assert dataclasses.replace(c, shared_episodes=None, hyperparams=(),
+                                   study=twin.study) == twin
+    assert {x.label.split("/")[0] for x in more} == {"sac-sbx-50k", "sac-sbx-50k-utd2"}
+    slots = slots[:30]
     later = {x.config.scenario for x in slots[10:]}  # SAC's phase 3, after the budget check
     assert later == {c.scenario for c in base.values() if c.algo == "ddpg"} - {
         x.config.scenario for x in twins}
@@ -436,7 +446,7 @@ def test_plan_cost_projects_each_learner_on_its_cheapest_measured_twin() -> None
     after = (0.15 * (left["sac"] + left["sac-sbx"] + left["sac-sbx-100k"])
              + 0.2 * (left["ddpg"] + left["ddpg-sbx"]))
     rest = ("(td3, ppo, a2c, ql, sac-h11, ppo-lstm, sac-sbx-h10f, sac-sbx-flag, "
-            "sac-sbx-log-h10f: not measured yet, not counted)")
+            "sac-sbx-log-h10f, sac-sbx-50k, sac-sbx-50k-utd2: not measured yet, not counted)")
     assert f"measured {rest}: {before:.1f} core-hours, about {before / 2:.1f} h on 2 cores, " \
            f"as planned. With each learner on its cheapest measured twin {rest}: " \
            f"{after:.1f} core-hours, about {after / 2:.1f} h on 2 cores." in text
