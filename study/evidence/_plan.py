@@ -201,14 +201,20 @@ def history_plan(storage: str, results: str) -> list[PlannedStudy]:
                        trials=SCENARIO_TRIALS)
     others = tuple(s for s in SCENARIO_ORDER if s not in HISTORY_SCENARIOS)
     parts = ((HISTORY_SCENARIOS, tuple(HISTORY_LEARNERS)), (others, HISTORY_SUITE_LEARNERS))
-    out = []
-    for scenarios, labels in parts:
-        for i in range(SCENARIO_SEEDS):
-            for scen in scenarios:
-                for label in labels:
-                    algo, extra, kw = HISTORY_LEARNERS[label]
-                    out.append(_seed_study(label, algo, scen, i, base, extra, **kw))
-    return out
+
+    def study(label: str, scen: str, i: int) -> PlannedStudy:
+        algo, extra, kw = HISTORY_LEARNERS[label]
+        return _seed_study(label, algo, scen, i, base, extra, **kw)
+
+    return _seeds_outermost(parts, study)
+
+
+def _seeds_outermost(parts: tuple[tuple[tuple[str, ...], tuple[str, ...]], ...],
+                     study: Callable[[str, str, int], PlannedStudy]) -> list[PlannedStudy]:
+    """``study(label, scenario, seed)`` for each part (scenarios, labels) in turn, seeds
+    outermost within a part: an interrupted part holds n seeds of each of its scenarios."""
+    return [study(label, scen, i) for scenarios, labels in parts
+            for i in range(SCENARIO_SEEDS) for scen in scenarios for label in labels]
 
 
 def slots_plan(storage: str, results: str) -> list[PlannedStudy]:
@@ -220,17 +226,15 @@ def slots_plan(storage: str, results: str) -> list[PlannedStudy]:
                        preset="aligned", space="aligned", agent="conditioned",
                        trials=SCENARIO_TRIALS, backend="sbx")
     rest = tuple(x for x in SLOTS_LEARNERS if x != SLOTS_SUITE_LEARNER)
-    parts = (((SLOTS_SUITE_LEARNER,), SCENARIO_ORDER[:2]),
-             ((SLOTS_SUITE_LEARNER,), SCENARIO_ORDER[2:]), (rest, SCENARIO_ORDER[:2]))
-    out = []
-    for labels, scenarios in parts:
-        for i in range(SCENARIO_SEEDS):
-            for scen in scenarios:
-                for label in labels:
-                    _, episodes, hp = SLOTS_LEARNERS[label]
-                    out.append(_seed_study(label, "sac", scen, i, base,
-                                           shared_episodes=episodes, hyperparams=hp))
-    return out
+    parts = ((SCENARIO_ORDER[:2], (SLOTS_SUITE_LEARNER,)),
+             (SCENARIO_ORDER[2:], (SLOTS_SUITE_LEARNER,)), (SCENARIO_ORDER[:2], rest))
+
+    def study(label: str, scen: str, i: int) -> PlannedStudy:
+        _, episodes, hp = SLOTS_LEARNERS[label]
+        return _seed_study(label, "sac", scen, i, base, shared_episodes=episodes,
+                           hyperparams=hp)
+
+    return _seeds_outermost(parts, study)
 
 
 def budget_plan(storage: str, results: str) -> list[PlannedStudy]:
