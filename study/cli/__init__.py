@@ -66,16 +66,21 @@ def one_blas_thread() -> None:
 
     The variables reach the worker processes, which read them as they load numpy. This
     process loaded numpy (and its BLAS pool) when ``linkadapt`` was imported, before any
-    variable could be set, so its own pool is cut at run time to what the workers get."""
+    variable could be set, so its own pool is cut at run time to what the workers get: the
+    OpenBLAS or MKL variable, whichever BLAS numpy carries. Only a speed matter: without
+    threadpoolctl, or with a value the BLAS would ignore too, the pool is left alone."""
     for var in _THREAD_VARS:
         os.environ.setdefault(var, "1")
     try:
-        n = int(os.environ["OPENBLAS_NUM_THREADS"])  # OpenBLAS reads it before OMP_NUM_THREADS
-    except ValueError:  # a value the BLAS would ignore as well
-        return
-    from threadpoolctl import threadpool_limits
+        from threadpoolctl import ThreadpoolController
 
-    threadpool_limits(limits=max(n, 1), user_api="blas")
+        limits = {"openblas": int(os.environ["OPENBLAS_NUM_THREADS"]),
+                  "mkl": int(os.environ["MKL_NUM_THREADS"])}
+    except (ImportError, ValueError):
+        return
+    pools = ThreadpoolController()
+    for api, n in limits.items():
+        pools.select(internal_api=api).limit(limits=max(n, 1))
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -86,8 +91,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         raise KeyboardInterrupt
 
     signal.signal(signal.SIGTERM, _terminate)
-    one_blas_thread()
     try:
+        one_blas_thread()
         from linkadapt.study.run import quiet_worker_process
 
         quiet_worker_process()  # the CLI's own process: no Optuna INFO lines or warnings

@@ -41,9 +41,9 @@ ABLATIONS: dict[str, dict[str, object]] = {
 #: important first: SAC and DDPG with 5 seeds on the paper's channel and on ar1 at 100 Hz; TD3,
 #: PPO, A2C and QL with 3 seeds there; DDPG with 5 seeds on the other four, where SAC trains as
 #: its adopted twin ``sac-sbx-100k`` (``slots_plan``): SBX at 100,000 slots learnt as well as
-#: torch SAC at 200,000 on both phase-1 scenarios (docs/scenarios.md's adoption table), at
-#: about a fifth of the cost. Within a phase the seed loop is outermost, so an interrupted plan
-#: holds n seeds of each of its scenarios rather than all seeds of one.
+#: torch SAC at 200,000 on both phase-1 scenarios (docs/scenarios.md's backend and budget
+#: checks), at about a fifth of the cost. Within a phase the seed loop is outermost, so an
+#: interrupted plan holds n seeds of each of its scenarios rather than all seeds of one.
 SCENARIO_LEARNERS = ("sac", "ddpg")
 #: Phase 3's learners: SAC's place there is taken by ``sac-sbx-100k``.
 LATER_LEARNERS = ("ddpg",)
@@ -106,8 +106,9 @@ PLANS = ("formulation", "scenarios", "backends", "history", "budget", "slots")
 #: have, and projects the plan's cost with each learner at its cheapest measured twin.
 CHEAPER_TWINS: dict[str, tuple[str, str, str]] = {
     "sac-sbx": ("sac", "Backend", "SBX"), "ddpg-sbx": ("ddpg", "Backend", "SBX"),
-    **{label: (base, "Budget", f"{episodes * 500:,} slots"
-               + (" at 2 updates a slot" if "gradient_steps=2" in hp else ""))
+    **{label: (base, "Budget", f"{episodes * 500:,} slots" + "".join(
+        f" at {v} updates a slot" for k, _, v in (h.partition("=") for h in hp)
+        if k == "gradient_steps"))
        for label, (base, episodes, hp) in SLOTS_LEARNERS.items()}}
 
 
@@ -296,7 +297,8 @@ def plan_studies(storage: str, results: str, which: str = "formulation",
 #: What a stored study must share with its planned config to count as that study (its test
 #: slots and its learner); metadata written before a key existed holds that key's default.
 _SETUP_KEYS = {"algo": None, "agent": None, "agent_seed": 0, "seed": None, "scenario": None,
-               "backend": "sb3", "w1_scale": "linear"}
+               "backend": "sb3", "w1_scale": "linear", "hyperparams": {},
+               "shared_episodes": None}
 
 
 def has_plan_setup(meta: dict[str, object], config: StudyConfig) -> bool:

@@ -118,6 +118,7 @@ class ScenarioResult:
     learners: list[LearnerResult]
     pairs: list[tuple[str, str, Any]] = field(default_factory=list)  # (a, b, SeedComparison)
     points: list[dict[str, Any]] = field(default_factory=list)  # every trial, for the figure
+    unstarted: dict[str, int] = field(default_factory=dict)  # planned, no seed landed: seeds
 
     def bar(self, name: str) -> float | None:
         r = self.refs.get(name)
@@ -142,14 +143,20 @@ class ScenarioResult:
 
 def answer(r: ScenarioResult) -> str:
     """The scenario's answer in one line, drawn from the learners whose planned seeds have
-    all landed; the learners still landing are named, since one of them may change it."""
+    all landed; the learners still landing (none of their seeds yet, too) are named, since
+    one of them may change it."""
     if not r.learners:
         return "not trained yet"
     pending = [f"{lr.algo} {len(lr.seeds)}/{lr.planned}" for lr in r.learners
-               if lr.preliminary]
+               if lr.preliminary] + [f"{a} 0/{n}" for a, n in r.unstarted.items()]
+    landing = f"; still landing: {', '.join(pending)}" if pending else ""
     best = r.best_settled
     if best is None:
-        return f"not answered yet (preliminary: {', '.join(pending)})"
+        never = [lr.algo for lr in r.learners if not lr.preliminary]
+        if not never:
+            return f"not answered yet (preliminary: {', '.join(pending)})"
+        return (f"no{', so far' if pending else ''} (no settled learner has every seed "
+                f"feasible: {', '.join(never)}){landing}")
     settled = sum(not lr.preliminary for lr in r.learners)
     bars = [b for b in ("fbl-la", "causal", "causal-h") if b in best.verdicts]
     ratios = ", ".join(f"{best.iqm.point / v:.2f}× {b}" for b in bars
@@ -157,10 +164,10 @@ def answer(r: ScenarioResult) -> str:
     said = "; ".join(_said(best.verdicts[b], b) for b in bars)
     head = (f"yes: {', '.join(r.winners)}" if r.winners else
             "no" if not pending else "no, so far")
-    line = (f"{head} (best of {settled} settled learner{'s' if settled != 1 else ''}: "
+    return (f"{head} (best of {settled} settled learner{'s' if settled != 1 else ''}: "
             f"{best.algo}, edge energy IQM {_iv(best.iqm)}, {ratios}: {said}"
-            f"{'; its best seed fails: ' + ', '.join(best.fails) if best.fails else ''})")
-    return line + (f"; still landing: {', '.join(pending)}" if pending else "")
+            f"{'; its best seed fails: ' + ', '.join(best.fails) if best.fails else ''})"
+            f"{landing}")
 
 
 def hv_box(refs: dict[str, RefRow]) -> tuple[float, float] | None:
@@ -260,7 +267,8 @@ def scenario_result(storage_url: str, scenario: str, results: str = "") -> Scena
                       for s in lr.seeds]
             lr.hv = hypervolume_seeds(fronts, box, rng=BOOT_SEED, n_resamples=N_RESAMPLES)
     res = ScenarioResult(scenario, SCENARIOS[scenario].meaning, test_episodes,
-                         cfg.episode_slots, refs, learners, points=points)
+                         cfg.episode_slots, refs, learners, points=points,
+                         unstarted={a: counts[a] for a, s in per_algo.items() if not s})
     done = [lr for lr in learners if lr.iqm is not None]
     for k, a in enumerate(done):
         for b in done[k + 1:]:
@@ -331,16 +339,16 @@ def scenario_section(r: ScenarioResult, figure: str | None = None) -> list[str]:
     if r.winners:
         lines.append(f"**Yes: {', '.join(r.winners)} beat{'s' if len(r.winners) == 1 else ''} "
                      "both fbl-la and `causal` with 95 % confidence.**")
-    elif r.best_settled is None:
+    elif all(lr.preliminary for lr in r.learners):
         lines.append("**Not answered yet: no learner has all its planned seeds here; the "
                      "intervals below are preliminary and no verdict is drawn.**")
-    elif any(lr.preliminary for lr in r.learners):
+    elif any(lr.preliminary for lr in r.learners) or r.unstarted:
         lines.append("**No learner whose planned seeds have all landed beats both fbl-la and "
                      "`causal` with 95 % confidence here; the learners marked preliminary may "
                      "still change that.**")
     else:
         lines.append("**No learner beats both fbl-la and `causal` with 95 % confidence here.**")
-    if r.best_settled is not None:
+    if not all(lr.preliminary for lr in r.learners):
         lines += ["", f"Answer: {answer(r)}."]
     lines += ["", "| policy | seeds (feasible) | edge energy IQM [95 % CI] | mean [95 % CI] | "
               "× fbl-la (IQM) | × causal (IQM) | P(better than fbl-la) | P(better than causal) "
@@ -434,10 +442,13 @@ def scenarios_markdown(results: list[ScenarioResult], storage: str,
         "`sac-sbx-log-h10f` the same as `sac-sbx-h10f` but trained over log-uniform ω1 and "
         "observing log ω1 (`--w1-scale log`), and `ppo-lstm` "
         "sb3-contrib's RecurrentPPO, the learners "
-        f"with memory (`--plan history`, {SCENARIO_SEEDS} seeds on block and ar1-500); "
-        "`sac-sbx-100k` is `sac-sbx` trained on half the slots, 100,000 (`--plan slots`): "
-        "whether the suite's budget can halve; it passed that check on both scenarios, so "
-        f"SAC's {SCENARIO_SEEDS} seeds on the other four train as `sac-sbx-100k`. "
+        f"with memory (`--plan history`, {SCENARIO_SEEDS} seeds on block and ar1-500, "
+        "`sac-sbx-log-h10f` on every scenario: does memory ever cost it?); `sac-sbx-100k` is "
+        "`sac-sbx` trained on half the slots, 100,000 (`--plan slots`), whether the suite's "
+        f"budget can halve (the budget check below); SAC's {SCENARIO_SEEDS} seeds on the other "
+        "four scenarios train as `sac-sbx-100k`. `sac-sbx-50k` is it on half its slots again "
+        "and `sac-sbx-50k-utd2` the same with two updates a slot (as many updates as "
+        "`sac-sbx-100k`, half the slots): each is checked against `sac-sbx-100k`. "
         "A learner gets a verdict once all its planned seeds have "
         "landed; before that its interval is marked preliminary, and a scenario's answer is "
         "drawn from the settled learners alone. A seed's score is the "
@@ -460,8 +471,9 @@ def scenarios_markdown(results: list[ScenarioResult], storage: str,
         "",
         f"Trained so far: {len(seeds)} of {planned} planned seed studies, {cpu_h:.1f} "
         "core-hours (each agent's training plus its trials' evaluations, one core each). "
-        "`linkadapt evidence --plan scenarios --part K/N` resumes the plan; this file is "
-        "regenerated from whatever has landed.",
+        "`linkadapt evidence --plan scenarios|backends|history|slots --part K/N` resumes "
+        "each plan (`--list` shows what it has left); this file is regenerated from whatever "
+        "has landed.",
         "",
         "| scenario | answer |",
         "|---|---|",

@@ -89,6 +89,8 @@ def test_backend_and_history_plans_twin_the_scenario_plan() -> None:
         assert dataclasses.replace(c, shared_episodes=None, hyperparams=(),
                                    study=twin.study) == twin
     assert {x.label.split("/")[0] for x in more} == {"sac-sbx-50k", "sac-sbx-50k-utd2"}
+    for x in slots:  # a hyperparameter the learner lacks would fail here, not after training
+        x.config.validate()
     slots = slots[:30]
     later = {x.config.scenario for x in slots[10:]}  # SAC's phase 3, after the budget check
     assert later == {c.scenario for c in base.values() if c.algo == "ddpg"} - {
@@ -204,6 +206,20 @@ def test_a_scenario_is_answered_by_its_settled_learners_and_names_the_rest() -> 
     wins = _learner("ddpg", _scores([0.020, 0.021, 0.019, 0.022, 0.020]), refs)
     assert answer(ScenarioResult("block", "", 1000, 500, refs, [ties, wins])).startswith(
         "yes: ddpg (best of 2 settled learners: ddpg")
+    # a planned learner none of whose seeds has landed still keeps the answer open
+    ahead = ScenarioResult("block", "", 1000, 500, refs, [worse, ties], unstarted={"ppo": 3})
+    assert answer(ahead).startswith("no, so far (") and answer(ahead).endswith(
+        "; still landing: ppo 0/3")
+    # every seed landed, one never feasible: a settled "no", not an eternal "not yet"
+    lost = _learner("sac", _scores([0.030, None, 0.029, 0.034, 0.031]), refs)
+    assert answer(ScenarioResult("block", "", 1000, 500, refs, [lost])) == (
+        "no (no settled learner has every seed feasible: sac)")
+    assert answer(ScenarioResult("block", "", 1000, 500, refs, [lost, landing])) == (
+        "no, so far (no settled learner has every seed feasible: sac); still landing: ddpg 2/5")
+    from linkadapt.study.evidence._scenarios_doc import scenario_section
+
+    text = "\n".join(scenario_section(ScenarioResult("block", "", 1000, 500, refs, [lost])))
+    assert "Not answered yet" not in text and "Answer: no (no settled learner" in text
 
 
 def test_results_cli_writes_markdown_csv_and_figure(seeded: tuple[str, Path], cli_in) -> None:
