@@ -296,9 +296,10 @@ def plan_studies(storage: str, results: str, which: str = "formulation",
 
 #: What a stored study must share with its planned config to count as that study (its test
 #: slots and its learner); metadata written before a key existed holds that key's default.
+#: The budgets (training and test episodes) are left out: a smaller run of the plan's setup
+#: (a test's, a trial run's) still reads as its study.
 _SETUP_KEYS = {"algo": None, "agent": None, "agent_seed": 0, "seed": None, "scenario": None,
-               "backend": "sb3", "w1_scale": "linear", "hyperparams": {},
-               "shared_episodes": None}
+               "backend": "sb3", "w1_scale": "linear", "hyperparams": {}}
 
 
 def has_plan_setup(meta: dict[str, object], config: StudyConfig) -> bool:

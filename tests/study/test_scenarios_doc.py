@@ -13,7 +13,7 @@ from scipy import stats
 
 from linkadapt.envs import formulation, scenario_config
 from linkadapt.study.evidence._plan import scenario_plan, scenario_study_name
-from linkadapt.study.evidence._scenarios_doc import N_RESAMPLES
+from linkadapt.study.evidence._scenarios_info import N_RESAMPLES
 from linkadapt.study.run import StudyConfig, run_study
 
 
@@ -119,7 +119,7 @@ def seeded(tmp_path_factory: pytest.TempPathFactory) -> tuple[str, Path]:
 
 
 def _scores(edges: list[float | None]) -> list:
-    from linkadapt.study.evidence._scenarios_doc import SeedScore
+    from linkadapt.study.evidence._scenarios_info import SeedScore
 
     return [SeedScore(f"s{i}", i, 20, 0 if e is None else 5,
                       {"number": 0, "feasible": e is not None,
@@ -138,7 +138,7 @@ def _refs(**energies: float) -> dict:
 
 
 def test_intervals_are_scipy_bootstrap_over_fixed_seed_scores() -> None:
-    from linkadapt.study.evidence._scenarios_doc import _learner
+    from linkadapt.study.evidence._scenarios_info import _learner
 
     e = [0.031, 0.036, 0.029, 0.040, 0.033]
     lr = _learner("sac", _scores(e), _refs(fbl_la=0.072, causal=0.0313, const=0.24))
@@ -153,7 +153,8 @@ def test_intervals_are_scipy_bootstrap_over_fixed_seed_scores() -> None:
 
 
 def test_the_history_bar_gets_its_own_verdict_and_column() -> None:
-    from linkadapt.study.evidence._scenarios_doc import ScenarioResult, _learner, scenario_section
+    from linkadapt.study.evidence._scenarios_doc import scenario_section
+    from linkadapt.study.evidence._scenarios_info import ScenarioResult, _learner
 
     refs = _refs(fbl_la=0.072, causal=0.0313, causal_h=0.0233, const=0.24)
     lr = _learner("sac", _scores([0.031, 0.036, 0.029, 0.040, 0.033]), refs)
@@ -172,7 +173,7 @@ def test_the_history_bar_gets_its_own_verdict_and_column() -> None:
 
 
 def test_fewer_seeds_than_planned_give_no_verdict_and_a_failed_seed_counts() -> None:
-    from linkadapt.study.evidence._scenarios_doc import ScenarioResult, _learner
+    from linkadapt.study.evidence._scenarios_info import ScenarioResult, _learner
 
     refs = _refs(fbl_la=0.072, causal=0.0313, const=0.24)
     two = _learner("sac", _scores([0.020, 0.021]), refs)  # both far below both bars
@@ -186,7 +187,8 @@ def test_fewer_seeds_than_planned_give_no_verdict_and_a_failed_seed_counts() -> 
 
 
 def test_a_scenario_is_answered_by_its_settled_learners_and_names_the_rest() -> None:
-    from linkadapt.study.evidence._scenarios_doc import ScenarioResult, _learner, answer
+    from linkadapt.study.evidence._scenarios_doc import answer
+    from linkadapt.study.evidence._scenarios_info import ScenarioResult, _learner
 
     refs = _refs(fbl_la=0.072, causal=0.0313, const=0.24)
     ties = _learner("sac", _scores([0.030, 0.033, 0.029, 0.034, 0.031]), refs)  # around causal
@@ -270,7 +272,7 @@ def test_learners_of_one_algorithm_keep_their_own_robustness_rows(seeded) -> Non
     """Two SAC learners trained on one scenario (``sac`` and, say, ``sac-sbx-h10f``): each
     keeps its own table and row, named by the doc, rather than one overwriting the other."""
     from linkadapt.study.evidence._robustness import robustness_matrix
-    from linkadapt.study.evidence._scenarios_doc import judged_models, scenario_result
+    from linkadapt.study.evidence._scenarios_info import judged_models, scenario_result
 
     url, root = seeded
     r = scenario_result(url, "block", str(root / "res"))
@@ -392,11 +394,8 @@ def test_evidence_only_selects_and_list_reads_progress_without_training(
 
 def test_backend_check_places_the_sbx_iqm_against_the_torch_interval() -> None:
     from linkadapt.analysis import seed_interval
-    from linkadapt.study.evidence._scenarios_doc import (
-        LearnerResult,
-        ScenarioResult,
-        backend_checks,
-    )
+    from linkadapt.study.evidence._scenarios_doc import backend_checks
+    from linkadapt.study.evidence._scenarios_info import LearnerResult, ScenarioResult
 
     def learner(algo: str, edges: list[float]) -> LearnerResult:
         scores = _scores(edges)
@@ -432,11 +431,8 @@ def test_plan_cost_projects_each_learner_on_its_cheapest_measured_twin() -> None
     import dataclasses
 
     from linkadapt.study.evidence._plan import scenario_plan, seed_plans
-    from linkadapt.study.evidence._scenarios_doc import (
-        LearnerResult,
-        ScenarioResult,
-        plan_section,
-    )
+    from linkadapt.study.evidence._scenarios_doc import plan_section
+    from linkadapt.study.evidence._scenarios_info import LearnerResult, ScenarioResult
 
     hours = {"sac": 0.7, "ddpg": 0.6, "sac-sbx": 0.3, "sac-sbx-100k": 0.15, "ddpg-sbx": 0.2}
     learners = []
