@@ -72,10 +72,9 @@ def model_cells(path: Path, scenarios: Sequence[str], seeds: list[int],
     from linkadapt.study.agents import load_trial_policy
 
     out = []
-    train = None
+    train = scenario_of(load_trial_policy(path, None, storage)[1]) or "custom"
     for test in scenarios:
         policy, cfg, label = load_trial_policy(path, scenario_changes(test), storage)
-        train = train or scenario_of(load_trial_policy(path, None, storage)[1]) or "custom"
         s = simulate(policy, cfg, seeds=seeds).summary
         out.append(Cell(name or label, train, test, s["energy_fraction"],
                         s["feasible_episode_fraction"], bool(s["feasible"])))
@@ -88,15 +87,16 @@ ROBUSTNESS_REFS = ("fbl-la", "causal", "causal-h")
 
 
 def robustness_matrix(references: Sequence[str] = ROBUSTNESS_REFS,
-                      models: Sequence[str] = (), formulation_name: str = "aligned",
+                      models: Sequence[str] | Mapping[str, str] = (),
+                      formulation_name: str = "aligned",
                       scenarios: Sequence[str] | None = None, episodes: int = 200,
                       seed: int = 0, storage: str | None = None,
-                      progress: Callable[[int, int, str], None] | None = None,
-                      model_names: Mapping[str, str] | None = None) -> list[Cell]:
+                      progress: Callable[[int, int, str], None] | None = None) -> list[Cell]:
     """Every (policy, train scenario) × test scenario cell, on ``episodes`` test episodes of
-    study seed ``seed`` (the same slots for every policy within a scenario). ``model_names``:
-    a name for the cells of a model path (default: its trial's label), so that learners of
-    one algorithm (``sac``, ``sac-sbx-h10f``, ...) keep apart."""
+    study seed ``seed`` (the same slots for every policy within a scenario). ``models``: saved
+    trials' paths, each named by its trial's label, or a mapping path -> the name its cells
+    carry, so that learners of one algorithm (``sac``, ``sac-sbx-h10f``, ...) keep apart."""
+    names_of = models if isinstance(models, Mapping) else {}
     names = list(scenarios or SCENARIOS)
     for name in names:  # every name checked before any work
         get_scenario(name)
@@ -112,8 +112,7 @@ def robustness_matrix(references: Sequence[str] = ROBUSTNESS_REFS,
         if kind == "reference":
             out += reference_cells(what, base, names, seeds)
         else:
-            out += model_cells(Path(what), names, seeds, storage,
-                               (model_names or {}).get(what))
+            out += model_cells(Path(what), names, seeds, storage, names_of.get(what))
     return out
 
 

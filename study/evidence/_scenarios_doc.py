@@ -380,9 +380,9 @@ def write_scenarios(storage_url: str, out: str = "docs/scenarios.md",
                 progress(i, n, f"robustness: {what}")
 
         # one table per learner, each row its best seed on that row's training scenario
-        cells = robustness_matrix(models=list(models), scenarios=scenarios,
+        cells = robustness_matrix(models=models, scenarios=scenarios,
                                   episodes=robustness_episodes, storage=storage_url,
-                                  progress=after_scenarios, model_names=models)
+                                  progress=after_scenarios)
         extra = robustness_section(cells, robustness_episodes)
     tmp = path.with_suffix(path.suffix + ".tmp")
     tmp.write_text("\n".join([scenarios_markdown(results, storage_url, figures), *extra,

@@ -281,8 +281,8 @@ def test_learners_of_one_algorithm_keep_their_own_robustness_rows(seeded) -> Non
     dirs = [str(x.judged["artifact_dir"]) for x in r.learners[0].seeds]
     assert len(set(dirs)) == 2
     names = dict(zip(dirs, ("sac", "sac-twin"), strict=True))
-    cells = robustness_matrix((), models=dirs, scenarios=("block", "ar1-100"), episodes=2,
-                              storage=url, model_names=names)
+    cells = robustness_matrix((), models=names, scenarios=("block", "ar1-100"), episodes=2,
+                              storage=url)
     assert [(c.policy, c.train, c.test) for c in cells] == [
         ("sac", "block", "block"), ("sac", "block", "ar1-100"),
         ("sac-twin", "block", "block"), ("sac-twin", "block", "ar1-100")]
