@@ -82,6 +82,16 @@ HISTORY_LEARNERS: dict[str, tuple[str, dict[str, object], dict[str, object]]] = 
 #: The history learner that came closest to its targets, also on the suite's other scenarios:
 #: issue 19 asks that it show no loss against its memoryless version on any of them.
 HISTORY_SUITE_LEARNERS = ("sac-sbx-log-h10f",)
+#: Issue 19's no-loss check: each learner with history -> its memoryless versions, most alike
+#: first (the same learner on the plain observation); on each scenario it is checked against
+#: the first one trained there. The later ones are adopted twins of the first
+#: (``CHEAPER_TWINS``), standing in where only they train: ``sac-sbx-100k`` on the four
+#: scenarios beyond block and ar1-100. ``sac-sbx-log-h10f`` also differs from ``sac-sbx`` in
+#: its ω1 scale (log), which tied the linear one on block.
+MEMORYLESS_VERSIONS: dict[str, tuple[str, ...]] = {
+    "sac-h11": ("sac", "sac-sbx", "sac-sbx-100k"), "ppo-lstm": ("ppo",),
+    **{label: ("sac-sbx", "sac-sbx-100k")
+       for label in ("sac-sbx-h10f", "sac-sbx-flag", "sac-sbx-log-h10f")}}
 #: ``--plan budget`` (issue 19): PPO and A2C per trial at 200,000 slots, the formulation plan's
 #: ω1 points, to tell the 4x budget from ω1-conditioning (docs/results.md).
 BUDGET_LEARNERS = ("a2c", "ppo")

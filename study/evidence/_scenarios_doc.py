@@ -33,11 +33,13 @@ from ._scenarios_info import (
     BOOT_SEED,
     N_RESAMPLES,
     REFS,
+    MemoryCheck,
     Progress,
     ScenarioResult,
     cheapest_twin,
     hv_box,
     judged_models,
+    memory_checks,
     scenarios_info,
     seed_rows,
 )
@@ -107,6 +109,51 @@ def backend_checks(r: ScenarioResult) -> list[str]:
                    f"({len(twin.seeds)} seeds): {what} learn{'s' if kind == 'Backend' else ''} "
                    f"{meaning} here{partial}.")
     return out
+
+
+def memory_section(results: list[ScenarioResult],
+                   checks: list[MemoryCheck] | None = None) -> list[str]:
+    """Issue 19's no-loss check across the suite: each learner with history against its
+    memoryless version, one row per scenario both have landed on, then a line per learner
+    saying on which scenarios it is settled, lost, or not yet measured."""
+    checks = memory_checks(results) if checks is None else checks
+    if not checks:
+        return []
+    lines = ["## Does memory ever cost? Each learner with history against its memoryless "
+             "version", "",
+             "Issue 19 asks that a learner with history show no loss against its memoryless "
+             "version on any scenario of the suite. Each row sets the two learners' edge "
+             "energies side by side on that scenario's common test slots. A loss needs the two "
+             "95 % IQM intervals apart, with the history learner's above. Overlapping "
+             "intervals are a tie: no loss, and no gain either.", "",
+             "| learner with history | scenario | its edge IQM [95 % CI] (seeds) | memoryless "
+             "version | its edge IQM [95 % CI] (seeds) | P(history better) | outcome |",
+             "|---|---|---|---|---|---|---|"]
+    for c in checks:
+        poi = _poi(c.comparison.poi) if c.comparison is not None else "–"
+        note = " (preliminary)" if c.preliminary and c.comparison is not None else ""
+        lines.append(f"| {c.learner.algo} | {c.scenario} | {_iv(c.learner.iqm)} "
+                     f"({len(c.learner.seeds)}/{c.learner.planned}) | {c.memoryless.algo} | "
+                     f"{_iv(c.memoryless.iqm)} ({len(c.memoryless.seeds)}/"
+                     f"{c.memoryless.planned}) | {poi} | {c.outcome}{note} |")
+    lines.append("")
+    for algo in dict.fromkeys(c.learner.algo for c in checks):
+        mine = [c for c in checks if c.learner.algo == algo]
+        settled = [c for c in mine if not c.preliminary and c.comparison is not None]
+        open_ = [c.scenario for c in mine if c not in settled] + [
+            r.name for r in results if algo in r.unstarted]
+        lost = [c.scenario for c in settled if c.outcome == "loss"]
+        kept = [c.scenario for c in settled if c.outcome != "loss"]
+        gained = [c.scenario for c in settled if c.outcome == "gain"]
+        said = "; ".join(x for x in (
+            f"a loss on {', '.join(lost)}" if lost else "",
+            f"no loss on {', '.join(kept)}" if kept else "",
+            f"a gain on {', '.join(gained)}" if gained else "",
+            f"not settled yet on {', '.join(open_)}" if open_ else "") if x)
+        whole = (" — no loss on any scenario it is checked on" if not lost and not open_
+                 else "")
+        lines.append(f"- **{algo}:** {said}{whole}.")
+    return [*lines, ""]
 
 
 def scenario_section(r: ScenarioResult, figure: str | None = None) -> list[str]:
@@ -258,7 +305,7 @@ def scenarios_markdown(results: list[ScenarioResult], storage: str,
     ]
     head += [f"| {r.name} | {answer(r)} |" for r in results]
     body = [line for r in results for line in scenario_section(r, figures.get(r.name))]
-    return "\n".join([*head, "", *body])
+    return "\n".join([*head, "", *memory_section(results), *body])
 
 
 def robustness_section(cells: list[Any], episodes: int) -> list[str]:

@@ -35,6 +35,7 @@ from ._agent_edge import conditioned_edge
 from ._judge import RefRow, judged_trial, reference_rows, trial_row, verdict
 from ._plan import (
     CHEAPER_TWINS,
+    MEMORYLESS_VERSIONS,
     SCENARIO_ORDER,
     SCENARIO_SEEDS,
     has_plan_setup,
@@ -237,6 +238,49 @@ def scenario_result(storage_url: str, scenario: str, results: str = "") -> Scena
                 {"edge": a.edges}, {"edge": b.edges}, better="lower", rng=BOOT_SEED,
                 n_resamples=N_RESAMPLES)))
     return res
+
+
+@dataclass(frozen=True)
+class MemoryCheck:
+    """Issue 19's no-loss check on one scenario: a learner with history against its
+    memoryless version (``MEMORYLESS_VERSIONS``), both on that scenario's common test slots.
+    ``comparison`` is the history learner's (X's) and is None until both have an interval."""
+
+    scenario: str
+    learner: LearnerResult
+    memoryless: LearnerResult
+    comparison: Any = None  # SeedComparison
+
+    @property
+    def preliminary(self) -> bool:
+        return self.learner.preliminary or self.memoryless.preliminary
+
+    @property
+    def outcome(self) -> str:
+        """"loss" when the history learner's whole IQM interval lies above the memoryless
+        one's, "gain" below it, "no loss (tie)" when they overlap; "no interval yet" before."""
+        if self.comparison is None:
+            return "no interval yet"
+        return {"worse": "loss", "better": "gain"}.get(self.comparison.verdict, "no loss (tie)")
+
+
+def memory_checks(results: list[ScenarioResult]) -> list[MemoryCheck]:
+    """Every (history learner, scenario) the storage holds, against the first of its
+    memoryless versions trained on that scenario; learner order, then scenario order."""
+    out = []
+    for label, versions in MEMORYLESS_VERSIONS.items():
+        for r in results:
+            by = {lr.algo: lr for lr in r.learners}
+            base = next((by[v] for v in versions if v in by), None)
+            if label not in by or base is None:
+                continue
+            lr = by[label]
+            cmp = None
+            if lr.iqm is not None and base.iqm is not None:
+                cmp = compare_seeds({"edge": lr.edges}, {"edge": base.edges}, better="lower",
+                                    rng=BOOT_SEED, n_resamples=N_RESAMPLES)
+            out.append(MemoryCheck(r.name, lr, base, cmp))
+    return out
 
 
 Progress = Callable[[int, int, str], None]

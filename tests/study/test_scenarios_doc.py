@@ -476,3 +476,74 @@ def test_plan_cost_projects_each_learner_on_its_cheapest_measured_twin() -> None
                               f"{0.3 * (left['sac'] + 1):.1f}"]
     assert row["ddpg"][5:] == ["–", f"{0.2 * left['ddpg']:.1f}"]
     assert "measured (sac, td3," in text and "twin (td3, ppo," in text
+
+
+def test_memory_check_sets_each_history_learner_against_its_memoryless_version() -> None:
+    """Issue 19's no-loss check: the first memoryless version a scenario has (sac-sbx, else
+    its adopted twin sac-sbx-100k), a loss only when the intervals lie apart, and a learner
+    with scenarios still landing is never said to show no loss anywhere."""
+    from linkadapt.study.evidence._scenarios_doc import memory_section
+    from linkadapt.study.evidence._scenarios_info import (
+        ScenarioResult,
+        _learner,
+        memory_checks,
+    )
+
+    refs = _refs(fbl_la=0.072, causal=0.0313, const=0.24)
+    base = [0.030, 0.033, 0.029, 0.034, 0.031]
+
+    def scen(name: str, hist: list[float], memoryless: str, **unstarted: int) -> ScenarioResult:
+        return ScenarioResult(name, "", 1000, 500, refs, [
+            _learner(memoryless, _scores(base), refs),
+            _learner("sac-sbx-log-h10f", _scores(hist), refs)], unstarted=unstarted)
+
+    block = scen("block", [0.031, 0.030, 0.029, 0.033, 0.032], "sac-sbx")  # overlaps: a tie
+    later = scen("half-busy", [0.050, 0.052, 0.051, 0.049, 0.053], "sac-sbx-100k")  # above
+    short = scen("strong-inr", [0.020, 0.021], "sac-sbx-100k")  # 2 of 5 seeds
+    # a scenario with both memoryless versions uses the one alike in budget (sac-sbx)
+    both = ScenarioResult("ar1-100", "", 1000, 500, refs, [
+        _learner("sac-sbx-100k", _scores([0.09] * 5), refs), *block.learners])
+    checks = memory_checks([block, both, later, short])
+    assert [(c.scenario, c.memoryless.algo, c.outcome) for c in checks] == [
+        ("block", "sac-sbx", "no loss (tie)"), ("ar1-100", "sac-sbx", "no loss (tie)"),
+        ("half-busy", "sac-sbx-100k", "loss"), ("strong-inr", "sac-sbx-100k", "gain")]
+    assert checks[-1].preliminary and not checks[0].preliminary
+    text = "\n".join(memory_section([block, both, later, short]))
+    assert ("- **sac-sbx-log-h10f:** a loss on half-busy; no loss on block, ar1-100; "
+            "not settled yet on strong-inr.") in text
+    assert "| sac-sbx-log-h10f | strong-inr |" in text and "gain (preliminary) |" in text
+    # no loss everywhere it is checked, but a scenario still unlanded keeps the verdict open
+    pending = scen("block-5", base, "sac-sbx-100k")
+    pending.learners.pop()
+    pending.unstarted["sac-sbx-log-h10f"] = 5
+    text = "\n".join(memory_section([block, pending]))
+    assert "no loss on block; not settled yet on block-5." in text
+    assert "no loss on any scenario" not in text
+    assert "no loss on any scenario it is checked on" in "\n".join(memory_section([block]))
+    assert memory_section([ScenarioResult("block", "", 1000, 500, refs, [])]) == []
+
+
+def test_each_history_learner_has_planned_memoryless_versions_on_its_backend() -> None:
+    from linkadapt.study.evidence._plan import HISTORY_LEARNERS, MEMORYLESS_VERSIONS, seed_plans
+    from linkadapt.study.evidence._scenarios_info import _stands_for
+
+    assert set(MEMORYLESS_VERSIONS) == set(HISTORY_LEARNERS)
+    plans = seed_plans("sqlite:///x.db", "r")
+    by = {x.label: x.config for x in plans}
+    for label, versions in MEMORYLESS_VERSIONS.items():
+        mine = [c for lab, c in by.items() if lab.split("/")[0] == label]
+        for v in versions:
+            theirs = [c for lab, c in by.items() if lab.split("/")[0] == v]
+            assert theirs, v  # planned, so the check can land
+            for c in theirs:
+                assert c.scenario.obs_history == 0 and not c.scenario.obs_change_flag
+                assert c.agent == mine[0].agent
+                if v == versions[0]:  # the same learner, on the plain observation
+                    assert c.backend == mine[0].backend
+            if v != versions[0]:  # the others stand in as its adopted twins
+                assert _stands_for(v, versions[0]), v
+        # on every scenario the history learner trains, some memoryless version trains too
+        # (ppo-lstm's PPO trains only on the scenario plan's first two scenarios)
+        scen = {lab.split("/")[1] for lab in by if lab.split("/")[0] == label}
+        have = {lab.split("/")[1] for lab in by if lab.split("/")[0] in versions}
+        assert scen <= have or label == "ppo-lstm", (label, scen - have)
