@@ -22,6 +22,7 @@ from ._judge import DEPENDENCE_DB
 from ._judge import fmt_fixed as _f
 from ._plan import (
     CHEAPER_TWINS,
+    MEMORYLESS_VERSIONS,
     OTHER_SEEDS,
     QL_TRAIN_EPISODES,
     SCENARIO_ORDER,
@@ -137,23 +138,46 @@ def memory_section(results: list[ScenarioResult],
                      f"{_iv(c.memoryless.iqm)} ({len(c.memoryless.seeds)}/"
                      f"{c.memoryless.planned}) | {poi} | {c.outcome}{note} |")
     lines.append("")
-    for algo in dict.fromkeys(c.learner.algo for c in checks):
-        mine = [c for c in checks if c.learner.algo == algo]
-        settled = [c for c in mine if not c.preliminary and c.comparison is not None]
-        open_ = [c.scenario for c in mine if c not in settled] + [
-            r.name for r in results if algo in r.unstarted]
-        lost = [c.scenario for c in settled if c.outcome == "loss"]
-        kept = [c.scenario for c in settled if c.outcome != "loss"]
-        gained = [c.scenario for c in settled if c.outcome == "gain"]
-        said = "; ".join(x for x in (
-            f"a loss on {', '.join(lost)}" if lost else "",
-            f"no loss on {', '.join(kept)}" if kept else "",
-            f"a gain on {', '.join(gained)}" if gained else "",
-            f"not settled yet on {', '.join(open_)}" if open_ else "") if x)
-        whole = (" — no loss on any scenario it is checked on" if not lost and not open_
-                 else "")
-        lines.append(f"- **{algo}:** {said}{whole}.")
+    for label, versions in MEMORYLESS_VERSIONS.items():
+        line = _memory_summary(label, versions, results, checks)
+        if line:
+            lines.append(line)
     return [*lines, ""]
+
+
+def _memory_summary(label: str, versions: tuple[str, ...], results: list[ScenarioResult],
+                    checks: list[MemoryCheck]) -> str:
+    """One history learner across the suite: where it is settled (a loss, no loss, a gain),
+    where the check waits for seeds, and where no memoryless version is planned at all; empty
+    when the learner is planned nowhere in ``results``. "No loss on any scenario" needs every
+    planned scenario settled."""
+    mine = {c.scenario: c for c in checks if c.learner.algo == label}
+    settled, waiting, unchecked = [], [], []
+    for r in results:
+        algos = {lr.algo for lr in r.learners} | set(r.unstarted)
+        if label not in algos:
+            continue
+        c = mine.get(r.name)
+        if c is not None and c.comparison is not None and not c.preliminary:
+            settled.append(c)
+        elif c is not None or any(v in algos for v in versions):
+            waiting.append(r.name)
+        else:
+            unchecked.append(r.name)
+    if not (settled or waiting or unchecked):
+        return ""
+    lost = [c.scenario for c in settled if c.outcome == "loss"]
+    kept = [c.scenario for c in settled if c.outcome != "loss"]
+    gained = [c.scenario for c in settled if c.outcome == "gain"]
+    said = "; ".join(x for x in (
+        f"a loss on {', '.join(lost)}" if lost else "",
+        f"no loss on {', '.join(kept)}" if kept else "",
+        f"a gain on {', '.join(gained)}" if gained else "",
+        f"not settled yet on {', '.join(waiting)}" if waiting else "",
+        f"no memoryless version planned on {', '.join(unchecked)}" if unchecked else "") if x)
+    whole = (" — no loss on any scenario it trains on" if kept and not (lost or waiting or
+                                                                         unchecked) else "")
+    return f"- **{label}:** {said}{whole}."
 
 
 def scenario_section(r: ScenarioResult, figure: str | None = None) -> list[str]:

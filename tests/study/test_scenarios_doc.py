@@ -519,8 +519,14 @@ def test_memory_check_sets_each_history_learner_against_its_memoryless_version()
     text = "\n".join(memory_section([block, pending]))
     assert "no loss on block; not settled yet on block-5." in text
     assert "no loss on any scenario" not in text
-    assert "no loss on any scenario it is checked on" in "\n".join(memory_section([block]))
+    assert "no loss on block — no loss on any scenario it trains on." in "\n".join(
+        memory_section([block]))
     assert memory_section([ScenarioResult("block", "", 1000, 500, refs, [])]) == []
+    # a learner with history where no memoryless version is planned is said so, not passed
+    lstm = ScenarioResult("ar1-500", "", 1000, 500, refs, [
+        _learner("ppo-lstm", _scores(base), refs)])
+    text = "\n".join(memory_section([block, lstm]))
+    assert "- **ppo-lstm:** no memoryless version planned on ar1-500." in text
 
 
 def test_each_history_learner_has_planned_memoryless_versions_on_its_backend() -> None:
