@@ -22,7 +22,6 @@ from ._judge import DEPENDENCE_DB
 from ._judge import fmt_fixed as _f
 from ._plan import (
     CHEAPER_TWINS,
-    MEMORYLESS_VERSIONS,
     OTHER_SEEDS,
     QL_TRAIN_EPISODES,
     SCENARIO_ORDER,
@@ -41,6 +40,7 @@ from ._scenarios_info import (
     hv_box,
     judged_models,
     memory_checks,
+    memory_status,
     scenarios_info,
     seed_rows,
 )
@@ -112,72 +112,70 @@ def backend_checks(r: ScenarioResult) -> list[str]:
     return out
 
 
+#: How a scenario's check reads in its row, settled.
+_MEMORY_ROW = {"loss": "loss", "tie": "no loss (tie)", "gain": "gain",
+               "no interval": "no interval (fewer than 2 seeds)"}
+#: X's verdict against Y, as a change that memory brought.
+_VERDICT = {"worse": "loss", "better": "gain", "tie": "tie"}
+#: How a group of scenarios reads in a learner's summary line.
+_MEMORY_GROUP = {"loss": "a loss on", "never feasible": "a seed never feasible on",
+                 "tie": "a tie on", "gain": "a gain on",
+                 "memoryless never feasible": "its memoryless version never feasible on",
+                 "no interval": "no interval on", "waiting": "not settled yet on",
+                 "unchecked": "no memoryless version planned on"}
+
+
+def _memory_row(c: MemoryCheck) -> str:
+    lr, ml = c.learner, c.memoryless
+    if c.status == "waiting":
+        said = (f"{_VERDICT[c.comparison.verdict]} so far (preliminary)"
+                if c.comparison is not None else "waiting for seeds")
+    elif c.status in ("never feasible", "memoryless never feasible"):
+        who = lr if c.status == "never feasible" else ml
+        said = (f"{'its memoryless version: ' if who is ml else ''}"
+                f"{len(who.seeds) - len(who.edges)} of {len(who.seeds)} seeds never feasible")
+    else:
+        said = _MEMORY_ROW[c.status]
+
+    def side(x: Any) -> str:
+        return f"{_iv(x.iqm)} ({len(x.edges)} feasible of {len(x.seeds)}/{x.planned})"
+
+    poi = _poi(c.comparison.poi) if c.comparison is not None else "–"
+    return (f"| {lr.algo} | {c.scenario} | {side(lr)} | {ml.algo}"
+            f"{' (stand-in)' if c.stand_in else ''} | {side(ml)} | {poi} | {said} |")
+
+
 def memory_section(results: list[ScenarioResult],
                    checks: list[MemoryCheck] | None = None) -> list[str]:
     """Issue 19's no-loss check across the suite: each learner with history against its
     memoryless version, one row per scenario both have landed on, then a line per learner
-    saying on which scenarios it is settled, lost, or not yet measured."""
+    over every scenario it is planned on (``memory_status``)."""
     checks = memory_checks(results) if checks is None else checks
     if not checks:
         return []
-    lines = ["## Does memory ever cost? Each learner with history against its memoryless "
+    lines = ["## Does history ever cost? Each learner with history against its memoryless "
              "version", "",
              "Issue 19 asks that a learner with history show no loss against its memoryless "
              "version on any scenario of the suite. Each row sets the two learners' edge "
              "energies side by side on that scenario's common test slots. A loss needs the two "
-             "95 % IQM intervals apart, with the history learner's above. Overlapping "
-             "intervals are a tie: no loss, and no gain either.", "",
+             "95 % IQM intervals apart, with the history learner's above; overlapping "
+             "intervals are a tie: no loss, and no gain either. A seed that never reaches "
+             "feasibility is a failure the intervals cannot show, and is named. A check "
+             "settles once every planned seed of both learners has landed. The memoryless "
+             "version is the same learner on the plain observation; a stand-in is its adopted "
+             "twin at 100,000 slots (both its checks passed), where only that trains. "
+             "`sac-sbx-log-h10f` also differs from `sac-sbx` in its ω1 scale (log, a tie with "
+             "the linear one on block).", "",
              "| learner with history | scenario | its edge IQM [95 % CI] (seeds) | memoryless "
              "version | its edge IQM [95 % CI] (seeds) | P(history better) | outcome |",
              "|---|---|---|---|---|---|---|"]
-    for c in checks:
-        poi = _poi(c.comparison.poi) if c.comparison is not None else "–"
-        note = " (preliminary)" if c.preliminary and c.comparison is not None else ""
-        lines.append(f"| {c.learner.algo} | {c.scenario} | {_iv(c.learner.iqm)} "
-                     f"({len(c.learner.seeds)}/{c.learner.planned}) | {c.memoryless.algo} | "
-                     f"{_iv(c.memoryless.iqm)} ({len(c.memoryless.seeds)}/"
-                     f"{c.memoryless.planned}) | {poi} | {c.outcome}{note} |")
+    lines += [_memory_row(c) for c in checks]
     lines.append("")
-    for label, versions in MEMORYLESS_VERSIONS.items():
-        line = _memory_summary(label, versions, results, checks)
-        if line:
-            lines.append(line)
+    for st in memory_status(results, checks):
+        said = "; ".join(f"{_MEMORY_GROUP[k]} {', '.join(v)}" for k, v in st.scenarios.items())
+        whole = " — no loss on any scenario it trains on" if st.no_loss_anywhere else ""
+        lines.append(f"- **{st.label}:** {said}{whole}.")
     return [*lines, ""]
-
-
-def _memory_summary(label: str, versions: tuple[str, ...], results: list[ScenarioResult],
-                    checks: list[MemoryCheck]) -> str:
-    """One history learner across the suite: where it is settled (a loss, no loss, a gain),
-    where the check waits for seeds, and where no memoryless version is planned at all; empty
-    when the learner is planned nowhere in ``results``. "No loss on any scenario" needs every
-    planned scenario settled."""
-    mine = {c.scenario: c for c in checks if c.learner.algo == label}
-    settled, waiting, unchecked = [], [], []
-    for r in results:
-        algos = {lr.algo for lr in r.learners} | set(r.unstarted)
-        if label not in algos:
-            continue
-        c = mine.get(r.name)
-        if c is not None and c.comparison is not None and not c.preliminary:
-            settled.append(c)
-        elif c is not None or any(v in algos for v in versions):
-            waiting.append(r.name)
-        else:
-            unchecked.append(r.name)
-    if not (settled or waiting or unchecked):
-        return ""
-    lost = [c.scenario for c in settled if c.outcome == "loss"]
-    kept = [c.scenario for c in settled if c.outcome != "loss"]
-    gained = [c.scenario for c in settled if c.outcome == "gain"]
-    said = "; ".join(x for x in (
-        f"a loss on {', '.join(lost)}" if lost else "",
-        f"no loss on {', '.join(kept)}" if kept else "",
-        f"a gain on {', '.join(gained)}" if gained else "",
-        f"not settled yet on {', '.join(waiting)}" if waiting else "",
-        f"no memoryless version planned on {', '.join(unchecked)}" if unchecked else "") if x)
-    whole = (" — no loss on any scenario it trains on" if kept and not (lost or waiting or
-                                                                         unchecked) else "")
-    return f"- **{label}:** {said}{whole}."
 
 
 def scenario_section(r: ScenarioResult, figure: str | None = None) -> list[str]:

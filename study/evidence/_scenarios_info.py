@@ -21,6 +21,7 @@ import numpy as np
 from optuna.trial import TrialState
 
 from linkadapt.analysis import (
+    SeedComparison,
     compare_seeds,
     hypervolume_seeds,
     poi_interval,
@@ -244,42 +245,104 @@ def scenario_result(storage_url: str, scenario: str, results: str = "") -> Scena
 class MemoryCheck:
     """Issue 19's no-loss check on one scenario: a learner with history against its
     memoryless version (``MEMORYLESS_VERSIONS``), both on that scenario's common test slots.
-    ``comparison`` is the history learner's (X's) and is None until both have an interval."""
+    ``comparison`` is the history learner's (X's), None unless both have an interval;
+    ``stand_in`` says the memoryless version is an adopted twin of the first one (fewer slots),
+    not that learner itself."""
 
     scenario: str
     learner: LearnerResult
     memoryless: LearnerResult
-    comparison: Any = None  # SeedComparison
+    stand_in: bool = False
+    comparison: SeedComparison | None = None
 
     @property
     def preliminary(self) -> bool:
         return self.learner.preliminary or self.memoryless.preliminary
 
     @property
-    def outcome(self) -> str:
-        """"loss" when the history learner's whole IQM interval lies above the memoryless
-        one's, "gain" below it, "no loss (tie)" when they overlap; "no interval yet" before."""
+    def status(self) -> str:
+        """"waiting" while a planned seed of either has not landed; once all have:
+        "never feasible" (a history seed reached no edge: a loss the intervals cannot show),
+        "memoryless never feasible", "no interval" (fewer than 2 seeds planned), or, from the
+        two 95 % intervals, "loss" (wholly above), "gain" (wholly below) or "tie"."""
+        if self.preliminary:
+            return "waiting"
+        if not self.learner.all_feasible:
+            return "never feasible"
+        if not self.memoryless.all_feasible:
+            return "memoryless never feasible"
         if self.comparison is None:
-            return "no interval yet"
-        return {"worse": "loss", "better": "gain"}.get(self.comparison.verdict, "no loss (tie)")
+            return "no interval"
+        return {"worse": "loss", "better": "gain"}.get(self.comparison.verdict, "tie")
+
+
+#: The order a learner's scenarios are told in, worst first; "unchecked": no memoryless
+#: version is planned there.
+MEMORY_STATUSES = ("loss", "never feasible", "tie", "gain", "memoryless never feasible",
+                   "no interval", "waiting", "unchecked")
+
+
+@dataclass(frozen=True)
+class MemoryStatus:
+    """One learner with history across the suite: status -> the scenarios in it, over every
+    scenario it is planned on (landed or not)."""
+
+    label: str
+    scenarios: dict[str, list[str]]
+
+    @property
+    def no_loss_anywhere(self) -> bool:
+        """Every scenario it is planned on settled as a tie or a gain (none still waiting,
+        none unchecked, no seed never feasible)."""
+        return bool(self.scenarios) and set(self.scenarios) <= {"tie", "gain"}
+
+
+def _planned_here(r: ScenarioResult) -> set[str]:
+    return {lr.algo for lr in r.learners} | set(r.unstarted)
 
 
 def memory_checks(results: list[ScenarioResult]) -> list[MemoryCheck]:
-    """Every (history learner, scenario) the storage holds, against the first of its
-    memoryless versions trained on that scenario; learner order, then scenario order."""
+    """Every (history learner, scenario) both sides have landed on, against the first of its
+    memoryless versions *planned* there (landed or not, so a check never switches baseline
+    when a seed lands); learner order, then scenario order. Each comparison is its own
+    bootstrap with the doc's settings (the pairs of ``ScenarioResult`` hold the same, in
+    either order)."""
     out = []
     for label, versions in MEMORYLESS_VERSIONS.items():
         for r in results:
             by = {lr.algo: lr for lr in r.learners}
-            base = next((by[v] for v in versions if v in by), None)
-            if label not in by or base is None:
+            base = next((v for v in versions if v in _planned_here(r)), None)
+            if label not in by or base not in by:
                 continue
-            lr = by[label]
+            lr, ml = by[label], by[base]
             cmp = None
-            if lr.iqm is not None and base.iqm is not None:
-                cmp = compare_seeds({"edge": lr.edges}, {"edge": base.edges}, better="lower",
+            if lr.iqm is not None and ml.iqm is not None:
+                cmp = compare_seeds({"edge": lr.edges}, {"edge": ml.edges}, better="lower",
                                     rng=BOOT_SEED, n_resamples=N_RESAMPLES)
-            out.append(MemoryCheck(r.name, lr, base, cmp))
+            out.append(MemoryCheck(r.name, lr, ml, base != versions[0], cmp))
+    return out
+
+
+def memory_status(results: list[ScenarioResult],
+                  checks: list[MemoryCheck]) -> list[MemoryStatus]:
+    """Each learner of ``MEMORYLESS_VERSIONS`` planned on some scenario of ``results``: where
+    its check is settled (and how), waiting for seeds of either side, or impossible (no
+    memoryless version planned)."""
+    out = []
+    for label, versions in MEMORYLESS_VERSIONS.items():
+        mine = {c.scenario: c for c in checks if c.learner.algo == label}
+        where: dict[str, list[str]] = {}
+        for r in results:
+            planned = _planned_here(r)
+            if label not in planned:
+                continue
+            c = mine.get(r.name)
+            st = (c.status if c is not None else
+                  "waiting" if any(v in planned for v in versions) else "unchecked")
+            where.setdefault(st, []).append(r.name)
+        if where:
+            out.append(MemoryStatus(label, {k: where[k] for k in MEMORY_STATUSES
+                                            if k in where}))
     return out
 
 

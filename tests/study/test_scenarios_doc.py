@@ -479,54 +479,77 @@ def test_plan_cost_projects_each_learner_on_its_cheapest_measured_twin() -> None
 
 
 def test_memory_check_sets_each_history_learner_against_its_memoryless_version() -> None:
-    """Issue 19's no-loss check: the first memoryless version a scenario has (sac-sbx, else
-    its adopted twin sac-sbx-100k), a loss only when the intervals lie apart, and a learner
-    with scenarios still landing is never said to show no loss anywhere."""
+    """Issue 19's no-loss check: the first memoryless version *planned* on a scenario
+    (sac-sbx, else its stand-in sac-sbx-100k), a loss only when the intervals lie apart, a
+    seed never feasible named as such, and "no loss on any scenario" only when every scenario
+    the learner trains on is settled as a tie or a gain."""
     from linkadapt.study.evidence._scenarios_doc import memory_section
     from linkadapt.study.evidence._scenarios_info import (
         ScenarioResult,
         _learner,
         memory_checks,
+        memory_status,
     )
 
     refs = _refs(fbl_la=0.072, causal=0.0313, const=0.24)
     base = [0.030, 0.033, 0.029, 0.034, 0.031]
+    tie = [0.031, 0.030, 0.029, 0.033, 0.032]
 
-    def scen(name: str, hist: list[float], memoryless: str, **unstarted: int) -> ScenarioResult:
-        return ScenarioResult(name, "", 1000, 500, refs, [
-            _learner(memoryless, _scores(base), refs),
-            _learner("sac-sbx-log-h10f", _scores(hist), refs)], unstarted=unstarted)
+    def scen(name: str, hist: list[float | None] | None, memoryless: str,
+             mem: list[float | None] = base, **unstarted: int) -> ScenarioResult:
+        learners = [_learner(memoryless, _scores(mem), refs)]
+        if hist is not None:
+            learners.append(_learner("sac-sbx-log-h10f", _scores(hist), refs))
+        return ScenarioResult(name, "", 1000, 500, refs, learners, unstarted=unstarted)
 
-    block = scen("block", [0.031, 0.030, 0.029, 0.033, 0.032], "sac-sbx")  # overlaps: a tie
+    def summary(*rs: ScenarioResult) -> str:
+        return next(x for x in memory_section(list(rs)) if x.startswith("- **sac-sbx-log"))
+
+    block = scen("block", tie, "sac-sbx")
     later = scen("half-busy", [0.050, 0.052, 0.051, 0.049, 0.053], "sac-sbx-100k")  # above
+    gain = scen("block-5", [0.020, 0.021, 0.019, 0.022, 0.020], "sac-sbx-100k")
     short = scen("strong-inr", [0.020, 0.021], "sac-sbx-100k")  # 2 of 5 seeds
-    # a scenario with both memoryless versions uses the one alike in budget (sac-sbx)
+    # with both planned, the one alike in budget (sac-sbx) is the baseline
     both = ScenarioResult("ar1-100", "", 1000, 500, refs, [
         _learner("sac-sbx-100k", _scores([0.09] * 5), refs), *block.learners])
-    checks = memory_checks([block, both, later, short])
-    assert [(c.scenario, c.memoryless.algo, c.outcome) for c in checks] == [
-        ("block", "sac-sbx", "no loss (tie)"), ("ar1-100", "sac-sbx", "no loss (tie)"),
-        ("half-busy", "sac-sbx-100k", "loss"), ("strong-inr", "sac-sbx-100k", "gain")]
-    assert checks[-1].preliminary and not checks[0].preliminary
-    text = "\n".join(memory_section([block, both, later, short]))
-    assert ("- **sac-sbx-log-h10f:** a loss on half-busy; no loss on block, ar1-100; "
-            "not settled yet on strong-inr.") in text
-    assert "| sac-sbx-log-h10f | strong-inr |" in text and "gain (preliminary) |" in text
-    # no loss everywhere it is checked, but a scenario still unlanded keeps the verdict open
-    pending = scen("block-5", base, "sac-sbx-100k")
-    pending.learners.pop()
-    pending.unstarted["sac-sbx-log-h10f"] = 5
-    text = "\n".join(memory_section([block, pending]))
-    assert "no loss on block; not settled yet on block-5." in text
-    assert "no loss on any scenario" not in text
-    assert "no loss on block — no loss on any scenario it trains on." in "\n".join(
-        memory_section([block]))
+    checks = memory_checks([block, both, later, gain, short])
+    assert [(c.scenario, c.memoryless.algo, c.stand_in, c.status) for c in checks] == [
+        ("block", "sac-sbx", False, "tie"), ("ar1-100", "sac-sbx", False, "tie"),
+        ("half-busy", "sac-sbx-100k", True, "loss"), ("block-5", "sac-sbx-100k", True, "gain"),
+        ("strong-inr", "sac-sbx-100k", True, "waiting")]
+    text = "\n".join(memory_section([block, both, later, gain, short]))
+    assert ("- **sac-sbx-log-h10f:** a loss on half-busy; a tie on block, ar1-100; a gain on "
+            "block-5; not settled yet on strong-inr.") in text
+    assert "| sac-sbx-100k (stand-in) |" in text and "| gain so far (preliminary) |" in text
+    assert "no loss on any" not in text
+    # everything settled as a tie or a gain: the whole claim, and only then
+    assert summary(block, gain).endswith("— no loss on any scenario it trains on.")
+    for spoiler in (later,  # a settled loss
+                    scen("half-busy", tie, "sac-sbx-100k", mem=base[:2]),  # memoryless short
+                    scen("half-busy", [*tie[:4], None], "sac-sbx-100k"),  # never feasible
+                    scen("half-busy", None, "sac-sbx-100k", **{"sac-sbx-log-h10f": 5})):
+        assert "no loss on any" not in summary(block, spoiler), spoiler.learners
+    assert "a seed never feasible on half-busy" in summary(
+        block, scen("half-busy", [*tie[:4], None], "sac-sbx-100k"))
+    assert "1 of 5 seeds never feasible" in "\n".join(memory_section(
+        [scen("half-busy", [*tie[:4], None], "sac-sbx-100k")]))
+    # sac-sbx planned but unlanded: the check waits for it, never settles on the stand-in
+    early = ScenarioResult("ar1-100", "", 1000, 500, refs, [
+        _learner("sac-sbx-100k", _scores(base), refs),
+        _learner("sac-sbx-log-h10f", _scores(tie), refs)], unstarted={"sac-sbx": 5})
+    assert [c.scenario for c in memory_checks([block, early])] == ["block"]
+    (st,) = memory_status([block, early], memory_checks([block, early]))
+    assert st.scenarios == {"tie": ["block"], "waiting": ["ar1-100"]} and not st.no_loss_anywhere
     assert memory_section([ScenarioResult("block", "", 1000, 500, refs, [])]) == []
     # a learner with history where no memoryless version is planned is said so, not passed
     lstm = ScenarioResult("ar1-500", "", 1000, 500, refs, [
         _learner("ppo-lstm", _scores(base), refs)])
     text = "\n".join(memory_section([block, lstm]))
     assert "- **ppo-lstm:** no memoryless version planned on ar1-500." in text
+    ppo = ScenarioResult("block", "", 1000, 500, refs, [_learner("ppo", _scores(base), refs),
+                                                         _learner("ppo-lstm", _scores(tie), refs)])
+    text = "\n".join(memory_section([ppo, lstm]))
+    assert ("- **ppo-lstm:** a tie on block; no memoryless version planned on ar1-500.") in text
 
 
 def test_each_history_learner_has_planned_memoryless_versions_on_its_backend() -> None:
@@ -538,6 +561,7 @@ def test_each_history_learner_has_planned_memoryless_versions_on_its_backend() -
     by = {x.label: x.config for x in plans}
     for label, versions in MEMORYLESS_VERSIONS.items():
         mine = [c for lab, c in by.items() if lab.split("/")[0] == label]
+        assert mine, f"{label} is not planned"
         for v in versions:
             theirs = [c for lab, c in by.items() if lab.split("/")[0] == v]
             assert theirs, v  # planned, so the check can land
