@@ -2,8 +2,9 @@
 
 from __future__ import annotations
 
+import contextlib
 import io
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -206,6 +207,24 @@ def _deterministic_forward(policy: BasePolicy) -> Callable[[torch.Tensor], torch
     return None
 
 
+@contextlib.contextmanager
+def one_torch_thread() -> Iterator[None]:
+    """Run the block on one torch thread, then restore the process's count.
+
+    A policy's actions must not depend on the process it runs in: MKL's float32 GEMM sums in
+    another order on two threads than on one on some CPUs (seen on an AMD EPYC: a trial's
+    energy and a standalone ``evaluate`` of its model apart by 2e-9, relative), and the trial
+    workers run on one thread (``_worker``), as every evaluation here does then."""
+    before = torch.get_num_threads()
+    if before != 1:
+        torch.set_num_threads(1)
+    try:
+        yield
+    finally:
+        if before != 1:
+            torch.set_num_threads(before)
+
+
 class PredictPolicy:
     """The batched policy through ``model.predict``: the reference the fast path must equal."""
 
@@ -218,7 +237,8 @@ class PredictPolicy:
         pass
 
     def act(self, obs: np.ndarray, gain: np.ndarray | None = None) -> np.ndarray:
-        return self.model.predict(obs, deterministic=True)[0]
+        with one_torch_thread():
+            return self.model.predict(obs, deterministic=True)[0]
 
 
 class SB3Policy:
@@ -254,6 +274,10 @@ class SB3Policy:
         self._state, self._start = None, np.ones(n, dtype=bool)
 
     def act(self, obs: np.ndarray, gain: np.ndarray | None = None) -> np.ndarray:
+        with one_torch_thread():
+            return self._act(obs)
+
+    def _act(self, obs: np.ndarray) -> np.ndarray:
         if self._recurrent:
             action, self._state = self.model.predict(
                 obs, state=self._state, episode_start=self._start, deterministic=True)

@@ -83,3 +83,35 @@ def test_recurrent_policy_carries_one_state_per_episode_as_predict_does() -> Non
     # a second run of the same policy object starts from a fresh state again
     again = simulate(SB3Policy(model), cfg, episodes=7, seed=4, record=True)
     np.testing.assert_array_equal(again.slots.action, rec.slots.action)
+
+
+@pytest.mark.parametrize("algo", ["sac", "ppo-lstm"])
+def test_actions_run_on_one_torch_thread_whatever_the_process_has(algo: str) -> None:
+    """A trial's actions and a standalone ``evaluate`` of its model must agree bit for bit;
+    on some CPUs MKL sums in another order on two threads, so every batched act runs on one
+    torch thread (the trial workers' count) and gives the process its own count back."""
+    import torch
+
+    cfg = ScenarioConfig()
+    model = _model(algo, cfg)
+    seen: list[int] = []
+    predict = model.predict
+
+    def spy(*args, **kwargs):
+        seen.append(torch.get_num_threads())
+        return predict(*args, **kwargs)
+
+    model.predict = spy  # the recurrent path and PredictPolicy go through predict
+    before = torch.get_num_threads()
+    try:
+        torch.set_num_threads(2)
+        for policy in (SB3Policy(model), PredictPolicy(model)):
+            if policy.__class__ is SB3Policy and algo == "sac":
+                policy._forward = lambda x, f=policy._forward: (
+                    seen.append(torch.get_num_threads()), f(x))[1]
+            policy.reset(64)
+            policy.act(_obs(64, cfg.obs_dim))
+            assert torch.get_num_threads() == 2  # the process keeps its own count
+        assert seen == [1, 1]
+    finally:
+        torch.set_num_threads(before)
