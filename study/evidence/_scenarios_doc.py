@@ -115,8 +115,6 @@ def backend_checks(r: ScenarioResult) -> list[str]:
 #: How a scenario's check reads in its row, settled.
 _MEMORY_ROW = {"loss": "loss", "tie": "no loss (tie)", "gain": "gain",
                "no interval": "no interval (fewer than 2 seeds)"}
-#: X's verdict against Y, as a change that memory brought.
-_VERDICT = {"worse": "loss", "better": "gain", "tie": "tie"}
 #: How a group of scenarios reads in a learner's summary line.
 _MEMORY_GROUP = {"loss": "a loss on", "never feasible": "a seed never feasible on",
                  "tie": "a tie on", "gain": "a gain on",
@@ -128,8 +126,7 @@ _MEMORY_GROUP = {"loss": "a loss on", "never feasible": "a seed never feasible o
 def _memory_row(c: MemoryCheck) -> str:
     lr, ml = c.learner, c.memoryless
     if c.status == "waiting":
-        said = (f"{_VERDICT[c.comparison.verdict]} so far (preliminary)"
-                if c.comparison is not None else "waiting for seeds")
+        said = f"{c.change} so far (preliminary)" if c.change else "waiting for seeds"
     elif c.status in ("never feasible", "memoryless never feasible"):
         who = lr if c.status == "never feasible" else ml
         said = (f"{'its memoryless version: ' if who is ml else ''}"

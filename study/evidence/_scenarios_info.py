@@ -271,8 +271,14 @@ class MemoryCheck:
             return "never feasible"
         if not self.memoryless.all_feasible:
             return "memoryless never feasible"
+        return self.change or "no interval"
+
+    @property
+    def change(self) -> str | None:
+        """What history changed by the two intervals, settled or not: "loss", "tie" or
+        "gain"; None without both intervals."""
         if self.comparison is None:
-            return "no interval"
+            return None
         return {"worse": "loss", "better": "gain"}.get(self.comparison.verdict, "tie")
 
 
