@@ -98,6 +98,18 @@ class ScenarioConfig:
         "it needs, with or without obs_history)",
         sparse=True,
     )
+    obs_change_periods: int = _f(
+        0, "K: append the share of the last K periods in which the observed signal changed at "
+        "this slot's phase (between t−1−qP and t−qP, q = 1..K; unknown counts as changed), "
+        "scaled to [−1, 1]: causal-ctx's phase context (K = 1 is obs_change_flag's bit)",
+        sparse=True,
+    )
+    obs_level: bool = _f(
+        False, "append the episode's running level: the mean of every observed signal of the "
+        "episode so far (column 0's scale, the pre-episode pilot included), causal-ctx's level "
+        "context",
+        sparse=True,
+    )
     ql_bins: int = _f(10, "action grid points per dimension for discrete agents (QL)")
     # ---- the aligned formulation (docs/model.md §5); the defaults are the paper's ----------
     reward: Literal["paper", "aligned"] = _f(
@@ -157,7 +169,8 @@ class ScenarioConfig:
     def obs_dim(self) -> int:
         """Present columns (signal, previous action, run length), then k × history_width."""
         present = 1 + self.action_dim * int(self.obs_prev_action) + int(self.obs_run_length)
-        return present + self.obs_history * self.history_width + int(self.obs_change_flag)
+        return (present + self.obs_history * self.history_width + int(self.obs_change_flag)
+                + int(self.obs_change_periods > 0) + int(self.obs_level))
 
     @property
     def outage_budget(self) -> float:
@@ -341,6 +354,9 @@ def _validate_history(c: ScenarioConfig) -> None:
         raise ConfigError(
             f"obs_history must lie in [0, episode_slots = {c.episode_slots}], got {c.obs_history}"
         )
+    if not 0 <= c.obs_change_periods <= c.episode_slots:
+        raise ConfigError(f"obs_change_periods must lie in [0, episode_slots = "
+                          f"{c.episode_slots}], got {c.obs_change_periods}")
     for flag, needs in (("obs_history_actions", "obs_prev_action"),
                         ("obs_history_outages", "obs_run_length")):
         if getattr(c, flag) and c.obs_history < 1:

@@ -37,6 +37,11 @@ class InXLinkEnv(gym.Env):
       6. [``obs_history_outages``] the outage flags 0/1 of slots t−2, …, t−1−k (k columns).
       7. [``obs_change_flag``] 1 where the signal changed between slots t−1−P and t−P (or the
          first is before the episode), else 0: ``causal-h``'s context (P = ``change_period``).
+      8. [``obs_change_periods`` = K ≥ 1] 2·n/K − 1, n the periods q = 1..K whose signal
+         changed between slots t−1−qP and t−qP (a period before the episode counts as
+         changed): ``causal-ctx``'s phase context.
+      9. [``obs_level``] the mean of column 1 over every slot of the episode so far, the
+         pre-episode pilot included: ``causal-ctx``'s level context.
 
       A past slot before the episode is the pre-episode pilot: its signal, the action
       (1, 1) (ζ_max, M_max) and no outage (docs/model.md §1).
@@ -131,7 +136,7 @@ class InXLinkEnv(gym.Env):
 
         ``_link.observation_step`` on Python scalars, as ``simulate`` runs it on (E,) arrays.
         """
-        if self._k.history or self._k.change_period:
+        if self._k.history or self._k.change_period or self._k.level:
             cols, self._window = observation_step(
                 self._k, cols, a0, a1, run, self._window, SCALAR, done=self._t
             )

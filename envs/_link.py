@@ -53,7 +53,10 @@ class LinkConstants(NamedTuple):
     history: int = 0  # k, obs_history: past slots in the observation
     hist_actions: bool = False  # obs_history_actions
     hist_outages: bool = False  # obs_history_outages
-    change_period: int = 0  # P of obs_change_flag (0: no flag column)
+    change_period: int = 0  # P of the change context (0: neither flag nor share column)
+    change_flag: bool = False  # obs_change_flag's column
+    change_periods: int = 0  # K of obs_change_periods (0: no share column)
+    level: bool = False  # obs_level's column
     change_tol: float = 0.0  # its tolerance in the scaled observation: 2·rounding_db/span
     energy_req: np.ndarray | None = None  # ρ_req(m)·m, the least ζ·m·g per blocklength
     # Sparse table, row l: argmin of energy_req on [i, i + 2^l); None when energy_req falls
@@ -114,7 +117,11 @@ def link_constants(cfg: ScenarioConfig) -> LinkConstants:
         history=int(cfg.obs_history),
         hist_actions=bool(cfg.obs_history_actions),
         hist_outages=bool(cfg.obs_history_outages),
-        change_period=change_period(cfg) if cfg.obs_change_flag else 0,
+        change_period=(change_period(cfg) if cfg.obs_change_flag or cfg.obs_change_periods
+                       else 0),
+        change_flag=bool(cfg.obs_change_flag),
+        change_periods=int(cfg.obs_change_periods),
+        level=bool(cfg.obs_level),
         change_tol=2.0 * rounding_db(cfg) / (cfg.obs_high_db - cfg.obs_low_db),
         energy_req=energy_req,
         energy_argmin=None if decreasing else _argmin_table(energy_req),
@@ -346,6 +353,42 @@ def change_flag(k: LinkConstants, signal: list, done: int):
     return 1.0 * changed(signal[p - 1], signal[p], k.change_tol)
 
 
+def change_share(k: LinkConstants, signal: list, done: int):
+    """``obs_change_periods``' column: the share of the last K periods whose signal changed at
+    this slot's phase, 2·n/K − 1 with n = #{q ≤ K: x_{t−qP} ≠ x_{t−1−qP}} (a period not yet
+    seen counts as changed, as :func:`change_flag`'s "not known"). ``signal`` is
+    [x_{t−1}, x_{t−2}, …] with at least K·P + 1 entries; ``done`` as in :func:`change_flag`.
+    The kernel of ``causal-ctx``'s phase context (``_causal.phase_counts``)."""
+    p, n = k.change_period, 0.0
+    for q in range(1, k.change_periods + 1):
+        n = n + (1.0 if done < q * p else 1.0 * changed(signal[q * p - 1], signal[q * p],
+                                                         k.change_tol))
+    return 2.0 * n / k.change_periods - 1.0
+
+
+def _context_step(k: LinkConstants, out: list, x, lags: list | None, level: tuple | None,
+                  done: int) -> tuple[list | None, tuple | None]:
+    """Append the change and level columns of signal ``x`` to ``out``; the next state.
+
+    ``lags`` holds the signal's last max(1, K)·P values before ``x`` (None at reset, where
+    the pre-episode pilot fills them, the history's reset rule); ``level`` (Σx, n) of every
+    signal of the episode before ``x`` (None at reset)."""
+    if k.change_period:
+        fresh = lags is None
+        if fresh:
+            lags = [x] * (k.change_period * max(1, k.change_periods))
+        sig = [x, *lags]
+        if k.change_flag:
+            out.append(change_flag(k, sig, done))
+        if k.change_periods:
+            out.append(change_share(k, sig, done))
+        lags = lags if fresh else sig[:-1]
+    if k.level:  # a running sum: the same float64 additions in the env and the simulator
+        level = (x, 1) if level is None else (level[0] + x, level[1] + 1)
+        out.append(level[0] / level[1])
+    return lags, level
+
+
 def observation_step(
     k: LinkConstants, cols: list, a0, a1, run, window: list | None, ops: Ops = ARRAY,
     done: int = 0,
@@ -358,17 +401,15 @@ def observation_step(
     on in slot t), then per action component the same k slots, then their outage flags.
     ``window`` holds the slots before this one; None at reset, where the pre-episode pilot
     fills it (the pilot is also the slot before the pilot, so the next window is the same).
-    ``done``: slots already played, for ``obs_change_flag``'s last column (:func:`change_flag`);
-    with the flag the window is a pair (history columns or None, the signal's last P lags).
+    ``done``: slots already played, for the change columns (:func:`change_flag`,
+    :func:`change_share`); with a change or level column the window is a triple (history
+    columns or None, the signal's lags, the running level's state), :func:`_context_step`'s.
     """
-    if k.change_period:
-        hist, lags = window if window is not None else (None, None)
+    if k.change_period or k.level:
+        hist, lags, level = window if window is not None else (None, None, None)
         out, hist = _history_step(k, cols, a0, a1, run, hist, ops)
-        fresh = lags is None
-        if fresh:  # the pre-episode pilot in every lag, as the history's reset rule
-            lags = [cols[0]] * k.change_period
-        out.append(change_flag(k, [cols[0], *lags], done))
-        return out, (hist, lags if fresh else [cols[0], *lags[:-1]])
+        lags, level = _context_step(k, out, cols[0], lags, level, done)
+        return out, (hist, lags, level)
     return _history_step(k, cols, a0, a1, run, window, ops)
 
 

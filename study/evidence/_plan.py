@@ -78,7 +78,17 @@ HISTORY_LEARNERS: dict[str, tuple[str, dict[str, object], dict[str, object]]] = 
     # 0.0225–0.0468 on block, the worst where the edge sat at the thin end of its ω1 input
     "sac-sbx-log-h10f": ("sac", {"obs_history": 10, "obs_change_flag": True},
                          {"backend": "sbx", "w1_scale": "log"}),
+    # causal-ctx's information: h10f, the share of changes at this phase over 3 periods and
+    # the episode's running level; at the adopted twin's budget (SBX, 100,000 slots)
+    "sac-sbx-ctx": ("sac", {"obs_history": 10, "obs_change_flag": True,
+                            "obs_change_periods": 3, "obs_level": True},
+                    {"backend": "sbx", "w1_scale": "log", "shared_episodes": 200}),
 }
+#: The block-fading scenarios, where the pilot's phase structure can pay (docs/model.md §3.2).
+BLOCK_FADING = ("block", "block-5", "half-busy", "strong-inr")
+#: Learners set against ``causal-ctx`` of their information on ``BLOCK_FADING``: the learner
+#: with its features, and RecurrentPPO (all of the past) on the three beyond block.
+CONTEXT_LEARNERS = ("sac-sbx-ctx",)
 #: The history learner that came closest to its targets, also on the suite's other scenarios:
 #: issue 19 asks that it show no loss against its memoryless version on any of them.
 HISTORY_SUITE_LEARNERS = ("sac-sbx-log-h10f",)
@@ -90,6 +100,7 @@ HISTORY_SUITE_LEARNERS = ("sac-sbx-log-h10f",)
 #: its ω1 scale (log), which tied the linear one on block.
 MEMORYLESS_VERSIONS: dict[str, tuple[str, ...]] = {
     "sac-h11": ("sac", "sac-sbx", "sac-sbx-100k"), "ppo-lstm": ("ppo",),
+    "sac-sbx-ctx": ("sac-sbx-100k",),
     **{label: ("sac-sbx", "sac-sbx-100k")
        for label in ("sac-sbx-h10f", "sac-sbx-flag", "sac-sbx-log-h10f")}}
 #: ``--plan budget`` (issue 19): PPO and A2C per trial at 200,000 slots, the formulation plan's
@@ -211,7 +222,10 @@ def history_plan(storage: str, results: str) -> list[PlannedStudy]:
                        preset="aligned", space="aligned", agent="conditioned",
                        trials=SCENARIO_TRIALS)
     others = tuple(s for s in SCENARIO_ORDER if s not in HISTORY_SCENARIOS)
-    parts = ((HISTORY_SCENARIOS, tuple(HISTORY_LEARNERS)), (others, HISTORY_SUITE_LEARNERS))
+    first = tuple(x for x in HISTORY_LEARNERS if x not in CONTEXT_LEARNERS)
+    parts = ((HISTORY_SCENARIOS, first), (others, HISTORY_SUITE_LEARNERS),
+             (BLOCK_FADING, CONTEXT_LEARNERS),
+             (tuple(s for s in BLOCK_FADING if s not in HISTORY_SCENARIOS), ("ppo-lstm",)))
 
     def study(label: str, scen: str, i: int) -> PlannedStudy:
         algo, extra, kw = HISTORY_LEARNERS[label]

@@ -27,7 +27,8 @@ from linkadapt.envs import (
 )
 from linkadapt.envs._link import observe_history
 
-NEW = ("obs_history", "obs_history_actions", "obs_history_outages", "obs_change_flag")
+NEW = ("obs_history", "obs_history_actions", "obs_history_outages", "obs_change_flag",
+       "obs_change_periods", "obs_level")
 FULL = {"obs_prev_action": True, "obs_run_length": True, "obs_history_actions": True,
         "obs_history_outages": True}
 ALIGNED = formulation("aligned")  # 1-D action, g observed, run length on
@@ -43,6 +44,9 @@ HISTORY_SCENARIOS = [
      "obs_signal": "gain"},  # causal-h's context bit as the last column
     {"obs_history": 3, "obs_change_flag": True, "obs_prev_action": True,
      "obs_history_actions": True},  # the flag's P = 10 lags beyond a 3-slot history
+    {"obs_history": 10, "obs_change_flag": True, "obs_change_periods": 3, "obs_level": True,
+     "obs_run_length": True, "obs_signal": "gain"},  # causal-ctx's information (sac-sbx-ctx)
+    {"obs_change_periods": 2, "obs_level": True},  # 2 periods' share and the level alone
 ]
 POLICIES = [("fbl-la", {"margin_db": 1.0}), ("olla", {}), ("genie", {})]
 
@@ -197,8 +201,11 @@ def test_env_equals_batch_with_history(over, name, params):
     assert np.array_equal(res.slots.obs, obs)
     assert np.array_equal(res.slots.action, act)
     assert np.array_equal(res.slots.reward, rew)
-    hist = res.slots.obs[:, 5:, cfg.obs_dim - cfg.obs_history * cfg.history_width :]
-    if name != "genie" or cfg.obs_signal == "gain":  # genie holds the SINR at ρ_req: constant
+    tail = int(cfg.obs_change_flag) + int(cfg.obs_change_periods > 0) + int(cfg.obs_level)
+    first = cfg.obs_dim - tail - cfg.obs_history * cfg.history_width
+    hist = res.slots.obs[:, 5:, first : cfg.obs_dim - tail]
+    # genie holds the SINR at ρ_req: constant
+    if cfg.obs_history and (name != "genie" or cfg.obs_signal == "gain"):
         assert len(np.unique(hist)) > 20  # the history columns do move
 
 
@@ -318,3 +325,30 @@ def test_change_flag_is_causal_h_s_context_slot_for_slot():
     res10 = simulate(make_reference("fbl-la", with_hist, margin_db=3.0), with_hist, seeds=seeds,
                      record=True)
     assert np.array_equal(res10.slots.obs[:, :, -1], flag)
+
+
+def test_change_share_and_level_by_hand():
+    """``obs_change_periods``' column counts the periods q = 1..K whose pilot changed between
+    slots t−1−qP and t−qP (unknown: changed), scaled 2n/K − 1; ``obs_level`` is the mean of
+    column 0 over the episode so far, the pre-episode pilot included."""
+    from linkadapt.envs import draw_gains
+    from linkadapt.envs._causal import observed_db, rounding_db
+    from linkadapt.envs._link import changed
+
+    cfg = ALIGNED.replace(episode_slots=70, obs_change_periods=3, obs_level=True)
+    assert cfg.obs_dim == 2 + 2
+    seeds = episode_seeds(4, 3)
+    res = simulate(make_reference("fbl-la", cfg, margin_db=3.0), cfg, seeds=seeds, record=True)
+    x = observed_db(cfg, draw_gains(cfg, seeds))  # (E, S + 1), column 0 before the episode
+    share, level = res.slots.obs[:, :, -2], res.slots.obs[:, :, -1]
+    tol = rounding_db(cfg)
+    for j in range(1, cfg.episode_slots + 1):  # slot j observes x_{j−1}
+        n = np.zeros(len(seeds))
+        for q in (1, 2, 3):
+            i = j - 1 - q * 10  # x_{j−qP} against x_{j−1−qP}
+            n += 1.0 if i < 0 else changed(x[:, i + 1], x[:, i], tol)
+        assert np.allclose(share[:, j - 1], 2.0 * n / 3.0 - 1.0)
+        assert np.allclose(level[:, j - 1], _feature(x[:, :j]).mean(axis=1), atol=1e-6)
+    assert len(np.unique(share)) == 4  # n = 0..3 all occur
+    obs, _, _ = _env_run(cfg, "fbl-la", {"margin_db": 3.0}, seeds)
+    assert np.array_equal(obs, res.slots.obs)
