@@ -59,9 +59,9 @@ _FIT_FIELDS = PHYSICS_FIELDS | {"obs_low_db", "obs_high_db", "blocklength"}
 class CausalTable(NamedTuple):
     """The fitted rule of one scenario: B bins of the observed g_{t−1} × 1 + C candidates.
 
-    With a change context (``period`` > 0) the rows are 2·(len(edges_db) + 1): row
-    c·(len(edges_db) + 1) + b for context c (1: the pilot changed one period ago, or it is not
-    known yet) and bin b.
+    With contexts (``contexts`` = C > 1) the rows are C·(len(edges_db) + 1): row
+    c·(len(edges_db) + 1) + b for context c and bin b. causal-h has C = 2 (c = 1: the pilot
+    changed one period ago, or it is not known yet); causal-ctx numbers its own (``_context``).
 
     Candidate 0 gives up (``give_up`` = (ζ, m)); candidate j ≥ 1 backs off by
     ``margin_db[j − 1]``. Along a row energy rises and outage falls (weakly). Arrays are
@@ -76,6 +76,7 @@ class CausalTable(NamedTuple):
     counts: np.ndarray  # (B,) training pairs in each bin
     episodes: int  # training episodes it was fitted on
     period: int = 0  # P of the change context (causal-h); 0: none, and rows are bins only
+    contexts: int = 1  # C: context blocks of rows (2 for causal-h; causal-ctx's product)
 
 
 def observed_db(cfg: ScenarioConfig, gain: np.ndarray) -> np.ndarray:
@@ -244,11 +245,21 @@ def fit_causal(
 @lru_cache(maxsize=64)
 def _fit(cfg: ScenarioConfig, episodes: int, bins: int, step_db: float, seed: int,
          period: int, jump_db: float = 0.0) -> CausalTable:
-    k = link_constants(cfg)
     x, g, ctx = training_pairs(cfg, episodes, seed, period, jump_db)
+    return fit_table(cfg, x, g, ctx.astype(np.int64), 2 if period > 0 else 1, bins, step_db,
+                     episodes, period)
+
+
+def fit_table(cfg: ScenarioConfig, x: np.ndarray, g: np.ndarray, ctx: np.ndarray,
+              contexts: int, bins: int, step_db: float, episodes: int,
+              period: int = 0) -> CausalTable:
+    """The table of training pairs (observed g_{t−1} [dB] ``x``, g_t ``g``, context ``ctx`` in
+    0..``contexts`` − 1), (N,) each: B quantile bins of ``x`` per context, every candidate's
+    empirical outage probability and mean energy per row (read-only arrays)."""
+    k = link_constants(cfg)
     edges = quantile_edges(x, bins)
     per = edges.size + 1
-    nb = per * (2 if period > 0 else 1)
+    nb = per * contexts
     b = bin_index(edges, x) + per * ctx
     margins = margin_grid(cfg, step_db)
     give = give_up_action(k)
@@ -258,7 +269,7 @@ def _fit(cfg: ScenarioConfig, episodes: int, bins: int, step_db: float, seed: in
     energy = np.column_stack([np.full(nb, give[0] * give[1] / cfg.e_max),
                               margin_energy(k, b, x, margins, nb)])
     outage = lost / np.maximum(counts, 1)[:, None]
-    table = CausalTable(edges, margins, give, energy, outage, counts, episodes, period)
+    table = CausalTable(edges, margins, give, energy, outage, counts, episodes, period, contexts)
     for arr in (edges, margins, energy, outage, counts):
         arr.setflags(write=False)
     return table
@@ -280,9 +291,9 @@ def causal_action(
     context: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """(ζ, m) of observed g_{t−1} values ``x_db`` (B,) [dB] under the per-row ``choice``;
-    ``context`` (B,) of 0/1 for a table with a change context."""
+    ``context`` (B,) in 0..C − 1 for a table with C > 1 contexts."""
     row = bin_index(table.edges_db, x_db)
-    if table.period > 0:
+    if table.contexts > 1:
         row = row + (table.edges_db.size + 1) * np.asarray(context, dtype=np.int64)
     j = choice[row]
     margin = table.margin_db[np.maximum(j - 1, 0)]

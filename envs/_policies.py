@@ -24,6 +24,14 @@ from ._causal import (
     observed_db,
 )
 from ._config import ScenarioConfig
+from ._context import (
+    DEFAULT_SETTING,
+    FIT_EPISODES,
+    ContextTracker,
+    context_index,
+    context_setting,
+    fit_context,
+)
 from ._fbl import outage_probability
 from ._link import (
     LinkConstants,
@@ -321,6 +329,45 @@ class CausalHistoryPolicy(CausalPolicy):
         return self._remember(physical_to_action(self.k, zeta, m))[:, : self.cfg.action_dim]
 
 
+class CausalContextPolicy(CausalPolicy):
+    """causal-ctx: ``causal`` per context of its own past pilots (docs/model.md §3.3,
+    ``_context``): the phase of past changes over ``phase_periods`` periods, the size of the
+    change at this phase a period ago (``jump_bins`` bins) and the running level
+    (``level_bins`` bins, of the last ``level_window`` + 1 pilots, 0: the episode). Fitted
+    on ``episodes`` training episodes; one price λ = 10^(``price_db``/10).
+
+    ``setting`` names the defaults of those four (``CTX_SETTINGS``: ``past``, the statistics
+    of the whole episode so far, or ``h10f``, what 11 pilots hold); a field given overrides
+    its setting's. All four at 0 is ``causal``, ``phase_periods=1`` alone ``causal-h``."""
+
+    def __init__(
+        self, cfg: ScenarioConfig, price_db: float = 0.0, episodes: int = FIT_EPISODES,
+        bins: int = 16, seed: int = 0, setting: str = DEFAULT_SETTING,
+        phase_periods: int | None = None, jump_bins: int | None = None,
+        level_bins: int | None = None, level_window: int | None = None, jump_db: float = 0.0,
+    ) -> None:
+        _FromLastSlot.__init__(self, cfg)
+        self.price_db = float(price_db)
+        self.contexts = context_setting({
+            "setting": setting, "phase_periods": phase_periods, "jump_bins": jump_bins,
+            "level_bins": level_bins, "level_window": level_window})
+        self.fitted = fit_context(cfg, self.contexts, episodes, bins, seed=seed,
+                                  jump_db=jump_db)
+        self.table = self.fitted.table
+        self.choice = choose(self.table, self.price_db)
+
+    def reset(self, n: int) -> None:
+        super().reset(n)
+        self._tracker = ContextTracker(self.contexts, change_period(self.cfg),
+                                       self.fitted.tol_db, n)
+
+    def act(self, obs: np.ndarray, gain: np.ndarray | None = None) -> np.ndarray:
+        x = observed_db(self.cfg, self._gain_estimate(obs))
+        ctx = context_index(self.fitted, *self._tracker.push(x))
+        zeta, m = causal_action(self.k, self.table, self.choice, x, ctx)
+        return self._remember(physical_to_action(self.k, zeta, m))[:, : self.cfg.action_dim]
+
+
 REFERENCE_POLICIES: dict[str, type] = {
     "mr": MaxResource,
     "ra": RandomAction,
@@ -330,6 +377,7 @@ REFERENCE_POLICIES: dict[str, type] = {
     "const": ConstantAction,
     "causal": CausalPolicy,
     "causal-h": CausalHistoryPolicy,
+    "causal-ctx": CausalContextPolicy,
 }
 
 class SweepParam(NamedTuple):
@@ -360,6 +408,7 @@ SWEEP_PARAMS: dict[str, SweepParam | None] = {
     # its edges lie at −1.9 to 16.7 dB over the scenario suite (aligned, 200 test episodes).
     "causal": SweepParam("price_db", -40.0, 40.0),
     "causal-h": SweepParam("price_db", -40.0, 40.0),
+    "causal-ctx": SweepParam("price_db", -40.0, 40.0),
 }
 
 

@@ -39,8 +39,8 @@ def build_parser() -> argparse.ArgumentParser:
     for add in (_tools.add_evaluate, _tools.add_scenario, _study.add_run, _study.add_status,
                 _study.add_trials,
                 _evidence.add_report, _study.add_delete, _evidence.add_evidence,
-                _evidence.add_results, _evidence.add_compare, _evidence.add_judge,
-                _evidence.add_robustness,
+                _evidence.add_results, _evidence.add_rejudge, _evidence.add_compare,
+                _evidence.add_judge, _evidence.add_robustness,
                 _tools.add_dashboard, _study.add_demo):
         add(sub)
     return p

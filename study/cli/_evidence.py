@@ -288,3 +288,38 @@ def add_robustness(sub: argparse._SubParsersAction) -> None:
                     "their SHA-256 (default: the one each trial.json names)")
     rb.add_argument("--json", action="store_true", help="machine-readable output")
     rb.set_defaults(func=cmd_robustness)
+
+
+def cmd_rejudge(a: argparse.Namespace) -> int:
+    from linkadapt.study.evidence._rejudge import rejudge, write_scenarios_doc
+    from linkadapt.study.storage import open_storage
+
+    if a.limit is not None and a.limit < 0:
+        raise LinkadaptError("--limit must be >= 0")
+    open_storage(a.storage, create=False)  # a missing storage fails here, in one line
+    if not a.doc_only:
+        done, _ = rejudge(a.storage, a.results, a.judged, labels=a.label or None,
+                          limit=a.limit, progress=_eta_printer())
+        print(f"{len(done)} policies judged into {a.judged}")
+    out = write_scenarios_doc(a.storage, a.results, a.judged, a.out)
+    print(f"verdicts written to {out} and {out.with_suffix('.csv')}")
+    return 0
+
+
+def add_rejudge(sub: argparse._SubParsersAction) -> None:
+    rj = sub.add_parser("rejudge", help="every landed seed study and reference: parameters "
+                        "chosen on validation, reported on two test sets (docs/scenarios.md)")
+    storage_arg(rj, "sqlite:///results/scenarios/scenarios.db", "storage of the seed studies")
+    rj.add_argument("--results", default="results/scenarios",
+                    help="their artifact root (default: %(default)s)")
+    rj.add_argument("--judged", default="results/scenarios/judged",
+                    help="where each judged policy's file goes (default: %(default)s)")
+    rj.add_argument("--out", default="docs/scenarios.md",
+                    help="the verdicts' Markdown; the CSV goes beside it (default: %(default)s)")
+    rj.add_argument("--label", action="append", metavar="LEARNER",
+                    help="judge only these learners' seeds (repeatable; references always)")
+    rj.add_argument("--limit", type=int, default=None, metavar="N",
+                    help="judge at most N policies, then write the doc")
+    rj.add_argument("--doc-only", action="store_true",
+                    help="judge nothing: write the doc from the judged files")
+    rj.set_defaults(func=cmd_rejudge)

@@ -134,7 +134,7 @@ def test_least_energy_exact_over_all_blocklengths(fbl):
 
 def test_make_reference_errors():
     assert set(REFERENCE_POLICIES) == {"mr", "ra", "genie", "fbl-la", "olla", "const", "causal",
-                                       "causal-h"}
+                                       "causal-h", "causal-ctx"}
     with pytest.raises(ValueError, match="unknown policy"):
         make_reference("nope", CFG)
     with pytest.raises(ValueError, match="no parameter"):

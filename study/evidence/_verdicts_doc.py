@@ -1,0 +1,173 @@
+"""docs/scenarios.md and docs/scenarios.csv, drawn from the verdicts' info objects
+(``_verdicts_info``); nothing here computes a score."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pandas as pd
+
+from linkadapt.analysis._twolevel import TwoLevelInterval
+from linkadapt.envs._information import describe
+
+from ._protocol import PROTOCOL, REF_TOL_DB, TESTS, VALIDATION, W1_STEPS
+from ._verdicts_info import (
+    FIRST_TEST,
+    SECOND_TEST,
+    CoverageCheck,
+    LearnerScore,
+    ScenarioVerdicts,
+    info_of,
+    verdict_rows,
+)
+
+_WORD = {"better": "**beats**", "worse": "loses to", "tie": "ties"}
+
+
+def _f(x: float | None, nd: int = 4) -> str:
+    return "—" if x is None else f"{x:.{nd}f}"
+
+
+def _iv(iv: TwoLevelInterval | None, nd: int = 4) -> str:
+    if iv is None:
+        return "—"
+    return f"{iv.point:.{nd}f} [{iv.low:.{nd}f}, {iv.high:.{nd}f}]"
+
+
+def _pct(iv: TwoLevelInterval, base: float) -> str:
+    """A difference as a share of ``base`` [%], with its interval."""
+    return (f"{100 * iv.point / base:+.0f} % [{100 * iv.low / base:+.0f}, "
+            f"{100 * iv.high / base:+.0f}]")
+
+
+def _protocol_lines(cov: CoverageCheck) -> list[str]:
+    seed, n = VALIDATION
+    tests = ", ".join(f"`{t}` ({e} episodes, study seed {s})" for t, (s, e) in TESTS.items())
+    return [
+        "## How a row is judged (protocol " + str(PROTOCOL) + ")", "",
+        f"- **Chosen on validation.** Every parameter is chosen on {n} validation episodes "
+        "(a stream of their own, never trained on, never tested on): a reference's sweep "
+        f"parameter is bisected to its feasibility edge (to {REF_TOL_DB} dB), a conditioned "
+        f"agent's ω1 in its own scale over the range it trained on ({W1_STEPS} halvings). "
+        "The causal rules are fitted on training episodes only.",
+        f"- **Reported on test, once.** Each choice then runs on two disjoint test sets: "
+        f"{tests}. Energies and feasible shares are the test ones; a policy infeasible on a "
+        "test set at its validation edge says so in its row, and is never re-tuned.",
+        "- **Intervals over seeds and test episodes.** A learner's score is the mean over its "
+        "training seeds of each seed's mean energy on the test episodes; its 95 % interval "
+        f"is a {cov.method}: the seeds' variance over n plus the episodes' variance over E, "
+        "at min(Welch, n − 1) degrees of freedom. Differences are paired on the same "
+        "episodes. A **win** needs the interval of the difference wholly below 0; wholly "
+        "above is a loss; anything else is a tie.",
+        f"- **Coverage checked.** In {cov.seeds}-seed Monte Carlo with log-normal seed "
+        f"spreads of σ = {cov.seed_sigma:.2f} (at least the widest judged learner's), the "
+        f"interval covered the true difference **{cov.coverage:.3f}** of the time at nominal "
+        f"0.95 ({'passes' if cov.passes else 'FAILS'} the ≥ 0.94 check; "
+        "tests/analysis/test_twolevel.py runs it).",
+        "- **Information.** Each row says what the policy saw. A learner's **bar** is the "
+        "classical rule of least validation energy among those that see no more than it "
+        "does; a fixed bar that sees more is marked †.", ""]
+
+
+def _answer_table(results: list[ScenarioVerdicts]) -> list[str]:
+    lines = ["## The answer", "",
+             "| scenario | best learner (what it saw) | energy [95 % CI] | its bar (what it "
+             "saw) | bar's energy | learner − bar | verdict | on `test-2` | genie |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    for r in results:
+        lr = r.best
+        genie = r.refs.get("genie")
+        g = _f(genie.interval[FIRST_TEST].point) if genie else "—"
+        if lr is None:
+            waiting = ", ".join(f"{x.label} ({len(x.seeds)}/{x.planned})" for x in r.learners)
+            lines.append(f"| {r.name} | no learner settled yet: {waiting or 'none judged'} "
+                         f"| | | | | | | {g} |")
+            continue
+        bar = lr.comparisons.get(lr.same_info_bar or "")
+        b = r.refs.get(lr.same_info_bar or "")
+        if bar is None or b is None:
+            lines.append(f"| {r.name} | {lr.label} ({describe(lr.information)}) | "
+                         f"{_iv(lr.interval[FIRST_TEST])} | none of its information | | | | "
+                         f"| {g} |")
+            continue
+        base = b.interval[FIRST_TEST].point
+        lines.append(
+            f"| {r.name} | {lr.label} ({describe(lr.information)}) | "
+            f"{_iv(lr.interval[FIRST_TEST])} | {b.label} ({describe(info_of(b.judged))}) | "
+            f"{_iv(b.interval[FIRST_TEST])} | {_pct(bar.diff[FIRST_TEST], base)} | "
+            f"{_WORD[bar.verdict()]} | {_WORD.get(bar.verdict(SECOND_TEST), '—')} | {g} |")
+    return lines + ["", "The best learner is the settled one of least mean test energy (a "
+                    "best-of-learners row: each learner's own verdicts are below). `test-2`: "
+                    "the same choices on the second test set.", ""]
+
+
+def _ref_table(r: ScenarioVerdicts) -> list[str]:
+    lines = ["| reference | what it saw | chosen on validation | validation share | "
+             f"`{FIRST_TEST}` energy [95 % CI] | share | `{SECOND_TEST}` energy | share |",
+             "|---|---|---|---|---|---|---|---|"]
+    for s in r.refs.values():
+        j = s.judged
+        chosen = "—" if j.param is None else (
+            f"{j.param} = {j.value:.3g}" if j.value is not None else "infeasible")
+        t1, t2 = j.tests.get(FIRST_TEST, {}), j.tests.get(SECOND_TEST, {})
+        lines.append(
+            f"| {j.label} | {describe(info_of(j))} | {chosen} | "
+            f"{_f(j.validation.get('feasible_episode_fraction'), 3)} | "
+            f"{_iv(s.interval.get(FIRST_TEST))} | {_f(t1.get('feasible_episode_fraction'), 3)} "
+            f"| {_f(t2.get('energy_fraction'))} | {_f(t2.get('feasible_episode_fraction'), 3)} |")
+    return lines + [""]
+
+
+def _learner_lines(r: ScenarioVerdicts, lr: LearnerScore) -> list[str]:
+    head = f"- **{lr.label}** ({describe(lr.information)}): {len(lr.seeds)} of {lr.planned} "\
+           "seeds judged"
+    if lr.infeasible_on_validation:
+        return [head + f"; seed(s) {lr.infeasible_on_validation} never feasible on "
+                "validation: no interval (a loss the intervals cannot show)."]
+    if FIRST_TEST not in lr.interval:
+        return [head + "."]
+    iv = lr.interval[FIRST_TEST]
+    out = [head + f"; mean {_iv(iv)}, {lr.test_feasible()} of {len(lr.seeds)} seeds "
+           f"feasible on `{FIRST_TEST}` at their validation ω1"
+           + ("" if lr.settled else " (not all planned seeds yet: no verdict)") + "."]
+    parts = []
+    for c in lr.comparisons.values():
+        base = r.refs[c.bar].interval[FIRST_TEST].point
+        mark = "†" if c.sees_more else ""
+        own = " (its bar)" if c.bar == lr.same_info_bar else ""
+        word = _WORD[c.verdict()] if lr.settled else "vs"
+        parts.append(f"{word} {c.bar}{mark}{own} {_pct(c.diff[FIRST_TEST], base)}"
+                     + (f", `test-2`: {c.verdict(SECOND_TEST)}" if lr.settled else ""))
+    out.append("  " + "; ".join(parts) + ".")
+    return out
+
+
+def scenarios_markdown(results: list[ScenarioVerdicts], cov: CoverageCheck,
+                       not_judged: list[str]) -> str:
+    lines = ["# Where does learning pay? Verdicts chosen on validation, reported on test", "",
+             "Each scenario's learners against the classical rules, every parameter chosen on "
+             "validation episodes and reported once on two test sets. Generated by "
+             "`linkadapt rejudge`; the per-policy table is docs/scenarios.csv.", ""]
+    lines += _protocol_lines(cov) + _answer_table(results)
+    for r in results:
+        lines += [f"## {r.name}", "", r.meaning + ".", "", *_ref_table(r)]
+        for lr in sorted(r.learners, key=lambda x: x.label):
+            lines += _learner_lines(r, lr)
+        lines.append("")
+    if not_judged:
+        lines += ["## Not judged under this protocol", "",
+                  "Per-trial studies have no ω1-conditioned agent to choose on validation: "
+                  + ", ".join(f"`{s}`" for s in not_judged) + ". Their old figures (edge on "
+                  "test) are in the git history only.", ""]
+    return "\n".join(lines)
+
+
+def write_verdicts(results: list[ScenarioVerdicts], cov: CoverageCheck, not_judged: list[str],
+                   out: str | Path) -> Path:
+    """docs/scenarios.md and its CSV beside it."""
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(scenarios_markdown(results, cov, not_judged) + "\n")
+    pd.DataFrame(verdict_rows(results)).to_csv(out.with_suffix(".csv"), index=False,
+                                               float_format="%.6g")
+    return out
