@@ -213,3 +213,8 @@ def _fit_ctx(cfg: ScenarioConfig, ctx: Contexts, episodes: int, bins: int, step_
     for arr in (jump_edges, level_edges):
         arr.setflags(write=False)
     return ct._replace(table=table)
+
+
+def clear_fit_cache() -> None:
+    """Forget every cached fit (for timing a fit from scratch: bench/context_fit.py)."""
+    _fit_ctx.cache_clear()

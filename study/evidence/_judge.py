@@ -122,6 +122,15 @@ class Judgement:
     scenario: str | None = None  # the study's channel in the suite (envs.SCENARIOS)
     #: a conditioned study's agent at its ω1-bisected edge on the same slots (_agent_edge)
     agent_edge: dict[str, Any] | None = None
+    information: str = ""  # what the learner observes, in words (envs._information)
+
+    def information_line(self) -> str:
+        """What each side saw: the learner, then every reference of the table."""
+        from linkadapt.envs._information import describe, reference_information
+
+        refs = "; ".join(f"{n}: {describe(reference_information(r.policy, r.params))}"
+                         for n, r in self.refs.items())
+        return f"What each saw. {self.algo}: {self.information or 'not recorded'}; {refs}."
 
     def agent_edge_line(self) -> str | None:
         """The conditioned agent's own edge beside the references' (None: not conditioned,
@@ -258,7 +267,8 @@ def judge_studies(url: str, studies: Sequence[str] | None = None,
                              f"to beat it cannot bite" for n in ("const", "fbl-la")
                              if n not in refs], scenario=scenario_of(cfg),
                       agent_edge=conditioned_edge(st, rows, cfg, seeds)
-                      if meta.get("agent") == "conditioned" else None)
+                      if meta.get("agent") == "conditioned" else None,
+                      information=_information(meta))
         if best is None:
             j.holdout_verdict = list(j.verdict)
         elif holdout_seed is not None:
@@ -271,6 +281,17 @@ def judge_studies(url: str, studies: Sequence[str] | None = None,
             _holdout(j, url, hseeds, held[key])
         out.append(j)
     return out
+
+
+def _information(meta: dict[str, Any]) -> str:
+    """What a study's learner observes: as stored, or (a study from before the key) from its
+    stored scenario."""
+    from linkadapt.envs._information import config_information, describe
+
+    if meta.get("information"):
+        return str(meta["information"])
+    cfg = ScenarioConfig.from_dict(meta["scenario"])
+    return describe(config_information(cfg, recurrent=meta.get("algo") == "ppo-lstm"))
 
 
 def _holdout(j: Judgement, url: str, seeds: list[int],
@@ -330,7 +351,7 @@ def judgement_markdown(js: Sequence[Judgement]) -> str:
         what = "best feasible trial" if b["feasible"] else "no feasible trial; closest"
         label = f"{what} #{b['number']} (ω1 {b.get('w1', float('nan')):.3f})"
         summaries = {"best trial": b, **{n: r.summary for n, r in j.refs.items()}}
-        out += [*head, *_rows(j, summaries, label), ""]
+        out += [*head, *_rows(j, summaries, label), "", j.information_line(), ""]
         out.append(f"Its power moves {b.get('obs_dependence_db', 0.0):.1f} dB across the deciles "
                    f"of what it observes (rule: > {DEPENDENCE_DB:g} dB).")
         out += ["", "**Verdict: " + ("counts.**" if not j.verdict
@@ -368,7 +389,7 @@ def judgement_dict(j: Judgement) -> dict[str, Any]:
         "study": j.study, "algo": j.algo, "trials": j.trials, "feasible": j.feasible,
         "scenario": j.scenario, "counts": j.counts, "verdict": j.verdict,
         "versus_causal": j.versus_causal,
-        "agent_edge": j.agent_edge,
+        "agent_edge": j.agent_edge, "information": j.information,
         "best": None if j.best is None else {k: j.best.get(k) for k in _BEST_KEYS},
         "references": {n: {"param": r.params, "energy_fraction": r.summary["energy_fraction"],
                            "f1": r.summary["f1"],

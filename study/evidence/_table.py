@@ -64,12 +64,15 @@ def algo_kind(meta: dict[str, Any]) -> str:
 def learner_label(meta: dict[str, Any], algo: str) -> str:
     """The name a study's trials report under: the algorithm, marked when it trained on
     another backend (``sac-sbx``), observed a history (``sac-h11``) or the change flag
-    (``sac-f``, ``sac-h10f``), or trained over log ω1 (``sac-log``), so that a report never
-    merges two different learners into one front."""
+    (``sac-f``, ``sac-h10f``), the change phase over K periods and the running level
+    (``sac-h10fc3l``), or trained over log ω1 (``sac-log``), so that a report never merges two
+    different learners into one front."""
     label = algo
     scenario = meta.get("scenario") or {}
     k = int(scenario.get("obs_history", 0) or 0)
     flag = "f" if scenario.get("obs_change_flag") else ""
+    periods = int(scenario.get("obs_change_periods", 0) or 0)
+    flag += (f"c{periods}" if periods else "") + ("l" if scenario.get("obs_level") else "")
     if k or flag:
         label += f"-h{k}{flag}" if k else f"-{flag}"
     if (meta.get("w1_scale") or "linear") != "linear":

@@ -272,7 +272,21 @@ class StudyConfig:
             "backend": self.backend,
             "w1_scale": self.w1_scale,
             "settings": self.resolved_settings(),
+            "information": self.information(),
         }
+
+    def information(self) -> str:
+        """What the study's policy observes, in words (``envs._information``): stored with
+        the study and shown by ``judge``, REPORT.md and docs/scenarios.md."""
+        from linkadapt.envs._information import (
+            config_information,
+            describe,
+            reference_information,
+        )
+
+        if get_algo(self.algo).kind == "reference":
+            return describe(reference_information(self.algo))
+        return describe(config_information(self.scenario, recurrent=self.algo == "ppo-lstm"))
 
     def resolved_settings(self) -> dict[str, Any] | None:
         """The learner's hyperparameters as its trials will train with them (the space's

@@ -156,7 +156,10 @@ class _Objective:
             if sw:
                 params[sw.name] = trial.suggest_float(sw.name, sw.low, sw.high, log=sw.log)
         else:
-            w1 = cfg.w1 if cfg.w1 is not None else trial.suggest_float("w1", sw.low, sw.high)
+            # qmc fills the range in the agent's own ω1 scale (older samplers stay linear)
+            log = cfg.sampler == "qmc" and cfg.w1_scale == "log"
+            w1 = cfg.w1 if cfg.w1 is not None else trial.suggest_float("w1", sw.low, sw.high,
+                                                                        log=log)
         hp = hyperparameters(spec, cfg.space, trial, self.overrides)
         if spec.kind == "sb3":
             hp.update(cfg.backend_hp())
