@@ -45,7 +45,7 @@ from ._link import change_period, changed
 #: Training episodes causal, causal-h and causal-ctx are fitted on by default: doubling them
 #: moves each edge energy by less than 2 % on every block-fading scenario
 #: (tests/envs/test_context.py, docs/model.md §3.3).
-FIT_EPISODES = 2000
+FIT_EPISODES = 8000
 
 
 @dataclass(frozen=True)
@@ -84,8 +84,8 @@ class Contexts:
 #: history learner's ``obs_history=10`` with the flag). Their bins were chosen on validation
 #: episodes of the four block-fading scenarios, never on test (docs/model.md §3.3).
 CTX_SETTINGS: dict[str, Contexts] = {
-    "past": Contexts(phase_periods=2, jump_bins=4, level_bins=3),
-    "h10f": Contexts(phase_periods=1, jump_bins=4, level_bins=3, level_window=10),
+    "past": Contexts(phase_periods=2, jump_bins=6, level_bins=3),
+    "h10f": Contexts(phase_periods=1, jump_bins=6, level_bins=3, level_window=10),
 }
 DEFAULT_SETTING = "past"
 _FIELDS = ("phase_periods", "jump_bins", "level_bins", "level_window")

@@ -47,11 +47,14 @@ def cmd_results(a: argparse.Namespace) -> int:
     if a.plan == "scenarios":
         from linkadapt.study.evidence import write_scenarios
 
-        out = a.out or "docs/scenarios.md"
+        # the edge-on-test diagnostic: docs/scenarios.md is `rejudge`'s (chosen on validation)
+        out = a.out or "results/diagnostics/scenarios-edge-on-test.md"
         done = write_scenarios(a.storage, out, robustness_episodes=a.robustness_episodes,
                                progress=_eta_printer())
         trained = sum(bool(r.learners) for r in done)
-        print(f"scenarios written to {out} ({trained} of {len(done)} scenarios trained)")
+        print(f"edge-on-test diagnostic written to {out} ({trained} of {len(done)} scenarios "
+              "trained; every parameter chosen on the test slots themselves: the verdicts are "
+              "`linkadapt rejudge`'s docs/scenarios.md)")
         return 0
     from linkadapt.study.evidence import write_results
 
@@ -210,10 +213,11 @@ def add_results(sub: argparse._SubParsersAction) -> None:
     rs.add_argument("--results", default="results/evidence", help="their artifact root")
     rs.add_argument("--plan", default="formulation", choices=["formulation", "scenarios"],
                     help="which plan's evidence: formulation (docs/results.md) or scenarios "
-                         "(docs/scenarios.md, its CSV and docs/img/scenario-*.png; default: "
-                         "%(default)s)")
+                         "(the edge-on-test diagnostic, every parameter chosen on the test "
+                         "slots; the verdicts are `rejudge`'s; default: %(default)s)")
     rs.add_argument("--out", default=None,
-                    help="output (default: docs/results.md, or docs/scenarios.md)")
+                    help="output (default: docs/results.md, or "
+                         "results/diagnostics/scenarios-edge-on-test.md)")
     rs.add_argument("--robustness-episodes", type=int, default=0, metavar="N",
                     help="with --plan scenarios: also the robustness matrix of the judged "
                          "policies, on N test episodes per scenario (default: 0, none)")

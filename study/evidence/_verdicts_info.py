@@ -210,3 +210,26 @@ def verdict_rows(results: list[ScenarioVerdicts]) -> list[dict[str, Any]]:
                 row[f"{t}_f1"] = s.get("f1")
             rows.append(row)
     return rows
+
+
+def figure_rows(results: list[ScenarioVerdicts]) -> dict[str, list[Any]]:
+    """Per scenario the figure's rows: the genie, the rules, then each learner with an
+    interval (mean over its judged seeds), all on the first test set."""
+    from linkadapt.analysis._interval_plot import IntervalRow
+
+    out: dict[str, list[Any]] = {}
+    for r in results:
+        rows = []
+        for name, s in r.refs.items():
+            iv = s.interval.get(FIRST_TEST)
+            if iv is not None:
+                rows.append(IntervalRow(name, iv.point, iv.low, iv.high,
+                                        "limit" if name == "genie" else "rule"))
+        for lr in sorted(r.learners, key=lambda x: x.label):
+            iv = lr.interval.get(FIRST_TEST)
+            if iv is not None:
+                more = "" if lr.settled else f", {len(lr.seeds)}/{lr.planned} seeds"
+                rows.append(IntervalRow(f"{lr.label}{more}", iv.point, iv.low, iv.high,
+                                        "learner"))
+        out[r.name] = rows
+    return out
