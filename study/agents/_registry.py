@@ -17,6 +17,8 @@ import optuna
 from linkadapt.envs import REFERENCE_POLICIES, SWEEP_PARAMS, SweepParam
 from linkadapt.study.core import LinkadaptError
 
+from ._hpcheck import check_value
+
 if TYPE_CHECKING:
     from ._adapters import Adapter
 
@@ -228,4 +230,5 @@ def parse_hyperparams(spec: AlgoSpec, items: Sequence[str]) -> dict[str, Any]:
             out[key] = ast.literal_eval(text.strip())
         except (ValueError, SyntaxError):
             out[key] = text.strip()
+        check_value(key, out[key])  # before any study exists: one line, nothing written
     return out
