@@ -7,6 +7,7 @@ trials), so a resume never depends on how the previous run ended.
 from __future__ import annotations
 
 import datetime
+import os
 import shutil
 import time
 import warnings
@@ -16,7 +17,7 @@ import optuna
 from optuna.trial import TrialState
 
 from linkadapt.study.artifacts import PARTIAL_GLOB, parse_partial, seal
-from linkadapt.study.core import host_name, pid_alive
+from linkadapt.study.core import LinkadaptError, host_name, pid_alive
 from linkadapt.study.storage import (
     FAIL_REASON_ATTR,
     HEARTBEAT_ATTR,
@@ -136,8 +137,25 @@ def clean_progress(folder: Path, study: optuna.Study) -> None:
 
 def joblib_folder(folder: Path) -> Path:
     """Where ``--jobs N`` runs of this host keep joblib's temporary folders (PIDs are per host,
-    and a results folder may be shared between hosts)."""
-    return folder / f".joblib-{host_name()}"
+    and a results folder may be shared between hosts).
+
+    loky's resource tracker sends the folder's path to its tracker process encoded as ASCII,
+    so a path that is not ASCII (a study ``ét``, a results folder ``/x/ré``, a host name with
+    an accent) fails every worker; such a run keeps the folder under the system's temporary
+    directory instead, named by a hash of the path it stands for (ASCII, the same for every
+    run of this study on this host, so recovery finds it)."""
+    path = folder / f".joblib-{host_name()}"
+    if str(path.absolute()).isascii():
+        return path
+    import hashlib
+    import tempfile
+
+    digest = hashlib.sha256(os.fsencode(path.absolute())).hexdigest()[:16]
+    safe = Path(tempfile.gettempdir()) / f"linkadapt-joblib-{digest}"
+    if not str(safe).isascii():  # a TMPDIR that is not ASCII itself
+        raise LinkadaptError(f"--jobs needs an ASCII temporary folder (loky's limit), and "
+                             f"both {path} and {safe} have other characters; set TMPDIR")
+    return safe
 
 
 def clean_joblib_folders(folder: Path) -> None:
