@@ -255,6 +255,14 @@ def demo_grade_lines(trials: pd.DataFrame) -> list[str]:
             "evidence."]
 
 
+def _information_lines(trials: pd.DataFrame) -> list[str]:
+    """"What each saw": every algorithm's information set, as its studies stored it."""
+    if "information" not in trials:
+        return []
+    seen = trials.groupby("algo", sort=False)["information"].first()
+    return ["What each saw: " + "; ".join(f"{a}: {i}" for a, i in seen.items()) + ".", ""]
+
+
 def render_markdown(info: ReportInfo, figure_files: dict[str, list[Path]]) -> str:
     """REPORT.md: definitions, summary, adaptivity in words, figures, timings, checks."""
     storage_label, trials, fronts = info.storage_label, info.trials, info.fronts
@@ -295,6 +303,7 @@ def render_markdown(info: ReportInfo, figure_files: dict[str, list[Path]]) -> st
         "",
         markdown_table(*_cells(s)),
         "",
+        *_information_lines(trials),
     ]
     bad = s[s["status"] != "ok"]
     if len(bad):

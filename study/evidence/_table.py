@@ -101,7 +101,29 @@ def _study_meta(study: optuna.Study) -> dict[str, Any]:
             scenario.get("feasible_fraction", _DEFAULTS.feasible_fraction)
         ),
         "burst_th": _float(scenario.get("burst_th", _DEFAULTS.burst_th)),
+        "information": _information(meta, algo),
     }
+
+
+def _information(meta: dict[str, Any], algo: str) -> str:
+    """What the study's policy observes (stored since information sets; else from its
+    scenario), for REPORT.md's "What each saw"."""
+    if meta.get("information"):
+        return str(meta["information"])
+    from linkadapt.envs import ScenarioConfig
+    from linkadapt.envs._information import (
+        config_information,
+        describe,
+        reference_information,
+    )
+
+    try:
+        if algo_kind(meta) == "reference":
+            return describe(reference_information(algo))
+        cfg = ScenarioConfig.from_dict(meta.get("scenario") or {})
+        return describe(config_information(cfg, recurrent=algo == "ppo-lstm"))
+    except (ValueError, TypeError, KeyError):
+        return "not recorded"
 
 
 def _trial_row(study_name: str, meta: dict[str, Any], t: optuna.trial.FrozenTrial,
@@ -140,7 +162,7 @@ def _trial_row(study_name: str, meta: dict[str, Any], t: optuna.trial.FrozenTria
     row["artifact_dir"] = locate_artifact_dir(t.user_attrs, url, study_name, t.number)
     row["train_ms_per_step"] = _float(attrs.get("train_ms_per_step"))
     for key in ("scenario_w1", "availability_th", "feasible_fraction_th", "burst_th",
-                *ALGO_COLUMNS):
+                "information", *ALGO_COLUMNS):
         row[key] = meta[key]
     for key, value in t.params.items():
         if key not in ("w1", sweep):

@@ -230,6 +230,8 @@ def test_write_report_end_to_end(
     assert "trial_0002" in report
     assert "f1 = 1, energy_fraction = 1" in report
     assert "| sac |" in report
+    saw = next(ln for ln in report.splitlines() if ln.startswith("What each saw: "))
+    assert "sac: last pilot" in saw  # computed from the stored scenario of an old study
 
     text = format_summary(res.fronts.summary)
     assert len(text.splitlines()) == 2 + 4 and "no feasible trial" in text
