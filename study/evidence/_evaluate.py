@@ -42,13 +42,21 @@ class EvalRequest:
     trust_model: bool = False  # load a model whose hash cannot be checked (trusted source)
 
 
-def parse_params(items: list[str]) -> dict[str, float]:
-    """``--param key=value`` strings → floats, with a one-line error on a bad item."""
-    out: dict[str, float] = {}
+#: Reference parameters that are names, not numbers (causal-ctx's ``setting``).
+NAME_PARAMS = frozenset({"setting"})
+
+
+def parse_params(items: list[str]) -> dict[str, Any]:
+    """``--param key=value`` strings → floats (names for ``NAME_PARAMS``), with a one-line
+    error on a bad item; the policy checks a name against its choices."""
+    out: dict[str, Any] = {}
     for item in items:
         key, sep, text = item.partition("=")
         if not sep or not key.strip():
             raise LinkadaptError(f"--param expects key=value, got '{item}'")
+        if key.strip() in NAME_PARAMS:
+            out[key.strip()] = text.strip()
+            continue
         try:
             value = float(text)
         except ValueError:

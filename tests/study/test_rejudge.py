@@ -146,3 +146,22 @@ def test_rejudge_refuses_a_missing_storage_in_one_line(run_cli, tmp_path) -> Non
     assert rc != 0 and "Traceback" not in err
     assert len(err.strip().splitlines()) == 1
     assert not (tmp_path / "nope.db").exists() and not (tmp_path / "x.md").exists()
+
+
+@pytest.mark.parametrize(("params", "said"), [
+    (["setting=h11"], "unknown setting 'h11' (choose from past, h10f)"),
+    (["phase_periods=-2"], "phase_periods must be an integer >= 0"),
+    (["episodes=0"], "need episodes >= 1"),
+])
+def test_evaluate_refuses_a_context_that_does_not_exist(run_cli, tmp_path, params, said):
+    args = [x for p in params for x in ("--param", p)]
+    rc, out, err = run_cli("evaluate", "--policy", "causal-ctx", *args, "--episodes", "3")
+    assert rc != 0 and said in err and len(err.strip().splitlines()) == 1, err
+
+
+def test_evaluate_runs_causal_ctx_in_a_named_setting(run_cli):
+    rc, out, err = run_cli("evaluate", "--policy", "causal-ctx", "--param", "setting=h10f",
+                           "--param", "episodes=20", "--param", "price_db=20", "--episodes",
+                           "3", "--json")
+    assert rc == 0, err
+    assert '"setting": "h10f"' in out
