@@ -124,7 +124,7 @@ def _same_trials(folder: Path, stored: dict[int, dict[str, Any]]) -> bool:
 
 
 def claim_folder(folder: Path, study: str, storage: str, token: str | None,
-                 stored: dict[int, dict[str, Any]] | None = None) -> None:
+                 stored: dict[int, dict[str, Any]] | None = None, write: bool = True) -> None:
     """Make ``folder`` this study's, or refuse it in one line, before anything is written.
 
     A results folder holds the trials of one study of one storage. The same study name in
@@ -137,7 +137,9 @@ def claim_folder(folder: Path, study: str, storage: str, token: str | None,
     (a study deleted and made again there, or one from before tokens), or, for a study from
     before tokens, when its trial files are the stored study's trials. The owner
     is recorded in :data:`OWNER_FILE`; a folder made before owner files is judged by what its
-    trial files recorded.
+    trial files recorded. ``write=False`` only refuses a foreign folder: run checks so before
+    its storage has opened, and records itself once it has (a storage that cannot open must
+    leave no claim behind to refuse the corrected command).
     """
     owner = _read_json(folder / OWNER_FILE) or _written_by(folder)
     if owner:
@@ -152,6 +154,8 @@ def claim_folder(folder: Path, study: str, storage: str, token: str | None,
                 "--study (nothing was changed)")
         if (folder / OWNER_FILE).is_file() and (same_study or token is None):
             return  # recorded already (a moved folder keeps its file: nothing is rewritten)
+    if not write:
+        return
     folder.mkdir(parents=True, exist_ok=True)
     path = folder / OWNER_FILE
     tmp = folder / f"{OWNER_FILE}.{os.getpid()}-{uuid.uuid4().hex[:8]}"

@@ -40,9 +40,16 @@ __all__ = ["AVAILABILITY", "StudyConfig", "StudyResult", "check_study_name", "co
 
 
 def _check_results_writable(root: Path) -> None:
+    """Refuse a results folder that cannot be written, creating nothing: the probe goes into
+    the deepest folder that exists already (the folders below it are made once the storage
+    has opened, by the claim)."""
+    base = root
+    while not base.exists() and base != base.parent:
+        base = base.parent
     try:
-        root.mkdir(parents=True, exist_ok=True)
-        probe = root / f".write-probe-{os.getpid()}"
+        if not base.is_dir():
+            raise NotADirectoryError(20, "Not a directory")
+        probe = base / f".write-probe-{os.getpid()}"
         probe.write_text("ok")
         probe.unlink()
     except OSError as e:
@@ -135,10 +142,10 @@ def run_study(cfg: StudyConfig, callbacks: Sequence[Callback] = ()) -> StudyResu
     _check_results_writable(Path(cfg.results))
     folder = Path(cfg.results) / cfg.study_name
     # Before the study is opened (or created): a folder of another storage's study is refused
-    # with nothing written, in either storage.
+    # with nothing written, in either storage; the claim itself waits for the storage to open.
     identity = storage_identity(cfg.storage)
     token, stored = existing_study(cfg)
-    claim_folder(folder, cfg.study_name, identity, token, stored)
+    claim_folder(folder, cfg.study_name, identity, token, stored, write=False)
     study = open_study(cfg)
     claim_folder(folder, cfg.study_name, identity, study_token(study), stored)  # its token
     recover(study, folder, cfg.grace_period)

@@ -275,7 +275,7 @@ def test_conditioned_policy_with_history_appends_w1_after_the_history():
 
 # ---- reference policies read only their columns --------------------------------------------
 _PARAMS = {"fbl-la": {"margin_db": 2.0}, "olla": {"step_up_db": 0.5}, "const": {"power_db": 3.0},
-           "ra": {"seed": 3}}
+           "ra": {"seed": 3}, "causal-ctx": {"episodes": 50}}
 
 
 @pytest.mark.parametrize("name", sorted(REFERENCE_POLICIES))
