@@ -340,7 +340,10 @@ def judgement_markdown(js: Sequence[Judgement]) -> str:
     """Each study: the judged trial beside the genie and the edges, the rules, the verdict."""
     head = ["| policy | parameter | energy_fraction | × fbl-la | × genie | f1 | "
             "feasible episodes |", "|---|---|---|---|---|---|---|"]
-    out: list[str] = []
+    out: list[str] = [
+        "Edges and the judged trial are chosen here on each study's own test slots, and checked "
+        "out of sample below: a diagnostic. `linkadapt rejudge` chooses every parameter on "
+        "validation episodes and reports once on two test sets (docs/scenarios.md).", ""]
     for j in js:
         on = f" on {j.scenario}" if j.scenario else ""
         out += [f"## {j.study} ({j.algo}{on}): {j.trials} complete, {j.feasible} feasible", ""]

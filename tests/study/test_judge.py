@@ -97,7 +97,8 @@ def test_judge_text_shows_the_bars_the_limit_and_the_verdict(studies, cli_in) ->
     assert written.startswith(f"<!-- written by `linkadapt judge --storage {db} --study ql-quick "
                               "--no-holdout --out ")
     assert written.endswith(out)  # the same Markdown as printed
-    assert out.startswith("## ql-quick (ql on block): 3 complete")
+    assert out.startswith("Edges and the judged trial are chosen here on each study's own test")
+    assert "\n## ql-quick (ql on block): 3 complete" in out
     for row in ("| genie |", "| fbl-la | margin_db=", "| const | power_db="):
         assert row in out
     assert "**Verdict: " in out and "Out of sample" not in out
