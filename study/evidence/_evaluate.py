@@ -71,6 +71,8 @@ def evaluate(req: EvalRequest) -> tuple[SimResult, dict[str, Any]]:
     """Run the request; return the simulation result and the JSON summary it prints."""
     if req.episodes < 1:
         raise LinkadaptError("--episodes must be >= 1")
+    if not 0 <= req.seed < 2**63:  # numpy's SeedSequence takes no negative entropy
+        raise LinkadaptError(f"--seed must lie in [0, 2**63), got {req.seed}")
     t0 = time.perf_counter()
     params: dict[str, Any] = dict(req.params)
     if req.model is not None:

@@ -240,6 +240,14 @@ class StudyConfig:
             raise LinkadaptError("--jobs must be >= 1")
         if not 0 <= self.agent_seed < 2**31:
             raise LinkadaptError(f"--agent-seed must lie in [0, 2**31), got {self.agent_seed}")
+        if not 0 <= self.seed < 2**63:  # numpy's SeedSequence takes no negative entropy
+            raise LinkadaptError(f"--seed must lie in [0, 2**63), got {self.seed}")
+        if self.max_failures < 1:
+            raise LinkadaptError(f"--max-failures must be >= 1 (failed trials in a row before "
+                                 f"a worker gives up), got {self.max_failures}")
+        if self.study is not None and not self.study.strip():
+            raise LinkadaptError(f"--study {self.study!r}: a study needs a name (leave "
+                                 "--study out for the default one)")
         check_heartbeat(self.heartbeat_interval, self.grace_period)
         check_study_name(self.study_name, self.results)
         if self.tensorboard is not None:
