@@ -61,21 +61,35 @@ def test_backend_and_history_plans_twin_the_scenario_plan() -> None:
         assert x.label == f"{c.algo}-sbx/{c.study_name.split('-cond-')[1].rsplit('-s', 1)[0]}"
     hist = history_plan("sqlite:///x.db", "r")
     assert {x.label.split("/")[0] for x in hist} == {"sac-h11", "ppo-lstm", "sac-sbx-h10f",
-                                                      "sac-sbx-flag", "sac-sbx-log-h10f"}
+                                                      "sac-sbx-flag", "sac-sbx-log-h10f",
+                                                      "sac-sbx-ctx"}
     assert {x.label.split("/")[1] for x in hist[:50]} == {"block", "ar1-500"}
-    suite = hist[50:]  # the log-ω1 learner on the suite's other four, seeds outermost
+    ctx = hist[70:90]  # causal-ctx's information on the four block-fading scenarios
+    assert {x.label for x in ctx} == {f"sac-sbx-ctx/{s}" for s in
+                                      ("block", "block-5", "half-busy", "strong-inr")}
+    assert [x.config.agent_seed for x in ctx[::4]] == [0, 1, 2, 3, 4]
+    assert all(x.config.scenario.obs_change_periods == 3 and x.config.scenario.obs_level
+               and x.config.shared_episodes == 200 for x in ctx)
+    lstm = hist[90:]  # RecurrentPPO on the three block-fading scenarios beyond block
+    assert {x.label for x in lstm} == {f"ppo-lstm/{s}" for s in
+                                       ("block-5", "half-busy", "strong-inr")}
+    assert len(lstm) == 3 * 5
+    suite = hist[50:70]  # the log-ω1 learner on the suite's other four, seeds outermost
     assert {x.label.split("/")[0] for x in suite} == {"sac-sbx-log-h10f"}
     assert [x.label.split("/")[1] for x in suite[:4]] == ["ar1-100", "block-5", "half-busy",
                                                           "strong-inr"]
     assert len(suite) == 4 * 5 and [x.config.agent_seed for x in suite[::4]] == [0, 1, 2, 3, 4]
     for x in hist:
         c = x.config
-        flag = x.label.startswith(("sac-sbx-h10f", "sac-sbx-flag", "sac-sbx-log-h10f"))
-        k = 10 if "h10f" in x.label else 0 if flag else 11 if c.algo == "sac" else 0
+        flag = x.label.startswith(("sac-sbx-h10f", "sac-sbx-flag", "sac-sbx-log-h10f",
+                                   "sac-sbx-ctx"))
+        k = (10 if "h10f" in x.label or "ctx" in x.label else 0 if flag
+             else 11 if c.algo == "sac" else 0)
         assert c.scenario.obs_history == k
         assert c.scenario.obs_change_flag == flag and c.backend == ("sbx" if flag else "sb3")
         assert c.agent == "conditioned" and c.seed == 0 and c.trials == 20
-        assert c.w1_scale == ("log" if x.label.startswith("sac-sbx-log-h10f/") else "linear")
+        assert c.w1_scale == ("log" if x.label.startswith(("sac-sbx-log-h10f/", "sac-sbx-ctx/"))
+                              else "linear")
         c.validate()
     sac_sbx = {x.config.study_name: x.config for x in twins}
     slots = slots_plan("sqlite:///x.db", "r")
@@ -458,7 +472,8 @@ def test_plan_cost_projects_each_learner_on_its_cheapest_measured_twin() -> None
     after = (0.15 * (left["sac"] + left["sac-sbx"] + left["sac-sbx-100k"])
              + 0.2 * (left["ddpg"] + left["ddpg-sbx"]))
     rest = ("(td3, ppo, a2c, ql, sac-h11, ppo-lstm, sac-sbx-h10f, sac-sbx-flag, "
-            "sac-sbx-log-h10f, sac-sbx-50k, sac-sbx-50k-utd2: not measured yet, not counted)")
+            "sac-sbx-log-h10f, sac-sbx-ctx, sac-sbx-50k, sac-sbx-50k-utd2: not measured yet, "
+            "not counted)")
     assert f"measured {rest}: {before:.1f} core-hours, about {before / 2:.1f} h on 2 cores, " \
            f"as planned. With each learner on its cheapest measured twin {rest}: " \
            f"{after:.1f} core-hours, about {after / 2:.1f} h on 2 cores." in text
