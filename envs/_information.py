@@ -25,7 +25,6 @@ from __future__ import annotations
 from collections.abc import Iterable
 
 from ._config import ScenarioConfig
-from ._link import change_period
 
 Atom = tuple
 Information = frozenset
@@ -149,8 +148,3 @@ def reference_information(name: str, params: dict | None = None) -> Information:
             atoms.append(("level", c.level_window))
         return information(*atoms)
     raise ValueError(f"unknown policy '{name}'")
-
-
-def period_of(cfg: ScenarioConfig) -> int:
-    """P of ``cfg``, the period :func:`covers` reads the phase atoms in."""
-    return change_period(cfg)

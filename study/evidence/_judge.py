@@ -36,7 +36,7 @@ from linkadapt.study.core import LinkadaptError
 from linkadapt.study.storage import is_feasible, open_studies, redact
 
 from ._agent_edge import W1_TOL, conditioned_edge
-from ._table import algo_kind, learner_label
+from ._table import algo_kind, learner_label, study_information
 
 #: The default second test set: a study seed no study of the evidence uses.
 HOLDOUT_SEED = 777
@@ -268,7 +268,7 @@ def judge_studies(url: str, studies: Sequence[str] | None = None,
                              if n not in refs], scenario=scenario_of(cfg),
                       agent_edge=conditioned_edge(st, rows, cfg, seeds)
                       if meta.get("agent") == "conditioned" else None,
-                      information=_information(meta))
+                      information=study_information(meta))
         if best is None:
             j.holdout_verdict = list(j.verdict)
         elif holdout_seed is not None:
@@ -281,17 +281,6 @@ def judge_studies(url: str, studies: Sequence[str] | None = None,
             _holdout(j, url, hseeds, held[key])
         out.append(j)
     return out
-
-
-def _information(meta: dict[str, Any]) -> str:
-    """What a study's learner observes: as stored, or (a study from before the key) from its
-    stored scenario."""
-    from linkadapt.envs._information import config_information, describe
-
-    if meta.get("information"):
-        return str(meta["information"])
-    cfg = ScenarioConfig.from_dict(meta["scenario"])
-    return describe(config_information(cfg, recurrent=meta.get("algo") == "ppo-lstm"))
 
 
 def _holdout(j: Judgement, url: str, seeds: list[int],

@@ -51,15 +51,14 @@ def tasks(url: str, results: str, scenarios: Sequence[str] = SCENARIO_ORDER,
     opened = {ls.name: ls for ls in open_studies(url, [p.config.study for p in plans],
                                                  missing_ok=True)}
     order = {lab: i for i, lab in enumerate(LEARNER_ORDER)}
-    learners, skipped = [], []
+    learners = []
     for p in plans:
         label, scen = p.label.split("/")
         ls = opened.get(p.config.study)
         if ls is None or (labels and label not in labels):
             continue
         if p.config.agent != "conditioned":
-            skipped.append(p.config.study)
-            continue
+            continue  # per_trial_studies lists them
         if find_shared_agent(Path(results) / p.config.study, ls.study) is None:
             continue  # its agent is still training
         learners.append(Task(scen, label, p.config.study, p.config.agent_seed, p.config.algo))
@@ -67,7 +66,7 @@ def tasks(url: str, results: str, scenarios: Sequence[str] = SCENARIO_ORDER,
                                  scenarios.index(t.scenario)))
     landed = {t.scenario for t in learners}
     refs = [Task(s, r) for s in scenarios if s in landed for r in REFERENCES]
-    return refs + learners, skipped
+    return refs + learners, per_trial_studies(url, results, scenarios)
 
 
 def run_task(t: Task, url: str, results: str, out: Path) -> Path:
@@ -126,5 +125,16 @@ def write_scenarios_doc(url: str, results: str, judged: str | Path, out: str | P
     planned = planned_seeds(url, results)
     landed = {j.scenario for j in files}
     verdicts = [scenario_verdicts(files, planned, s) for s in scenarios if s in landed]
-    _, skipped = tasks(url, results, scenarios)
-    return write_verdicts(verdicts, coverage_check(verdicts), skipped, out)
+    return write_verdicts(verdicts, coverage_check(verdicts),
+                          per_trial_studies(url, results, scenarios), out)
+
+
+def per_trial_studies(url: str, results: str,
+                      scenarios: Sequence[str] = SCENARIO_ORDER) -> list[str]:
+    """The landed seed studies this protocol cannot judge (per-trial: no conditioned agent),
+    read from the storage alone (no agent is opened or hashed)."""
+    plans = [p for p in seed_plans(url, results) if p.label.split("/")[1] in scenarios
+             and p.config.agent != "conditioned"]
+    landed = {ls.name for ls in open_studies(url, [p.config.study for p in plans],
+                                             missing_ok=True)}
+    return [p.config.study for p in plans if p.config.study in landed]

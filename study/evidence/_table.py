@@ -101,13 +101,14 @@ def _study_meta(study: optuna.Study) -> dict[str, Any]:
             scenario.get("feasible_fraction", _DEFAULTS.feasible_fraction)
         ),
         "burst_th": _float(scenario.get("burst_th", _DEFAULTS.burst_th)),
-        "information": _information(meta, algo),
+        "information": study_information(meta),
     }
 
 
-def _information(meta: dict[str, Any], algo: str) -> str:
-    """What the study's policy observes (stored since information sets; else from its
-    scenario), for REPORT.md's "What each saw"."""
+def study_information(meta: dict[str, Any]) -> str:
+    """What a study's policy observes, in words: as stored since information sets, else (an
+    older study) from its stored scenario; REPORT.md's "What each saw" and ``judge``."""
+    algo = str(meta.get("algo"))
     if meta.get("information"):
         return str(meta["information"])
     from linkadapt.envs import ScenarioConfig

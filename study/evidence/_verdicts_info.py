@@ -31,7 +31,8 @@ from linkadapt.analysis._twolevel import (
     mean_interval,
 )
 from linkadapt.envs import SCENARIOS, formulation, scenario_config
-from linkadapt.envs._information import covers, describe, information, period_of
+from linkadapt.envs._information import covers, describe, information
+from linkadapt.envs._link import change_period
 
 from ._protocol import REFERENCES, TESTS, Judged
 
@@ -149,7 +150,7 @@ def scenario_verdicts(judged: list[Judged], planned: dict[tuple[str, str], int],
                       scenario: str) -> ScenarioVerdicts:
     """One scenario's verdicts from its judged files; ``planned`` (scenario, label) -> seeds
     the plan trains."""
-    period = period_of(scenario_config(scenario, formulation("aligned")))
+    period = change_period(scenario_config(scenario, formulation("aligned")))
     mine = [j for j in judged if j.scenario == scenario]
     refs = {j.label: _ref_score(j) for j in mine if j.kind == "reference"}
     refs = {k: refs[k] for k in REFERENCES if k in refs}

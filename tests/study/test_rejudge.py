@@ -9,13 +9,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from _seeded import seed_sac_block
 
 from linkadapt.envs import episode_seeds, formulation, scenario_config, simulate
 from linkadapt.envs._batch import VALIDATION_STREAM
 from linkadapt.study.evidence import _protocol as proto
-from linkadapt.study.evidence._plan import scenario_plan, scenario_study_name
+from linkadapt.study.evidence._plan import scenario_study_name
 from linkadapt.study.evidence._protocol import Judged, load, load_all, save
-from linkadapt.study.run import run_study
 
 SMALL = {"VALIDATION": (0, 24), "TESTS": {"test": (0, 30), "test-2": (777, 30)},
          "W1_STEPS": 3}
@@ -42,12 +42,7 @@ def small(monkeypatch: pytest.MonkeyPatch) -> None:
 def seeded(tmp_path_factory: pytest.TempPathFactory) -> tuple[str, Path]:
     """Two seeds of conditioned SAC on block fading, 20 ω1 points, 20 test slots."""
     root = tmp_path_factory.mktemp("rejudge")
-    url = f"sqlite:///{root}/s.db"
-    for i in range(2):
-        (plan,) = [x for x in scenario_plan(url, str(root / "res"))
-                   if x.config.study_name == scenario_study_name("sac", "block", i)]
-        run_study(dataclasses.replace(plan.config, shared_episodes=1, test_episodes=20))
-    return url, root
+    return seed_sac_block(root), root
 
 
 def test_a_judged_file_round_trips(tmp_path: Path) -> None:

@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+from _seeded import seed_sac_block
 from scipy import stats
 
 from linkadapt.envs import formulation, scenario_config
@@ -123,13 +124,7 @@ def test_backend_and_history_plans_twin_the_scenario_plan() -> None:
 def seeded(tmp_path_factory: pytest.TempPathFactory) -> tuple[str, Path]:
     """Two seeds of conditioned SAC on the paper's block fading, 3 ω1 points, 20 test slots."""
     root = tmp_path_factory.mktemp("scen")
-    url = f"sqlite:///{root}/s.db"
-    for i in range(2):
-        (plan,) = [x for x in scenario_plan(url, str(root / "res"))
-                   if x.config.study_name == scenario_study_name("sac", "block", i)]
-        run_study(dataclasses.replace(plan.config, shared_episodes=1,  # all 20 ω1 points
-                                      test_episodes=20))
-    return url, root
+    return seed_sac_block(root), root
 
 
 def _scores(edges: list[float | None]) -> list:
