@@ -71,6 +71,7 @@ def run_front(root: str, agent: str, trials: int, train_episodes: int,
 
     from linkadapt.envs import formulation
     from linkadapt.study import StudyConfig, open_study, run_study
+    from linkadapt.study.storage import trial_attrs
 
     cfg = StudyConfig(algo="sac", study=f"front-{agent}", storage=f"sqlite:///{root}/s.db",
                       trials=trials, preset="aligned", space="aligned",
@@ -81,9 +82,9 @@ def run_front(root: str, agent: str, trials: int, train_episodes: int,
         run_study(cfg)
     done = [x for x in open_study(cfg).get_trials(deepcopy=False)
             if x.state == TrialState.COMPLETE]
-    steps = sum(int(x.user_attrs["train_steps"]) for x in done)
-    shared = int(done[0].user_attrs.get("shared_agent_steps", 0)) if done else 0
-    walls = sorted(float(x.user_attrs["wall_seconds"]) for x in done)
+    steps = sum(int(trial_attrs(x)["train_steps"]) for x in done)
+    shared = int(trial_attrs(done[0]).get("shared_agent_steps", 0)) if done else 0
+    walls = sorted(float(trial_attrs(x)["wall_seconds"]) for x in done)
     return {"agent": agent, "complete": len(done), "steps_per_front": steps + shared,
             "shared_agent_steps": shared, "wall_seconds": round(t.seconds, 2),
             "median_trial_seconds": round(walls[len(walls) // 2], 3), "load": t.load}

@@ -77,13 +77,14 @@ def loop(storage: str, jobs: int, trials: int, kills: int, root: Path, rng: rand
                                  "--json"), cwd=root, capture_output=True, text=True)
     import optuna
 
+    from linkadapt.study.storage import trial_attrs
     from linkadapt.study.storage._open import open_storage
 
     st = optuna.load_study(study_name="k", storage=open_storage(storage))
     done = [t for t in st.get_trials() if t.state.name == "COMPLETE"]
     configs = {tuple(sorted(t.params.items())) for t in done}
     missing = [t.number for t in done
-               if not (Path(t.user_attrs["artifact_dir"]) / ".complete").is_file()]
+               if not (Path(trial_attrs(t)["artifact_dir"]) / ".complete").is_file()]
     return {"kills": killed, "complete": len(done), "target": trials,
             "distinct": len(configs), "missing_folders": len(missing),
             "resume_rc": end.returncode, "verify_rc": verify.returncode}

@@ -30,6 +30,7 @@ def run_config(root: str, jobs: int, trials: int, train_episodes: int) -> dict:
     from optuna.trial import TrialState
 
     from linkadapt.study import StudyConfig, open_study, run_study
+    from linkadapt.study.storage import trial_attrs
 
     cfg = StudyConfig(algo="ql", study=f"scaling-jobs{jobs}", storage=f"sqlite:///{root}/s.db",
                       trials=trials, train_episodes=train_episodes, test_episodes=200,
@@ -40,10 +41,11 @@ def run_config(root: str, jobs: int, trials: int, train_episodes: int) -> dict:
             if x.state == TrialState.COMPLETE]
     span = (max(x.datetime_complete for x in done)
             - min(x.datetime_start for x in done)).total_seconds()
-    per_trial = sorted(x.user_attrs["wall_seconds"] for x in done)
+    per_trial = sorted(trial_attrs(x)["wall_seconds"] for x in done)
     # study overhead of these ql trials: storage span minus training and test
     over = sorted(((x.datetime_complete - x.datetime_start).total_seconds()
-                   - x.user_attrs["train_seconds"] - x.user_attrs["test_seconds"]) for x in done)
+                   - trial_attrs(x)["train_seconds"] - trial_attrs(x)["test_seconds"])
+                  for x in done)
     return {
         "jobs": jobs,
         "complete": res.counts["complete"],

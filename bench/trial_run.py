@@ -44,6 +44,7 @@ def child(config: dict) -> dict:
     from optuna.trial import TrialState
 
     from linkadapt.study import StudyConfig, open_study, run_study
+    from linkadapt.study.storage import trial_attrs
 
     with tempfile.TemporaryDirectory(prefix="bench-trial-") as root:
         cfg = StudyConfig(algo="sac", study="bench-sac-paper", preset="paper",
@@ -55,7 +56,7 @@ def child(config: dict) -> dict:
         for t in open_study(cfg).get_trials(deepcopy=False):
             if t.state != TrialState.COMPLETE:
                 continue
-            a = t.user_attrs
+            a = trial_attrs(t)
             trials.append({
                 "number": t.number,
                 "span_seconds": (t.datetime_complete - t.datetime_start).total_seconds(),

@@ -120,6 +120,17 @@ def scenario_of(cfg: ScenarioConfig) -> str | None:
     return None
 
 
+def formulation_of(cfg: ScenarioConfig) -> str | None:
+    """The named formulation (``FORMULATIONS``) ``cfg`` is in, None if in none: each field
+    some formulation sets has that formulation's value (its default where it sets none)."""
+    fields = formulation_fields()
+    for name, over in FORMULATIONS.items():
+        ref = ScenarioConfig(**over)
+        if all(getattr(cfg, k) == getattr(ref, k) for k in fields):
+            return name
+    return None
+
+
 def _check_fields() -> None:
     """Import-time guard: the physics fields exist and no formulation sets one of them."""
     unknown = PHYSICS_FIELDS - set(field_names())

@@ -29,6 +29,8 @@ from typing import Any
 
 import pytest
 
+from linkadapt.study.storage import trial_attrs
+
 ROOT = Path(__file__).resolve().parents[1]
 PG_SERVER = os.environ.get("LINKADAPT_TEST_PG", "postgresql://postgres@127.0.0.1:5432/test")
 
@@ -248,9 +250,9 @@ def _check_exact(trials: list[Any], n: int, folder: Path, test_episodes: int,
             by_params.setdefault(params_key(t), []).append(t)
     for group in by_params.values():
         for t in group[1:]:
-            assert t.user_attrs.get("retry_of") in {g.number for g in group}, group
+            assert trial_attrs(t).get("retry_of") in {g.number for g in group}, group
     for t in complete:
-        adir = Path(t.user_attrs["artifact_dir"])
+        adir = Path(trial_attrs(t)["artifact_dir"])
         assert adir.is_absolute() and adir.parent == folder, adir
         for f in files:
             assert (adir / f).is_file(), (adir, f)

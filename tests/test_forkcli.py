@@ -11,7 +11,7 @@ import optuna
 import pytest
 from conftest import _fork_server, cli_command, cli_env
 
-from linkadapt.study.storage import WORKER_ATTR
+from linkadapt.study.storage import WORKER_ATTR, trial_attrs
 
 
 def _both(tmp_path: Path, *args: str, env: dict[str, str] | None = None
@@ -66,7 +66,7 @@ def test_a_forked_call_runs_in_its_folder_with_its_environment(tmp_path):
     assert "s.db" in forked[3]
     (trial,) = optuna.load_study(study_name="s",
                                  storage=f"sqlite:///{tmp_path / 'fork' / 's.db'}").trials
-    assert trial.user_attrs[WORKER_ATTR].startswith("forkhost:")
+    assert trial_attrs(trial)[WORKER_ATTR].startswith("forkhost:")
 
 
 def test_the_server_outlives_a_timeout_and_a_caller_that_hangs_up(tmp_path):

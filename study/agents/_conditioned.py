@@ -8,7 +8,7 @@ seeds. Safety across workers and hosts that share the results folder:
   ``O_EXCL`` and touched every few seconds. Others wait; a lock whose process is dead (same
   host) or untouched for ``grace_period`` s (any host) is taken over.
 - **Never half-written.** The model is written into a hidden partial folder; its SHA-256 goes
-  to the study's user attribute ``shared_agent``; the ``.complete`` marker is added; the folder
+  to the study's attribute ``shared_agent``; the ``.complete`` marker is added; the folder
   is fsynced and renamed into place as ``shared-agent/`` — so it appears complete in one step.
   A trial loads the model only if the marker is there and the bytes it loads have the stored
   SHA-256. A builder that lost its lock (taken over) never publishes.
@@ -41,7 +41,7 @@ from linkadapt.study.artifacts import (
     sha256_file,
 )
 from linkadapt.study.core import LinkadaptError, host_name
-from linkadapt.study.storage import SHARED_AGENT_ATTR, recorded_url
+from linkadapt.study.storage import recorded_url, set_shared_hashes, shared_hashes, trial_attrs
 
 from ._lock import Held, break_if_stale, builder_lock
 from ._registry import get_algo, hyperparameters
@@ -150,7 +150,7 @@ def find_shared_agent(folder: Path, study: optuna.Study) -> SharedAgent | None:
     path = folder / SHARED_DIR
     if not (path / COMPLETE_MARKER).is_file():
         return None
-    stored = study.user_attrs.get(SHARED_AGENT_ATTR)
+    stored = shared_hashes(study)
     try:
         return read_agent(path, stored)
     except LinkadaptError:
@@ -165,8 +165,8 @@ def _evaluated_hashes(study: optuna.Study) -> set[str]:
 
     trials = (study.get_trials(deepcopy=False,
                                                    states=(TrialState.COMPLETE,)))
-    return {str(t.user_attrs["shared_agent_sha256"]) for t in trials
-            if "shared_agent_sha256" in t.user_attrs}
+    return {str(a["shared_agent_sha256"]) for a in map(trial_attrs, trials)
+            if "shared_agent_sha256" in a}
 
 
 def ensure_shared_agent(cfg: Any, study: optuna.Study,
@@ -242,7 +242,7 @@ def _build(cfg: Any, study: optuna.Study, folder: Path,
             raise LinkadaptError("lost the shared agent's lock while training it "
                                  "(stopped for longer than --grace-period?); run again")
         # Hashes first, then the marker, then one rename: the folder appears complete.
-        study.set_user_attr(SHARED_AGENT_ATTR, hashes)
+        set_shared_hashes(study, hashes)
         (tmp / COMPLETE_MARKER).write_text("complete\n")
         fsync_tree(tmp)
         publish(tmp, final)

@@ -36,7 +36,7 @@ def verify_model(folder: Path, meta: dict[str, Any], model_file: Path,
     import optuna
 
     from linkadapt.study.artifacts import sha256_file
-    from linkadapt.study.storage import open_storage
+    from linkadapt.study.storage import open_storage, trial_attrs
 
     url = storage or meta.get("storage")
     hint = "give --storage URL of its study, or --trust-model if the file is from a trusted source"
@@ -50,7 +50,7 @@ def verify_model(folder: Path, meta: dict[str, Any], model_file: Path,
     except (LinkadaptError, KeyError) as e:
         raise LinkadaptError(f"cannot verify {model_file} ({e}); {hint}") from None
     mine = [t for t in trials if t.number == meta.get("number")]
-    stored = mine[0].user_attrs.get("artifact_sha256", {}) if mine else {}
+    stored = trial_attrs(mine[0]).get("artifact_sha256", {}) if mine else {}
     want = stored.get(model_file.name) if isinstance(stored, dict) else None
     if want is None:
         raise LinkadaptError(
@@ -144,7 +144,7 @@ def _load_shared_folder(folder: Path, overrides: dict[str, Any], storage: str | 
     import optuna
 
     from linkadapt.study.artifacts import sha256_file
-    from linkadapt.study.storage import SHARED_AGENT_ATTR, open_storage
+    from linkadapt.study.storage import open_storage, shared_hashes
 
     from ._conditioned import read_agent
 
@@ -164,7 +164,7 @@ def _load_shared_folder(folder: Path, overrides: dict[str, Any], storage: str | 
             st = optuna.load_study(study_name=str(d["study"]),
                                    storage=open_storage(str(storage or d.get("storage")),
                                                         create=False))
-            stored = st.user_attrs.get(SHARED_AGENT_ATTR)
+            stored = shared_hashes(st)
         except (LinkadaptError, KeyError) as e:
             raise LinkadaptError(f"cannot verify {folder} ({e}); give --storage URL of its "
                                  "study, or --trust-model") from None

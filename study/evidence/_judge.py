@@ -33,7 +33,7 @@ from linkadapt.envs import (
 from linkadapt.envs import simulate as _simulate
 from linkadapt.study.artifacts import locate_artifact_dir
 from linkadapt.study.core import LinkadaptError
-from linkadapt.study.storage import is_feasible, open_studies, redact
+from linkadapt.study.storage import is_feasible, open_studies, redact, trial_attrs
 
 from ._agent_edge import W1_TOL, conditioned_edge
 from ._table import algo_kind, learner_label, study_information
@@ -195,8 +195,9 @@ def trial_row(t: optuna.trial.FrozenTrial, study: str, url: str | None,
     """A complete trial's attributes, its number and its stored feasibility; its artifact
     folder found again if the storage ``url`` moved with its results (``locate_artifact_dir``,
     ``results``: the results root, when the caller knows it)."""
-    return {**t.user_attrs, "number": t.number, "feasible": is_feasible(t.constraints),
-            "artifact_dir": locate_artifact_dir(t.user_attrs, url, study, t.number, results)}
+    attrs = trial_attrs(t)
+    return {**attrs, "number": t.number, "feasible": is_feasible(t.constraints),
+            "artifact_dir": locate_artifact_dir(attrs, url, study, t.number, results)}
 
 
 def _learner_studies(url: str, studies: Sequence[str] | None

@@ -14,11 +14,12 @@ from linkadapt.study.artifacts import locate_artifact_dir
 from linkadapt.study.storage import (
     AVAILABILITY,
     LEGACY_CONSTRAINTS_KEY,
-    META_KEY,
     availability_constraint,
     count_states,
     is_feasible,
     open_studies,
+    study_meta,
+    trial_attrs,
 )
 
 
@@ -32,7 +33,7 @@ def study_status(storage_url: str, study: str | None = None, best: int = 5) -> l
     out = []
     for st in _studies(storage_url, study):
         name = st.study_name
-        meta = st.user_attrs.get(META_KEY, {})
+        meta = study_meta(st) or {}
         counts = count_states(st)
         feas = [t for t in st.get_trials(deepcopy=False, states=(TrialState.COMPLETE,))
                 if is_feasible(t.constraints)]
@@ -44,7 +45,7 @@ def study_status(storage_url: str, study: str | None = None, best: int = 5) -> l
                             key=lambda t: t.values[1])[:best]
             sweep = meta.get("sweep_param")
             front = [{"number": t.number, "f1": t.values[0], "energy_fraction": t.values[1],
-                      "param": sweep, "value": t.params.get(sweep, t.user_attrs.get("w1"))}
+                      "param": sweep, "value": t.params.get(sweep, trial_attrs(t).get("w1"))}
                      for t in chosen]
         preset = meta.get("preset", {})
         out.append({
@@ -65,7 +66,7 @@ def verify_trial(t: optuna.trial.FrozenTrial, feasible_fraction: float,
     import json
     from pathlib import Path
 
-    folder = locate_artifact_dir(t.user_attrs, storage_url, study or "", t.number)
+    folder = locate_artifact_dir(trial_attrs(t), storage_url, study or "", t.number)
     if not folder:
         return ["no artifact_dir recorded"]
     path = Path(folder) / "metrics.json"
@@ -96,7 +97,7 @@ def verify_study(storage_url: str, study: str | None = None) -> list[dict[str, A
     out = []
     for st in _studies(storage_url, study):
         name = st.study_name
-        scen = st.user_attrs.get(META_KEY, {}).get("scenario", {})
+        scen = (study_meta(st) or {}).get("scenario", {})
         ff = float(scen.get("feasible_fraction", ScenarioConfig().feasible_fraction))
         for t in st.get_trials(deepcopy=False, states=(TrialState.COMPLETE,)):
             for p in verify_trial(t, ff, name, storage_url):

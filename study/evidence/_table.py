@@ -19,7 +19,14 @@ from linkadapt.envs import ScenarioConfig
 from ..agents import ALGORITHMS
 from ..artifacts import locate_artifact_dir
 from ..core import LinkadaptError
-from ..storage import AVAILABILITY, META_KEY, is_feasible, open_storage, open_studies
+from ..storage import (
+    AVAILABILITY,
+    is_feasible,
+    open_storage,
+    open_studies,
+    study_meta,
+    trial_attrs,
+)
 
 _DEFAULTS = ScenarioConfig()
 #: The registry's order (learners first, as the paper lists them), for ``algo_rank``.
@@ -82,7 +89,7 @@ def learner_label(meta: dict[str, Any], algo: str) -> str:
 
 
 def _study_meta(study: optuna.Study) -> dict[str, Any]:
-    meta = study.user_attrs.get(META_KEY) or {}
+    meta = study_meta(study) or {}
     scenario = meta.get("scenario") or {}
     algo = str(meta.get("algo") or study.study_name)
     label = learner_label(meta, algo)
@@ -129,9 +136,10 @@ def study_information(meta: dict[str, Any]) -> str:
 
 def _trial_row(study_name: str, meta: dict[str, Any], t: optuna.trial.FrozenTrial,
                url: str | None = None) -> dict:
-    attrs = {k: _scalar(v) for k, v in t.user_attrs.items()}
-    if isinstance(t.user_attrs.get("artifact_sha256"), dict):  # kept whole, for the check
-        attrs["artifact_sha256"] = json.dumps(t.user_attrs["artifact_sha256"], sort_keys=True)
+    stored = trial_attrs(t)
+    attrs = {k: _scalar(v) for k, v in stored.items()}
+    if isinstance(stored.get("artifact_sha256"), dict):  # kept whole, for the check
+        attrs["artifact_sha256"] = json.dumps(stored["artifact_sha256"], sort_keys=True)
     sweep = meta["sweep_param"]
     row: dict[str, Any] = {
         "study": study_name,
@@ -141,7 +149,7 @@ def _trial_row(study_name: str, meta: dict[str, Any], t: optuna.trial.FrozenTria
         "number": t.number,
         "state": t.state.name,
     }
-    # Every user attribute (metrics), then the derived columns that take precedence.
+    # Every trial attribute (metrics), then the derived columns that take precedence.
     for key, value in attrs.items():
         row["feasible_attr" if key == "feasible" else key] = value
     w1 = attrs.get("w1", t.params.get("w1", meta["fixed_w1"]))
@@ -160,7 +168,7 @@ def _trial_row(study_name: str, meta: dict[str, Any], t: optuna.trial.FrozenTria
     constraint = (t.constraints or {}).get(AVAILABILITY)
     row["constraint"] = _float(constraint)
     row["feasible"] = constraint is not None and is_feasible(t.constraints)
-    row["artifact_dir"] = locate_artifact_dir(t.user_attrs, url, study_name, t.number)
+    row["artifact_dir"] = locate_artifact_dir(stored, url, study_name, t.number)
     row["train_ms_per_step"] = _float(attrs.get("train_ms_per_step"))
     for key in ("scenario_w1", "availability_th", "feasible_fraction_th", "burst_th",
                 "information", *ALGO_COLUMNS):

@@ -6,9 +6,15 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from linkadapt.envs import DEFAULT_SCENARIO, W1_SCALES, ScenarioConfig, scenario_of
+from linkadapt.envs import (
+    DEFAULT_SCENARIO,
+    W1_SCALES,
+    ScenarioConfig,
+    formulation_of,
+    scenario_of,
+)
 from linkadapt.study.agents import SPACES, get_algo, parse_hyperparams
-from linkadapt.study.core import LinkadaptError, has_control
+from linkadapt.study.core import LinkadaptError, __version__, has_control
 from linkadapt.study.storage import DEFAULT_STORAGE, StudyMeta, check_heartbeat, check_url
 
 from ._presets import Preset, get_preset
@@ -269,6 +275,7 @@ class StudyConfig:
             "hyperparams": self.hp_overrides(),
             "scenario": self.scenario.to_dict(),
             "scenario_name": scenario_of(self.scenario),
+            "formulation": formulation_of(self.scenario),
             "fixed_w1": self.w1,
             "seed": self.seed,
             "agent_seed": self.agent_seed,
@@ -281,6 +288,7 @@ class StudyConfig:
             "w1_scale": self.w1_scale,
             "settings": self.resolved_settings(),
             "information": self.information(),
+            "version": __version__,  # not locked: a resume under another one is told
         }
 
     def information(self) -> str:

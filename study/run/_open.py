@@ -9,15 +9,20 @@ from typing import Any
 
 import optuna
 
-from linkadapt.study.core import LinkadaptError
+from linkadapt.study.core import LinkadaptError, __version__
 from linkadapt.study.storage import (
-    META_KEY,
     METRIC_NAMES,
-    TOKEN_KEY,
+    check_schema,
     open_storage,
+    read_study_attr,
     redact,
+    set_study_token,
     storage_file,
+    study_meta,
+    study_token,
+    trial_attrs,
     with_retries,
+    write_study_meta,
 )
 
 from ._config import StudyConfig, check_metadata
@@ -28,7 +33,8 @@ def existing_study(cfg: StudyConfig) -> tuple[str | None, dict[int, dict[str, An
     """``cfg``'s study as its storage holds it, read without writing anything: its creation
     token (None when the storage file or the study does not exist yet, or predates tokens)
     and, per trial number, the training seed and parameters each trial recorded. A server that
-    does not answer fails here, in one line, as it would in ``open_study``."""
+    does not answer fails here, in one line, as it would in ``open_study``; a study in a
+    newer storage layout is refused."""
     path = storage_file(cfg.storage)
     if path is not None and not path.is_file():
         return None, {}
@@ -37,9 +43,10 @@ def existing_study(cfg: StudyConfig) -> tuple[str | None, dict[int, dict[str, An
         sid = storage.get_study_id_from_name(cfg.study_name)
     except KeyError:
         return None, {}
-    token = storage.get_study_user_attrs(sid).get(TOKEN_KEY)
-    trials = {t.number: {"seed": t.user_attrs.get("seed"), "params": dict(t.params),
-                         "sha": t.user_attrs.get("artifact_sha256")}
+    check_schema(storage, sid, cfg.study_name)
+    token = read_study_attr(storage, sid, "token")
+    trials = {t.number: {"seed": trial_attrs(t).get("seed"), "params": dict(t.params),
+                         "sha": trial_attrs(t).get("artifact_sha256")}
               for t in storage.get_all_trials(sid, deepcopy=False)}
     return (str(token) if token else None), trials
 
@@ -62,7 +69,7 @@ def open_study(cfg: StudyConfig, create: bool = True) -> optuna.Study:
     except optuna.exceptions.DuplicatedStudyError:  # another host created it meanwhile
         return _load_existing(cfg, storage, sampler, wanted)
     _write_metadata(study, wanted)
-    check_metadata(study.user_attrs[META_KEY], wanted, name)
+    check_metadata(study_meta(study) or {}, wanted, name)
     return study
 
 
@@ -72,11 +79,11 @@ def _load_existing(cfg: StudyConfig, storage: Any, sampler: Any, wanted: dict[st
     that creator died first); a mismatch with ``wanted`` is refused."""
     name = cfg.study_name
     study = optuna.load_study(study_name=name, storage=storage, sampler=sampler)
-    stored = study.user_attrs.get(META_KEY)
+    stored = study_meta(study)
     deadline = time.monotonic() + 2
     while stored is None and time.monotonic() < deadline:  # its creator may be mid-way
         time.sleep(0.2)
-        stored = study.user_attrs.get(META_KEY)
+        stored = study_meta(study)
     if stored is None:
         if study.get_trials(deepcopy=False):
             raise LinkadaptError(
@@ -85,24 +92,28 @@ def _load_existing(cfg: StudyConfig, storage: Any, sampler: Any, wanted: dict[st
             )
         # Half-made: created by a run killed before it wrote the metadata. Complete it.
         _write_metadata(study, wanted)
-        stored = study.user_attrs.get(META_KEY)
+        stored = study_meta(study) or {}
     check_metadata(stored, wanted, name)
     return study
 
 
-#: Metadata keys also stored as plain study attributes, for filtering in other tools.
-_PLAIN_KEYS = ("algo", "seed", "space", "fixed_w1")
+def version_note(study: optuna.Study) -> str | None:
+    """One line when the study was created by another linkadapt version than this one (a
+    resume is allowed: what could change the results is locked by ``check_metadata``)."""
+    made_by = (study_meta(study) or {}).get("version")
+    if not made_by or made_by == __version__:
+        return None  # studies made before versions were recorded say nothing
+    return (f"study '{study.study_name}' was created by linkadapt {made_by}; resuming it under "
+            f"linkadapt {__version__}")
 
 
 def _write_metadata(study: optuna.Study, wanted: dict[str, Any]) -> None:
-    """Metric names and plain filter keys first, the ``linkadapt`` metadata last: a study
-    holding that key is complete, one without it and without trials is half-made."""
+    """Metric names, the token, then the metadata (``write_study_meta``: its filter keys
+    first, the whole of it last): a study holding it is complete, one without it and
+    without trials is half-made."""
     with warnings.catch_warnings():  # marked experimental in Optuna 5.1
         warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
         study.set_metric_names(METRIC_NAMES)
-    if TOKEN_KEY not in study.user_attrs:  # before the metadata: whoever sees one sees both
-        study.set_user_attr(TOKEN_KEY, uuid.uuid4().hex)
-    for key in _PLAIN_KEYS:
-        study.set_user_attr(key, wanted.get(key))
-    study.set_user_attr("preset", wanted["preset"]["name"])
-    study.set_user_attr(META_KEY, wanted)
+    if study_token(study) is None:  # before the metadata: whoever sees one sees both
+        set_study_token(study, uuid.uuid4().hex)
+    write_study_meta(study, wanted)

@@ -5,7 +5,7 @@ Optuna's pruners read ``trial.report``, which Optuna refuses for multi-objective
 scalar reward is no fair test here anyway: the reward weighs outages by the trial's own ω1,
 so a reliable (high-ω1) trial would look worse than a cheap one at every step. linkadapt keeps
 each trial's validation runs (``--eval-freq``, on validation episodes, never test ones) as the
-user attribute ``validation`` and applies the median rule in the study's own order:
+trial attribute ``validation`` and applies the median rule in the study's own order:
 
     a trial is pruned at a validation step s when more than half of the completed trials
     that were validated at s dominate its validation point at s,
@@ -30,9 +30,11 @@ from typing import Any
 import optuna
 from optuna.trial import TrialState
 
+from linkadapt.study.storage import trial_attrs
+
 #: ``--pruner``: none, or the median rule above.
 PRUNERS = ("none", "median")
-#: The user attribute holding a trial's validation runs: [[timesteps, f1, energy, ffrac], ...].
+#: The trial attribute holding a trial's validation runs: [[timesteps, f1, energy, ffrac], ...].
 VALIDATION_ATTR = "validation"
 PRUNED_AT_ATTR = "pruned_at_step"
 
@@ -66,7 +68,7 @@ def runs_at(trials: Sequence[Any], step: int) -> list[list[float]]:
     one (trials validated at other steps, by another --eval-freq, are left out)."""
     out = []
     for t in trials:
-        for row in t.user_attrs.get(VALIDATION_ATTR) or ():
+        for row in trial_attrs(t).get(VALIDATION_ATTR) or ():
             if int(row[0]) == step:
                 out.append([float(x) for x in row[1:4]])
                 break

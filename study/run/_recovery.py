@@ -26,6 +26,7 @@ from linkadapt.study.storage import (
     WORKER_ATTR,
     fail_trial,
     retry_callback,
+    trial_attrs,
 )
 
 
@@ -50,9 +51,9 @@ def reap_dead_workers(study: optuna.Study, orphan_after: float | None = None) ->
     retry = retry_callback()
     now = datetime.datetime.now()
     for t in study.get_trials(deepcopy=False, states=(TrialState.RUNNING,)):
-        tag = str(t.user_attrs.get(WORKER_ATTR, ""))
+        tag = str(trial_attrs(t).get(WORKER_ATTR, ""))
         h, _, pid = tag.rpartition(":")
-        beat = t.user_attrs.get(HEARTBEAT_ATTR)
+        beat = trial_attrs(t).get(HEARTBEAT_ATTR)
         if not tag and orphan_after is not None and t.datetime_start is not None \
                 and (now - t.datetime_start).total_seconds() > orphan_after:
             reason = "its worker vanished before tagging it"
@@ -78,12 +79,12 @@ def requeue_lost_retries(study: optuna.Study) -> list[int]:
     lost. Trials that failed for a reason of their own are not retried.
     """
     trials = study.get_trials(deepcopy=False)
-    retried = {t.user_attrs.get(RETRY_OF_ATTR) for t in trials}
+    retried = {trial_attrs(t).get(RETRY_OF_ATTR) for t in trials}
     retry, out = retry_callback(), []
     for t in trials:
-        reason = t.user_attrs.get(FAIL_REASON_ATTR)
+        reason = trial_attrs(t).get(FAIL_REASON_ATTR)
         if t.state == TrialState.FAIL and t.params and t.number not in retried \
-                and reason in (None, "interrupted") and not t.user_attrs.get(SURPLUS_ATTR):
+                and reason in (None, "interrupted") and not trial_attrs(t).get(SURPLUS_ATTR):
             retry(study, t)
             out.append(t.number)
     return out

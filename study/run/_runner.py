@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 import os
+import sys
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -26,10 +27,11 @@ from linkadapt.study.storage import (
     count_states,
     storage_identity,
     study_token,
+    trial_attrs,
 )
 
 from ._config import StudyConfig, check_study_name
-from ._open import existing_study, open_study
+from ._open import existing_study, open_study, version_note
 from ._parallel import run_parallel
 from ._progress import ProgressBar
 from ._recovery import recover
@@ -118,7 +120,7 @@ class _Finished:
         if not self.callbacks:
             return
         for t in sorted(self._done(), key=lambda x: x.number):
-            if t.user_attrs.get(SURPLUS_ATTR):  # a placeholder that never ran: not a trial
+            if trial_attrs(t).get(SURPLUS_ATTR):  # a placeholder that never ran: not a trial
                 self.seen.add(t.number)
                 continue
             if t.number not in self.seen:
@@ -131,12 +133,19 @@ class _Finished:
 Callback = Callable[[optuna.Study, optuna.trial.FrozenTrial], None]
 
 
-def run_study(cfg: StudyConfig, callbacks: Sequence[Callback] = ()) -> StudyResult:
+def _tell(message: str) -> None:
+    print(f"linkadapt: {message}", file=sys.stderr, flush=True)
+
+
+def run_study(cfg: StudyConfig, callbacks: Sequence[Callback] = (),
+              notify: Callable[[str], None] = _tell) -> StudyResult:
     """Run (or resume) the study until ``cfg.target`` trials are complete.
 
     ``callbacks``: called as Optuna's ``optimize(callbacks=...)`` are, ``cb(study, trial)``,
     once per trial that finishes during this run, in this process (with ``jobs`` > 1 too,
-    within a few seconds of the trial's end).
+    within a few seconds of the trial's end). ``notify(line)`` is told what the user should
+    know before the run goes on: a study created by another linkadapt version (default:
+    stderr).
     """
     cfg.validate()
     _check_results_writable(Path(cfg.results))
@@ -147,6 +156,9 @@ def run_study(cfg: StudyConfig, callbacks: Sequence[Callback] = ()) -> StudyResu
     token, stored = existing_study(cfg)
     claim_folder(folder, cfg.study_name, identity, token, stored, write=False)
     study = open_study(cfg)
+    note = version_note(study)
+    if note:
+        notify(note)
     claim_folder(folder, cfg.study_name, identity, study_token(study), stored)  # its token
     recover(study, folder, cfg.grace_period)
     left = cfg.target - count_states(study)["complete"]

@@ -55,7 +55,8 @@ class TrialOutcome:
     #: --eval-freq's validation runs, [timesteps, f1, energy, feasible fraction] each
     validation: list[list[float]] = field(default_factory=list)
 
-    def user_attrs(self) -> dict[str, Any]:
+    def attrs(self) -> dict[str, Any]:
+        """What the trial stores of itself (``storage.record_result``), metrics.json too."""
         s = self.result.summary
         attrs = {k: v for k, v in s.items() if k not in ("seed", "episodes", "steps")}
         attrs.update(self.diagnostics)
@@ -130,7 +131,7 @@ def run_trial(spec: TrialSpec, artifact_dir: Path, meta: dict[str, Any],
         out = TrialOutcome(res, curve, steps, train_s, test_s, diagnostics=diag,
                            validation=t.validation)
         t1 = time.perf_counter()
-        write_artifacts(tmp, out.result, out.curve, out.user_attrs(), meta)
+        write_artifacts(tmp, out.result, out.curve, out.attrs(), meta)
         out.sha256 = artifact_hashes(tmp)
         if before_place is not None:
             before_place()

@@ -32,8 +32,10 @@ from linkadapt.study.storage import (
     recorded_url,
     redact,
     retry_callback,
+    set_trial_attr,
     study_replaced,
     study_token,
+    trial_attrs,
 )
 
 from ._config import StudyConfig
@@ -99,11 +101,11 @@ class _Objective:
     def __call__(self, trial: optuna.Trial) -> tuple[float, float]:
         t_start = time.perf_counter()
         if not self._reserved(trial):
-            trial.set_user_attr(SURPLUS_ATTR, True)
-            trial.set_user_attr(FAIL_REASON_ATTR, SURPLUS_REASON)
+            set_trial_attr(trial, SURPLUS_ATTR, True)
+            set_trial_attr(trial, FAIL_REASON_ATTR, SURPLUS_REASON)
             raise SurplusTrial(SURPLUS_REASON)
         self.current = trial.number
-        trial.set_user_attr(WORKER_ATTR, host_tag())
+        set_trial_attr(trial, WORKER_ATTR, host_tag())
         cfg, spec, scenario = self.cfg, self.spec, self.cfg.scenario
         w1, params, hp, train_seed = self._sample(trial)
         tspec = TrialSpec(spec, scenario.replace(w1=w1), self.preset.train_episodes,
@@ -123,22 +125,23 @@ class _Objective:
                                 prune=self.pruner)
                 self._record(trial, out, w1, train_seed, artifact_dir)
         except PrunedTraining as e:  # PRUNED: no values, no constraint, never feasible
-            trial.set_user_attr(VALIDATION_ATTR, e.runs)
-            trial.set_user_attr(PRUNED_AT_ATTR, e.step)
-            trial.set_user_attr("w1", w1)
-            trial.set_user_attr("wall_seconds", time.perf_counter() - t_start)
+            set_trial_attr(trial, VALIDATION_ATTR, e.runs)
+            set_trial_attr(trial, PRUNED_AT_ATTR, e.step)
+            set_trial_attr(trial, "w1", w1)
+            set_trial_attr(trial, "wall_seconds", time.perf_counter() - t_start)
             raise optuna.TrialPruned(str(e)) from None
         except KeyboardInterrupt:
-            trial.set_user_attr(FAIL_REASON_ATTR, "interrupted")
+            set_trial_attr(trial, FAIL_REASON_ATTR, "interrupted")
             raise
         except Exception as e:
             msg = str(e).strip().splitlines()
-            trial.set_user_attr(FAIL_REASON_ATTR, f"{type(e).__name__}: {msg[0] if msg else ''}")
+            set_trial_attr(trial, FAIL_REASON_ATTR,
+                           f"{type(e).__name__}: {msg[0] if msg else ''}")
             if isinstance(e, OSError) and e.errno in _FATAL_ERRNOS:
-                trial.set_user_attr("fatal", True)  # disk full etc.: stop, re-queue, resume
+                set_trial_attr(trial, "fatal", True)  # disk full etc.: stop, re-queue, resume
             raise
         # Last, so that it includes the storage writes above.
-        trial.set_user_attr("wall_seconds", time.perf_counter() - t_start)
+        set_trial_attr(trial, "wall_seconds", time.perf_counter() - t_start)
         s = out.result.summary
         return s["f1"], s["energy_fraction"]
 
@@ -168,7 +171,7 @@ class _Objective:
     def _record(self, trial: optuna.Trial, out: TrialOutcome, w1: float, train_seed: int,
                 artifact_dir: Path) -> None:
         """Store the finished trial: artifacts, attributes and its availability constraint."""
-        attrs = out.user_attrs()
+        attrs = out.attrs()
         attrs.update(w1=w1, seed=train_seed, artifact_dir=str(artifact_dir.absolute()),
                      artifact_sha256=out.sha256)
         if self.shared is not None:
@@ -183,7 +186,7 @@ class _Objective:
 def _journal_heartbeat(trial: optuna.Trial, interval: float) -> contextlib.AbstractContextManager:
     """Heartbeats for journal storages, which have none of their own (RDB storages do).
 
-    While a trial runs, a thread stores the time every ``interval`` seconds as a user
+    While a trial runs, a thread stores the time every ``interval`` seconds as a trial
     attribute; any worker on any host fails a RUNNING trial whose last beat is older than the
     grace period (``reap_dead_workers``), so a trial killed on another host is re-queued instead
     of holding the study's last slot for ever. It relies on the hosts' clocks agreeing (NTP).
@@ -191,7 +194,7 @@ def _journal_heartbeat(trial: optuna.Trial, interval: float) -> contextlib.Abstr
 
     def beat() -> None:
         with contextlib.suppress(optuna.exceptions.UpdateFinishedTrialError):
-            trial.set_user_attr(HEARTBEAT_ATTR, time.time())
+            set_trial_attr(trial, HEARTBEAT_ATTR, time.time())
 
     beat()
     return every(interval, beat, "linkadapt-heartbeat")
@@ -286,19 +289,19 @@ def run_worker(cfg: StudyConfig, on_trial: Any = None) -> WorkerReport:
         elif last.state == TrialState.COMPLETE:
             report.completed += 1
             consecutive_failures = 0
-        elif last.state == TrialState.FAIL and last.user_attrs.get(SURPLUS_ATTR):
+        elif last.state == TrialState.FAIL and trial_attrs(last).get(SURPLUS_ATTR):
             pass  # never ran: the loop waits for the trials in flight
         elif last.state == TrialState.FAIL:
             report.failed += 1
             consecutive_failures += 1
-            if last.user_attrs.get("fatal"):
+            if trial_attrs(last).get("fatal"):
                 retry_callback()(study, last)
                 raise LinkadaptError(
-                    f"trial {last.number} failed: {last.user_attrs.get(FAIL_REASON_ATTR)}; "
+                    f"trial {last.number} failed: {trial_attrs(last).get(FAIL_REASON_ATTR)}; "
                     "its configuration is re-queued: fix the cause and run the same command"
                 )
             if consecutive_failures >= cfg.max_failures:
-                reason = last.user_attrs.get(FAIL_REASON_ATTR, "unknown")
+                reason = trial_attrs(last).get(FAIL_REASON_ATTR, "unknown")
                 raise LinkadaptError(
                     f"{consecutive_failures} trials failed in a row, giving up (last: {reason})"
                 )

@@ -1,7 +1,22 @@
 """linkadapt.study.storage — Optuna storages: URLs and their redaction, one retry mechanism,
 the journal file, opening a storage and listing its linkadapt studies, the stored names
-(schema), and the queries and writes on trial states."""
+(schema), where a study's and a trial's attributes are kept and how they are read
+(attrs), and the queries and writes on trial states."""
 
+from ._attrs import (
+    SCHEMA,
+    STUDY_FILTER_KEYS,
+    check_schema,
+    read_study_attr,
+    set_shared_hashes,
+    set_study_token,
+    set_trial_attr,
+    shared_hashes,
+    study_meta,
+    study_token,
+    trial_attrs,
+    write_study_meta,
+)
 from ._journal import SafeJournalFileBackend, repair_torn_tail
 from ._open import LinkadaptStudy, check_heartbeat, open_storage, open_studies
 from ._retry import RetryingRDBStorage, is_transient, with_retries
@@ -32,7 +47,6 @@ from ._trials import (
     running_workers,
     store_legacy_constraints,
     study_replaced,
-    study_token,
 )
 from ._url import (
     DEFAULT_STORAGE,
@@ -47,6 +61,17 @@ from ._url import (
 )
 
 __all__ = [
+    "SCHEMA",
+    "STUDY_FILTER_KEYS",
+    "check_schema",
+    "read_study_attr",
+    "set_shared_hashes",
+    "set_study_token",
+    "set_trial_attr",
+    "shared_hashes",
+    "study_meta",
+    "trial_attrs",
+    "write_study_meta",
     "storage_identity",
     "storage_file",
     "TOKEN_KEY",

@@ -23,9 +23,9 @@ from optuna.storages import BaseStorage, JournalStorage
 from optuna.storages.journal import JournalFileOpenLock
 
 from ..core import LinkadaptError
+from ._attrs import study_meta
 from ._journal import SafeJournalFileBackend
 from ._retry import RetryingJournalStorage, RetryingRDBStorage, _first_line, is_transient
-from ._schema import META_KEY
 from ._trials import retry_callback
 from ._url import _driver_url, check_url, is_journal, redact, resolve_url, sqlite_path
 
@@ -146,7 +146,7 @@ def _open_rdb(url: str, engine_kwargs: dict, heartbeat_interval: int,
 
 
 class LinkadaptStudy(NamedTuple):
-    """A study of an open storage with its linkadapt metadata (``study.user_attrs[META_KEY]``)."""
+    """A study of an open storage with its linkadapt metadata (``study_meta``)."""
 
     study: optuna.Study
     meta: dict[str, Any]
@@ -178,7 +178,7 @@ def open_studies(url: str | BaseStorage, names: Sequence[str] | None = None, *,
     out = []
     for name in chosen:
         study = optuna.load_study(study_name=name, storage=storage)
-        meta = study.user_attrs.get(META_KEY)
+        meta = study_meta(study)
         if not meta:
             if named:
                 raise LinkadaptError(f"study '{name}' in {label} is not a linkadapt study")

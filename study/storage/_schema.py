@@ -11,26 +11,28 @@ from typing import Any, TypedDict
 AVAILABILITY = "availability"
 #: The objectives' names, as Optuna's dashboard and ``optuna.visualization`` show them.
 METRIC_NAMES = ["f1", "energy_fraction"]
-#: Study user attribute holding the :class:`StudyMeta`.
+# Study attributes. Read and written through ``_attrs`` only: these are the user attribute
+# names of layout 1 (``_attrs.SCHEMA``), where older studies keep them.
+#: The :class:`StudyMeta`.
 META_KEY = "linkadapt"
-#: Study user attribute: a random token drawn when the study is created. A study deleted and
-#: created again under the same name (SQLite even reuses its id) has another token, so a run of
-#: the old one can tell, and its trial folders are never taken for the new one's.
+#: A random token drawn when the study is created. A study deleted and created again under the
+#: same name (SQLite even reuses its id) has another token, so a run of the old one can tell,
+#: and its trial folders are never taken for the new one's.
 TOKEN_KEY = "linkadapt_token"
 
-# Trial user attributes.
+# Trial attributes (``_attrs.trial_attrs``).
 WORKER_ATTR = "worker"  # HOST:PID of the process running it
 FAIL_REASON_ATTR = "fail_reason"
 RETRY_OF_ATTR = "retry_of"  # number of the failed trial whose configuration this one re-runs
 SURPLUS_ATTR = "surplus"
-#: Study user attribute: SHA-256 of the files of the ``--agent conditioned`` shared agent.
+#: Study attribute: SHA-256 of the files of the ``--agent conditioned`` shared agent.
 SHARED_AGENT_ATTR = "shared_agent"
 #: A journal trial's heartbeat (seconds since the epoch, by its host's clock).
 HEARTBEAT_ATTR = "heartbeat"
 
 
 class StudyMeta(TypedDict):
-    """What is stored with a study (``study.user_attrs["linkadapt"]``)."""
+    """What is stored with a study (``_attrs.study_meta``)."""
 
     algo: str
     kind: str  # "sb3" | "ql" | "reference"
@@ -46,6 +48,8 @@ class StudyMeta(TypedDict):
     sampler: str
     agent: str  # "per-trial" | "conditioned" (absent in studies made before: per-trial)
     shared_episodes: int | None  # training episodes of the conditioned agent
+    formulation: str | None  # the named formulation its scenario is in (envs.FORMULATIONS)
+    version: str  # of the linkadapt that created it (absent in studies made before)
 
 
 def is_feasible(constraints: Mapping[str, float] | None) -> bool:

@@ -13,7 +13,15 @@ from optuna.storages import RetryHeartbeatStaleTrialCallback as _Retry
 from optuna.trial import FrozenTrial, TrialState
 
 from ..core import host_name, pid_alive
-from ._schema import AVAILABILITY, SURPLUS_ATTR, TOKEN_KEY, WORKER_ATTR, is_feasible
+from ._attrs import new_trial_system_attrs, read_study_attr, set_trial_attr, trial_attrs
+from ._schema import (
+    AVAILABILITY,
+    FAIL_REASON_ATTR,
+    RETRY_OF_ATTR,
+    SURPLUS_ATTR,
+    WORKER_ATTR,
+    is_feasible,
+)
 
 #: System attributes a re-queued configuration keeps (the rest is the dead attempt's state).
 _RETRY_KEYS = ("retry_history",)
@@ -26,9 +34,9 @@ MAX_RETRY = 3
 class RequeueCallback(_Retry):
     """Re-queue a dead worker's trial configuration (same params) as a WAITING trial.
 
-    Unlike Optuna's callback it does not copy the dead attempt's user attributes (worker tag,
-    fail reason, metrics): a worker that later picks the retry must not look dead to the reaper,
-    and a completed retry must not carry the failure of the attempt before it.
+    Unlike Optuna's callback it does not copy the dead attempt's attributes (worker tag, fail
+    reason, metrics): a worker that later picks the retry must not look dead to the reaper, and
+    a completed retry must not carry the failure of the attempt before it.
     """
 
     def __call__(self, study: optuna.Study, trial: FrozenTrial) -> None:
@@ -44,15 +52,15 @@ class RequeueCallback(_Retry):
         if len(history) > MAX_RETRY:
             return
         # A trial failed by two paths (heartbeat and reaper) is still re-queued once.
-        if any(t.user_attrs.get("retry_of") == trial.number
+        if any(trial_attrs(t).get(RETRY_OF_ATTR) == trial.number
                for t in study.get_trials(deepcopy=False)):
             return
         study.add_trial(optuna.create_trial(  # Optuna retries trial creation itself
             state=TrialState.WAITING,
             params=trial.params,
             distributions=trial.distributions,
-            user_attrs={"retry_of": trial.number},
-            system_attrs=system_attrs,
+            system_attrs={**system_attrs,
+                          **new_trial_system_attrs({RETRY_OF_ATTR: trial.number})},
         ))
 
 
@@ -75,7 +83,7 @@ def fail_trial(
     """
     storage, trial_id = study._storage, trial._trial_id
     try:
-        storage.set_trial_user_attr(trial_id, "fail_reason", reason)
+        set_trial_attr(trial, FAIL_REASON_ATTR, reason, storage)
         if storage.set_trial_state_values(trial_id, state=TrialState.FAIL):
             return storage.get_trial(trial_id)
     except optuna.exceptions.UpdateFinishedTrialError:
@@ -102,12 +110,6 @@ def store_legacy_constraints(trial: optuna.Trial, values: list[float]) -> None:
     st.set_trial_system_attr(trial_id, LEGACY_CONSTRAINTS_KEY, [float(v) for v in values])
 
 
-def study_token(study: optuna.Study) -> str | None:
-    """The study's creation token (None for a study made before tokens)."""
-    token = study.user_attrs.get(TOKEN_KEY)
-    return str(token) if token else None
-
-
 def study_replaced(study: optuna.Study, token: str | None) -> bool:
     """Whether ``study`` is no longer in its storage: deleted, or deleted and created again
     under its name (another id, or the same id with another token)."""
@@ -120,7 +122,7 @@ def study_replaced(study: optuna.Study, token: str | None) -> bool:
         return True
     if now != sid:
         return True
-    return token is not None and storage.get_study_user_attrs(sid).get(TOKEN_KEY) != token
+    return token is not None and read_study_attr(storage, sid, "token") != token
 
 
 def running_workers(study: optuna.Study) -> list[str]:
@@ -128,7 +130,7 @@ def running_workers(study: optuna.Study) -> list[str]:
     but those of processes known dead on this host."""
     out = []
     for t in study.get_trials(deepcopy=False, states=(TrialState.RUNNING,)):
-        tag = str(t.user_attrs.get(WORKER_ATTR, ""))
+        tag = str(trial_attrs(t).get(WORKER_ATTR, ""))
         host, _, pid = tag.rpartition(":")
         if host == host_name() and pid.isdigit() and not pid_alive(int(pid)):
             continue
@@ -146,7 +148,7 @@ def count_states(study: optuna.Study) -> dict[str, int]:
     feasible = 0
     surplus = 0
     for t in trials:
-        if t.state == TrialState.FAIL and t.user_attrs.get(SURPLUS_ATTR):
+        if t.state == TrialState.FAIL and trial_attrs(t).get(SURPLUS_ATTR):
             surplus += 1  # never ran: not a failure of anything
             continue
         out[t.state.name.lower()] += 1
@@ -179,6 +181,6 @@ def record_result(trial: optuna.Trial, attrs: dict[str, Any], constraint: float,
     marks it COMPLETE when the objective returns."""
     _register_artifacts(trial, folder, store)
     for k, v in attrs.items():
-        trial.set_user_attr(k, v)
+        set_trial_attr(trial, k, v)
     trial.set_constraint(AVAILABILITY, constraint)
     store_legacy_constraints(trial, [constraint])

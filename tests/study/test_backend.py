@@ -19,6 +19,7 @@ from linkadapt.study.agents._sb3 import (
     model_backend,
     parameters_finite,
 )
+from linkadapt.study.storage import trial_attrs
 
 pytest.importorskip("sbx", reason="SBX is not installed (the jax extra, in the test extra)")
 
@@ -89,7 +90,7 @@ def test_study_evaluate_and_resume_lock(tmp_path, study_name, run_cli, load_tria
     rc, out, err = run_cli(*_args(db, res, study_name))
     assert rc == 0, err
     (t,) = load_trials(db, study_name)
-    folder = Path(t.user_attrs["artifact_dir"])
+    folder = Path(trial_attrs(t)["artifact_dir"])
     meta = json.loads((folder / "trial.json").read_text())
     assert meta["hyperparameters"]["backend"] == "sbx"
     assert model_backend(folder / "model.zip") == "sbx"

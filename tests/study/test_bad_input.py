@@ -19,6 +19,8 @@ from pathlib import Path
 import pytest
 from optuna.trial import TrialState
 
+from linkadapt.study.storage import trial_attrs
+
 STUDY = "base"
 SCEN = ["--test-episodes", "20", "--set", "episode_slots=50", "--no-progress"]
 RUN = ["run", "--storage", "{db}", "--results", "{res}", "--study", STUDY, *SCEN]
@@ -231,7 +233,7 @@ def test_disk_full_while_saving_artifacts(tiny_fs, tmp_path, run_cli, load_trial
     states = [t.state for t in trials]
     assert states.count(TrialState.COMPLETE) == 2 and states.count(TrialState.FAIL) == 1
     (failed,) = [t for t in trials if t.state == TrialState.FAIL]
-    assert "No space left on device" in failed.user_attrs["fail_reason"]
+    assert "No space left on device" in trial_attrs(failed)["fail_reason"]
     (waiting,) = [t for t in trials if t.state == TrialState.WAITING]
     assert waiting.params == failed.params
     assert {p: p.read_bytes() for p in folder.rglob("*") if p.is_file()} == kept
@@ -243,5 +245,5 @@ def test_disk_full_while_saving_artifacts(tiny_fs, tmp_path, run_cli, load_trial
     assert rc == 0, err
     trials = load_trials(db, STUDY)
     check_exact(trials, 4, folder, 200)
-    assert any(t.user_attrs.get("retry_of") == failed.number and t.state == TrialState.COMPLETE
+    assert any(trial_attrs(t).get("retry_of") == failed.number and t.state == TrialState.COMPLETE
                for t in trials)

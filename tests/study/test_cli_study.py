@@ -188,9 +188,11 @@ def test_scenario_suite_on_the_command_line(tmp_path: Path) -> None:
     assert r.returncode == 0, r.stderr
     import optuna
 
+    from linkadapt.study.storage import study_meta
+
     (summary,) = optuna.get_all_study_summaries(db)
     assert summary.study_name == "fbl-la-quick-block-5"
-    meta = summary.user_attrs["linkadapt"]
+    meta = study_meta(optuna.load_study(study_name=summary.study_name, storage=db))
     assert meta["scenario_name"] == "block-5" and meta["scenario"]["coherence_slots"] == 5
     trial = tmp_path / "results" / "fbl-la-quick-block-5" / "trial-0"
     r = _cli(["evaluate", "--model", str(trial), "--scenario", "ar1-100", "--episodes", "5",

@@ -18,8 +18,8 @@ from conftest import KILLER, cli_env
 from linkadapt.study.agents._conditioned import AGENT_FILE, SHARED_DIR
 from linkadapt.study.artifacts._folder import COMPLETE_MARKER
 from linkadapt.study.artifacts._hashes import sha256_file
+from linkadapt.study.storage import shared_hashes, trial_attrs
 from linkadapt.study.storage._open import open_storage
-from linkadapt.study.storage._schema import SHARED_AGENT_ATTR
 
 TEST_EPISODES = 10
 FILES = ("episodes.csv", "bursts.csv", "metrics.json", "trial.json", AGENT_FILE)
@@ -36,7 +36,7 @@ def _args(db: str, res: Path, name: str, trials: int, *extra: str, algo: str = "
 
 def _stored_hashes(db: str, name: str) -> dict[str, str]:
     st = optuna.load_study(study_name=name, storage=open_storage(db))
-    return st.user_attrs[SHARED_AGENT_ATTR]
+    return shared_hashes(st)
 
 
 def _pointers_match(folder: Path, trials: list) -> None:
@@ -44,10 +44,10 @@ def _pointers_match(folder: Path, trials: list) -> None:
     want = sha256_file(folder / SHARED_DIR / "model.zip")
     for t in trials:
         if t.state.name == "COMPLETE":
-            p = json.loads((Path(t.user_attrs["artifact_dir"]) / AGENT_FILE).read_text())
+            p = json.loads((Path(trial_attrs(t)["artifact_dir"]) / AGENT_FILE).read_text())
             assert p["model_sha256"] == want and p["w1"] == t.params["w1"]
-            assert t.user_attrs["train_steps"] == 0
-            assert t.user_attrs["shared_agent_steps"] == 300
+            assert trial_attrs(t)["train_steps"] == 0
+            assert trial_attrs(t)["shared_agent_steps"] == 300
 
 
 # Slow (40 s): two processes sharing one agent are also covered, faster, by
@@ -106,9 +106,9 @@ def test_trial_equals_a_standalone_evaluate_of_the_agent(tmp_path, study_name, r
     assert json.loads((res / study_name / SHARED_DIR / AGENT_FILE).read_text())[
         "w1_scale"] == scale
     for t in load_trials(db, study_name):
-        m = json.loads((Path(t.user_attrs["artifact_dir"]) / "metrics.json").read_text())
+        m = json.loads((Path(trial_attrs(t)["artifact_dir"]) / "metrics.json").read_text())
         at_w1 = ["--set", f"w1={t.params['w1']!r}"]
-        for model, sets in ((t.user_attrs["artifact_dir"], []),
+        for model, sets in ((trial_attrs(t)["artifact_dir"], []),
                             (str(res / study_name / SHARED_DIR), at_w1)):
             rc, out, err = run_cli("evaluate", "--model", model, "--episodes",
                                    str(TEST_EPISODES), "--steps", "100", "--json", *sets)

@@ -23,6 +23,7 @@ from conftest import KILLER
 from optuna.trial import TrialState
 
 from linkadapt.study.artifacts._folder import PARTIAL_GLOB
+from linkadapt.study.storage import trial_attrs
 
 TEST_EPISODES = 5
 REF = ["--algo", "fbl-la", "--test-episodes", str(TEST_EPISODES), "--set", "episode_slots=20",
@@ -79,14 +80,14 @@ def test_sigkill_at_precise_point_then_resume(
     by_number = {t.number: t for t in trials}
     killed = by_number[1]
     assert killed.state == TrialState.FAIL
-    assert "died" in killed.user_attrs["fail_reason"]
-    (retry,) = [t for t in trials if t.user_attrs.get("retry_of") == 1]
+    assert "died" in trial_attrs(killed)["fail_reason"]
+    (retry,) = [t for t in trials if trial_attrs(t).get("retry_of") == 1]
     assert retry.state == TrialState.COMPLETE and retry.params == killed.params
     assert (folder / "trial-0" / "episodes.csv").read_bytes() == before  # untouched
     if point in ("after-rename", "after-constraint"):  # set aside, not left as trial-1
         assert not (folder / "trial-1").exists()
         assert len(list(folder.glob(".trial-1.failed-*"))) == 1
-    rc, out, err = run_cli("evaluate", "--model", retry.user_attrs["artifact_dir"],
+    rc, out, err = run_cli("evaluate", "--model", trial_attrs(retry)["artifact_dir"],
                            "--episodes", "5", "--json")
     assert rc == 0, err
     assert 0 <= json.loads(out)["energy_fraction"] <= 1
@@ -122,10 +123,10 @@ def test_sigkill_during_sb3_training_then_resume(
                        "train_curve.csv"))
     (done,) = [t for t in trials if t.state == TrialState.COMPLETE]
     assert done.params == running.params
-    curve = pd.read_csv(Path(done.user_attrs["artifact_dir"]) / "train_curve.csv")
+    curve = pd.read_csv(Path(trial_attrs(done)["artifact_dir"]) / "train_curve.csv")
     assert len(curve) == 3
     rc, out, err = run_cli("evaluate", "--model",
-                           str(Path(done.user_attrs["artifact_dir"]) / "model.zip"),
+                           str(Path(trial_attrs(done)["artifact_dir"]) / "model.zip"),
                            "--episodes", "5", "--json")
     assert rc == 0, err
     assert json.loads(out)["policy"].startswith("sac:")
@@ -193,4 +194,4 @@ def test_trial_orphaned_between_ask_and_tag_is_failed(
     check_exact(trials, 3, res / study_name, TEST_EPISODES)
     failed = next(t for t in trials if t.number == orphan.number)
     assert failed.state == TrialState.FAIL
-    assert "vanished" in failed.user_attrs["fail_reason"]
+    assert "vanished" in trial_attrs(failed)["fail_reason"]

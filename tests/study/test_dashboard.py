@@ -11,6 +11,7 @@ from pathlib import Path
 import optuna
 import pytest
 
+from linkadapt.study.storage import trial_attrs
 from linkadapt.study.storage._open import open_storage
 
 pytest.importorskip("optuna_dashboard", reason="optuna-dashboard is a test extra")
@@ -73,11 +74,11 @@ def test_artifacts_are_registered_with_optuna(fbl_study):
     t = st.trials[0]
     metas = optuna.artifacts.get_all_artifact_meta(t, storage=open_storage(db))
     names = sorted(m.filename for m in metas)
-    assert names == sorted(p.name for p in Path(t.user_attrs["artifact_dir"]).iterdir()
+    assert names == sorted(p.name for p in Path(trial_attrs(t)["artifact_dir"]).iterdir()
                            if not p.name.startswith("."))
     assert (root / "res" / ".artifacts").is_dir()
     # Linked, not copied: the Artifacts tab costs no second copy of the trial's files.
-    model = Path(t.user_attrs["artifact_dir"]) / "model.json"
+    model = Path(trial_attrs(t)["artifact_dir"]) / "model.json"
     assert model.stat().st_nlink == 2
 
 

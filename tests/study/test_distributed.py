@@ -16,6 +16,7 @@ import pytest
 from optuna.trial import TrialState
 
 from linkadapt.study.artifacts._folder import PARTIAL_GLOB
+from linkadapt.study.storage import trial_attrs
 from linkadapt.study.storage._open import open_storage
 from linkadapt.study.storage._trials import retry_callback
 
@@ -53,14 +54,14 @@ def test_concurrent_hosts_on_postgres_complete_exactly_n(
         assert "Traceback" not in e
     trials = load_trials(pg_url, study_name)
     check_exact(trials, n, res / study_name, TEST_EPISODES)
-    hosts = {t.user_attrs["worker"].rsplit(":", 1)[0] for t in trials
+    hosts = {trial_attrs(t)["worker"].rsplit(":", 1)[0] for t in trials
              if t.state == TrialState.COMPLETE}
     if n >= 10:
         assert len(hosts) >= 2, hosts  # the work was really shared
-    surplus = sum(1 for t in trials if t.user_attrs.get("surplus"))
+    surplus = sum(1 for t in trials if trial_attrs(t).get("surplus"))
     print(f"\n{workers} hosts, {n} trials on PostgreSQL: {elapsed:.1f} s, "
           f"{surplus} surplus trial(s) (FAIL, never ran), trials by host: "
-          f"{ {h: sum(1 for t in trials if t.user_attrs.get('worker', '').startswith(h + ':')) for h in sorted(hosts)} }")  # noqa: E501
+          f"{ {h: sum(1 for t in trials if trial_attrs(t).get('worker', '').startswith(h + ':')) for h in sorted(hosts)} }")  # noqa: E501
 
 
 def test_journal_file_two_processes_one_machine(
@@ -115,7 +116,7 @@ def test_heartbeat_fails_dead_worker_of_other_host_and_requeues(
     a.wait()
     t_kill = time.monotonic()
     (dead,) = [t for t in load_trials(pg_url, study_name) if t.state == TrialState.RUNNING]
-    assert dead.user_attrs["worker"] == f"host-a:{a.pid}"
+    assert trial_attrs(dead)["worker"] == f"host-a:{a.pid}"
 
     b = start_cli(*args, env={"LINKADAPT_HOSTNAME": "host-b"})
     detection = None
@@ -135,10 +136,10 @@ def test_heartbeat_fails_dead_worker_of_other_host_and_requeues(
     failed = next(t for t in trials if t.number == dead.number)
     assert failed.state == TrialState.FAIL
     assert retry.params == failed.params and "w1" in retry.params  # same configuration
-    assert retry.user_attrs["retry_of"] == dead.number
+    assert trial_attrs(retry)["retry_of"] == dead.number
     assert retry.system_attrs["failed_trial"] == dead.number
-    assert retry.user_attrs["worker"].startswith("host-b:")
-    assert "fail_reason" not in retry.user_attrs  # the dead attempt's attrs are not inherited
+    assert trial_attrs(retry)["worker"].startswith("host-b:")
+    assert "fail_reason" not in trial_attrs(retry)  # the dead attempt's attrs are not inherited
     # the heartbeat did it: not before the grace period, and within it plus polling slack
     assert grace - interval - 0.5 <= detection <= grace + interval + 6, detection
     print(f"\nheartbeat detection of a SIGKILLed worker on another host: {detection:.1f} s "
@@ -227,7 +228,7 @@ def test_requeued_trial_does_not_inherit_attempt_attrs(tmp_path):
     waiting = study.get_trials(states=(TrialState.WAITING,))
     assert len(waiting) == 1
     assert waiting[0].params == failed.params
-    assert waiting[0].user_attrs == {"retry_of": 0}
+    assert trial_attrs(waiting[0]) == {"retry_of": 0} and waiting[0].user_attrs == {}
     assert waiting[0].system_attrs["retry_history"] == [0]
     while waiting := study.get_trials(states=(TrialState.WAITING,)):  # it fails again, and again
         tid = waiting[0]._trial_id
@@ -297,11 +298,11 @@ def test_journal_trial_killed_on_another_host_is_reaped(
     a.kill()
     a.communicate(timeout=30)
     (dead,) = load_trials(str(journal), study_name)
-    assert dead.state == TrialState.RUNNING and "heartbeat" in dead.user_attrs
+    assert dead.state == TrialState.RUNNING and "heartbeat" in trial_attrs(dead)
     rc, out, err = run_cli(*args, env={"LINKADAPT_HOSTNAME": "host-b"}, timeout=120)
     assert rc == 0, err
     trials = load_trials(str(journal), study_name)
     check_exact(trials, 2, res / study_name, TEST_EPISODES,
                 files=(*REF_FILES[:4], "model.npz", "train_curve.csv"))
     (failed,) = [t for t in trials if t.number == dead.number]
-    assert failed.state == TrialState.FAIL and "heartbeat" in failed.user_attrs["fail_reason"]
+    assert failed.state == TrialState.FAIL and "heartbeat" in trial_attrs(failed)["fail_reason"]

@@ -12,6 +12,7 @@ import pytest
 
 from linkadapt.study.agents._lock import break_if_stale
 from linkadapt.study.core import host_name, process_start
+from linkadapt.study.storage import trial_attrs
 
 COND = ["--algo", "sac", "--agent", "conditioned", "--formulation", "aligned", "--space",
         "aligned", "--train-episodes", "1", "--shared-episodes", "1", "--test-episodes", "5",
@@ -213,8 +214,8 @@ def test_delete_refuses_while_trials_run_and_a_forced_delete_stops_the_run(
     assert len(err.strip().splitlines()) == 1 and "Traceback" not in err, err
     assert "was deleted from" in err and "its trial 0 is lost" in err
     after = load_trials(db, "live")  # the new study is untouched: its trial, its folder
-    assert [(t.number, t.state, t.user_attrs) for t in after] == \
-        [(t.number, t.state, t.user_attrs) for t in new]
+    assert [(t.number, t.state, trial_attrs(t)) for t in after] == \
+        [(t.number, t.state, trial_attrs(t)) for t in new]
     assert (folder / "trial.json").read_bytes() == mine
 
 
@@ -396,7 +397,7 @@ def test_a_study_from_before_tokens_moved_with_its_results_still_resumes(
 
     import optuna
 
-    from linkadapt.study.storage import TOKEN_KEY
+    from linkadapt.study.storage import set_study_token
     from linkadapt.study.storage._open import open_storage
 
     old, new = tmp_path / "old", tmp_path / "new"
@@ -406,7 +407,7 @@ def test_a_study_from_before_tokens_moved_with_its_results_still_resumes(
     assert rc == 0, err
     # make it look as a study made before tokens and owner files
     study = optuna.load_study(study_name="m", storage=open_storage(f"sqlite:///{old / 's.db'}"))
-    study.set_user_attr(TOKEN_KEY, None)
+    set_study_token(study, None)
     owner = old / "res" / "m" / ".owner.json"
     if owner_file == "none":  # before owner files
         owner.unlink()

@@ -16,6 +16,7 @@ import pytest
 from conftest import KILLER
 from optuna.trial import TrialState
 
+from linkadapt.study.storage import study_meta, trial_attrs
 from linkadapt.study.storage._open import open_storage
 from linkadapt.study.storage._url import redact
 
@@ -51,9 +52,9 @@ def test_requeued_trial_gets_its_own_feasibility(
     assert len(complete) == 3 and not [t for t in trials if t.state == TrialState.RUNNING]
     for t in complete:  # stored == metrics.json, for every trial (ra has no params to compare)
         assert verify_trial(t, 0.9) == [], t.number
-    (retry,) = [t for t in trials if t.user_attrs.get("retry_of") == dead.number]
+    (retry,) = [t for t in trials if trial_attrs(t).get("retry_of") == dead.number]
     assert retry.state == TrialState.COMPLETE
-    own = 0.9 - json.loads((Path(retry.user_attrs["artifact_dir"]) / "metrics.json")
+    own = 0.9 - json.loads((Path(trial_attrs(retry)["artifact_dir"]) / "metrics.json")
                            .read_text())["feasible_episode_fraction"]
     # Optuna 5's named constraint, and the legacy list optuna-dashboard reads: both the retry's.
     assert retry.constraints == {"availability": pytest.approx(own), "0": pytest.approx(own)}
@@ -68,7 +69,7 @@ def test_status_verify_catches_a_disagreeing_trial(tmp_path, study_name, run_cli
     assert run_cli(*args)[0] == 0
     study = optuna.load_study(study_name=study_name, storage=open_storage(db))
     t = study.get_trials()[0]
-    path = Path(t.user_attrs["artifact_dir"]) / "metrics.json"
+    path = Path(trial_attrs(t)["artifact_dir"]) / "metrics.json"
     m = json.loads(path.read_text())
     m["feasible_episode_fraction"] = 0.5
     m["feasible"] = not m["feasible"]
@@ -229,7 +230,7 @@ def test_half_made_study_is_completed_and_delete_works(tmp_path, run_cli):
     rc, out, err = run_cli("run", "--storage", db, "--study", "half", "--trials", "1", *FBL)
     assert rc == 0, err
     study = optuna.load_study(study_name="half", storage=open_storage(db))
-    assert study.user_attrs["linkadapt"]["algo"] == "fbl-la"
+    assert study_meta(study)["algo"] == "fbl-la"
     assert study.metric_names == ["f1", "energy_fraction"]
     rc, out, err = run_cli("delete", "--storage", db, "--study", "half")
     assert rc == 2 and "--yes" in err  # no terminal to confirm on
@@ -249,7 +250,7 @@ def test_interrupted_trial_without_a_retry_is_requeued(tmp_path, run_cli, load_t
     rc, out, err = run_cli(*args, "--trials", "2")
     assert rc == 0, err
     trials = load_trials(db, "s")
-    (retry,) = [t for t in trials if t.user_attrs.get("retry_of") == lost.number]
+    (retry,) = [t for t in trials if trial_attrs(t).get("retry_of") == lost.number]
     assert retry.state == TrialState.COMPLETE and retry.params == lost.params
 
 

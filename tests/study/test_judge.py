@@ -15,7 +15,8 @@ from linkadapt.envs import (
     make_reference,
     simulate,
 )
-from linkadapt.study.storage._schema import META_KEY, is_feasible
+from linkadapt.study.storage import study_meta, trial_attrs
+from linkadapt.study.storage._schema import is_feasible
 
 EPISODES = 30
 
@@ -41,7 +42,7 @@ def test_judge_matches_brute_force(studies, cli_in) -> None:
     assert j["study"] == "ql-quick" and j["algo"] == "ql"
 
     st = optuna.load_study(study_name="ql-quick", storage=db)
-    meta = st.user_attrs[META_KEY]
+    meta = study_meta(st)
     cfg = ScenarioConfig.from_dict(meta["scenario"])
     seeds = episode_seeds(meta["seed"], EPISODES, TEST_STREAM)
     done = st.get_trials(states=(optuna.trial.TrialState.COMPLETE,))
@@ -49,7 +50,7 @@ def test_judge_matches_brute_force(studies, cli_in) -> None:
     # the documented rule: least energy of the feasible; else the most feasible episodes,
     # then the least energy, then the smaller number
     best = min(feas, key=lambda t: (t.values[1], t.values[0], t.number)) if feas else max(
-        done, key=lambda t: (t.user_attrs["feasible_episode_fraction"], -t.values[1],
+        done, key=lambda t: (trial_attrs(t)["feasible_episode_fraction"], -t.values[1],
                              -t.number))
     assert (j["trials"], j["feasible"]) == (3, len(feas))
     assert j["best"]["number"] == best.number
@@ -61,7 +62,7 @@ def test_judge_matches_brute_force(studies, cli_in) -> None:
     for n, e in edges.items():
         assert j["references"][n]["param"] == {e.param: e.value}
         assert j["references"][n]["energy_fraction"] == e.result.summary["energy_fraction"]
-    e, a = best.values[1], best.user_attrs
+    e, a = best.values[1], trial_attrs(best)
     expected = [msg for bad, msg in (
         (not is_feasible(best.constraints), "infeasible"),
         (not e < edges["const"].result.summary["energy_fraction"], "does not beat const"),
@@ -121,7 +122,7 @@ def test_judge_refuses_in_one_line(studies, cli_in, args, msg) -> None:
 def test_a_changed_model_stops_the_out_of_sample_run_in_one_line(studies, cli_in) -> None:
     root, db = studies
     st = optuna.load_study(study_name="ql-quick", storage=db)
-    folders = {t.user_attrs["artifact_dir"] for t in st.get_trials()}
+    folders = {trial_attrs(t)["artifact_dir"] for t in st.get_trials()}
     models = [p for f in folders for p in Path(f).glob("model.*")]
     saved = {p: p.read_bytes() for p in models}
     try:

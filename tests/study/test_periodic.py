@@ -8,6 +8,7 @@ import pytest
 
 from linkadapt.study.core._periodic import every
 from linkadapt.study.run._worker import _journal_heartbeat
+from linkadapt.study.storage import trial_attrs
 from linkadapt.study.storage._open import open_storage
 from linkadapt.study.storage._schema import HEARTBEAT_ATTR
 
@@ -52,7 +53,7 @@ def test_journal_heartbeat_advances_while_the_trial_runs(tmp_path) -> None:
     trial = study.ask()
 
     def stored() -> float | None:
-        return study.get_trials(deepcopy=False)[0].user_attrs.get(HEARTBEAT_ATTR)
+        return trial_attrs(study.get_trials(deepcopy=False)[0]).get(HEARTBEAT_ATTR)
 
     before = set(threading.enumerate())
     beat = _journal_heartbeat(trial, 0.02)

@@ -14,6 +14,7 @@ import pandas as pd
 import pytest
 
 from linkadapt.study.run._pruning import dominates, median_prune, runs_at
+from linkadapt.study.storage import trial_attrs
 
 ARGS = ["--train-episodes", "4", "--test-episodes", "3", "--set", "episode_slots=50",
         "--no-progress", "--eval-freq", "100", "--eval-episodes", "2"]
@@ -55,7 +56,7 @@ def test_domination_and_the_median_rule_equal_brute_force() -> None:
 def test_only_runs_at_the_same_step_are_compared() -> None:
     class T:
         def __init__(self, runs):
-            self.user_attrs = {"validation": runs}
+            self.user_attrs, self.system_attrs = {"validation": runs}, {}
 
     trials = [T([[100, 0.0, 0.1, 1.0], [200, 0.0, 0.05, 1.0]]), T([[150, 0.0, 0.2, 1.0]]),
               T(None)]
@@ -86,7 +87,7 @@ def test_a_dominated_trial_is_pruned_and_never_counted(run_cli, tmp_path: Path) 
     (t0,) = study.trials
     ev = pd.read_csv(res / "p" / "trial-0" / "evaluations.csv")
     # a complete trial keeps its validation runs in the storage: what later trials face
-    assert t0.user_attrs["validation"] == [
+    assert trial_attrs(t0)["validation"] == [
         [int(r.timesteps), r.f1, r.energy_fraction, r.feasible_episode_fraction]
         for r in ev.itertuples()]
     # two completed trials validated as no trained policy can be (no outage, ~no energy):
@@ -104,8 +105,8 @@ def test_a_dominated_trial_is_pruned_and_never_counted(run_cli, tmp_path: Path) 
     assert pruned and len(study.trials) == 3 + len(pruned)
     for t in pruned:
         assert t.values is None and not t.system_attrs.get("constraints")
-        assert t.user_attrs["pruned_at_step"] == 100  # the first run after the warmup (66)
-        assert [r[0] for r in t.user_attrs["validation"]] == [100]
+        assert trial_attrs(t)["pruned_at_step"] == 100  # the first run after the warmup (66)
+        assert [r[0] for r in trial_attrs(t)["validation"]] == [100]
         assert not (res / "p" / f"trial-{t.number}").exists()  # nothing placed
     assert "3/4 complete" in out and f"{len(pruned)} pruned" in out
     rc, out, _ = run_cli("status", "--storage", db, "--json")

@@ -20,6 +20,7 @@ from optuna.trial import TrialState
 from linkadapt.envs import ScenarioConfig
 from linkadapt.study import ALGORITHMS, StudyConfig, run_study
 from linkadapt.study.core import LinkadaptError
+from linkadapt.study.storage import trial_attrs
 
 ROOT = Path(__file__).resolve().parents[2]
 TINY = ScenarioConfig(episode_slots=50)
@@ -50,7 +51,7 @@ def test_every_algorithm_completes_a_trial(tmp_path: Path, algo: str) -> None:
     f1, energy = t.values
     assert 0.0 <= f1 <= 1.0 and 0.0 < energy <= 1.0
     assert "availability" in t.constraints
-    ua = t.user_attrs
+    ua = trial_attrs(t)
     for key in ("w1", "feasible_episode_fraction", "mean_unavailability", "unavailability_p90",
                 "max_consecutive_outages", "mean_reward", "train_seconds", "wall_seconds",
                 "test_seconds", "artifact_dir"):
@@ -93,7 +94,7 @@ def test_two_jobs_reach_exactly_n(tmp_path: Path) -> None:
     assert len(res.reports) == 2
     assert sum(r.completed for r in res.reports) == 5
     main = f":{os.getpid()}"
-    assert all(not t.user_attrs["worker"].endswith(main) for t in done)
+    assert all(not trial_attrs(t)["worker"].endswith(main) for t in done)
 
 
 def test_same_seed_same_w1_and_metrics(tmp_path: Path) -> None:
@@ -118,15 +119,15 @@ def test_agent_seed_changes_training_seeds_not_test_slots(tmp_path: Path) -> Non
     assert other.study_name == f"{base.study_name}-s3"
     a, b = (sorted(_complete(x), key=lambda t: t.number) for x in (base, other))
     assert [t.params["w1"] for t in a] == [t.params["w1"] for t in b]
-    assert all(x.user_attrs["seed"] != y.user_attrs["seed"] for x, y in zip(a, b, strict=True))
-    eps = [pd.read_csv(Path(t.user_attrs["artifact_dir"]) / "episodes.csv") for t in (a[0], b[0])]
+    assert all(trial_attrs(x)["seed"] != trial_attrs(y)["seed"] for x, y in zip(a, b, strict=True))
+    eps = [pd.read_csv(Path(trial_attrs(t)["artifact_dir"]) / "episodes.csv") for t in (a[0], b[0])]
     assert list(eps[0]["seed"]) == list(eps[1]["seed"])
     # agent_seed 0 keeps the training seeds studies had before the field existed
     import numpy as np
 
     from linkadapt.envs import TRAIN_STREAM
     old = int(np.random.SeedSequence(5, spawn_key=(TRAIN_STREAM, 0)).generate_state(1)[0])
-    assert a[0].user_attrs["seed"] == old
+    assert trial_attrs(a[0])["seed"] == old
     with pytest.raises(LinkadaptError, match="agent_seed"):
         run_study(dataclasses.replace(other, study=base.study_name, storage=base.storage,
                                       results=base.results))
@@ -146,8 +147,8 @@ def test_fixed_w1_is_used_by_every_trial(tmp_path: Path) -> None:
     cfg = _cfg(tmp_path, "ql", trials=2, w1=0.3)
     run_study(cfg)
     done = _complete(cfg)
-    assert [t.user_attrs["w1"] for t in done] == [0.3, 0.3]
-    assert len({t.user_attrs["seed"] for t in done}) == 2  # they differ only by seed
+    assert [trial_attrs(t)["w1"] for t in done] == [0.3, 0.3]
+    assert len({trial_attrs(t)["seed"] for t in done}) == 2  # they differ only by seed
     assert cfg.study_name == "ql-quick-w1=0.3"
 
 
@@ -170,12 +171,12 @@ def test_saved_model_reloads_to_same_metrics(tmp_path: Path) -> None:
         cfg = _cfg(tmp_path, algo, seed=5)
         run_study(cfg)
         (t,) = _complete(cfg)
-        r = _cli(["evaluate", "--model", t.user_attrs["artifact_dir"], "--episodes", "10",
+        r = _cli(["evaluate", "--model", trial_attrs(t)["artifact_dir"], "--episodes", "10",
                   "--seed", "5", "--json"], cwd=tmp_path)
         assert r.returncode == 0, r.stderr
         out = json.loads(r.stdout)
         assert out["f1"] == t.values[0] and out["energy_fraction"] == t.values[1], algo
-        assert out["feasible_episode_fraction"] == t.user_attrs["feasible_episode_fraction"]
+        assert out["feasible_episode_fraction"] == trial_attrs(t)["feasible_episode_fraction"]
 
 
 def test_failing_trial_is_stored_as_fail_and_study_goes_on(tmp_path: Path, monkeypatch
@@ -199,7 +200,7 @@ def test_failing_trial_is_stored_as_fail_and_study_goes_on(tmp_path: Path, monke
     monkeypatch.setattr(_ql.QLearner, "learn", real)
     st = optuna.load_study(study_name=cfg.study_name, storage=cfg.storage)
     fails = [t for t in st.get_trials() if t.state == TrialState.FAIL]
-    assert len(fails) == 2 and "diverged" in fails[0].user_attrs["fail_reason"]
+    assert len(fails) == 2 and "diverged" in trial_attrs(fails[0])["fail_reason"]
     res = run_study(cfg)  # fixed: the study goes on
     assert res.counts["complete"] == 1
 
@@ -229,7 +230,7 @@ def test_sigkill_mid_trial_then_resume(tmp_path: Path, stall) -> None:
         assert states[n] == TrialState.FAIL
     for t in st.get_trials():
         if t.state == TrialState.COMPLETE:
-            assert (Path(t.user_attrs["artifact_dir"]) / "model.npz").is_file()
+            assert (Path(trial_attrs(t)["artifact_dir"]) / "model.npz").is_file()
     assert not list((tmp_path / "res" / "ql-quick").glob(".*partial*"))
 
 
@@ -287,7 +288,7 @@ def test_tune_space_samples_and_stores_hyperparameters(tmp_path: Path, algo: str
     (t,) = _complete(cfg)
     space = set(t.params) - {"w1"}
     assert space and ("learning_rate" in space or "alpha" in space)
-    meta = json.loads((Path(t.user_attrs["artifact_dir"]) / "trial.json").read_text())
+    meta = json.loads((Path(trial_attrs(t)["artifact_dir"]) / "trial.json").read_text())
     for name in space:
         assert meta["hyperparameters"][name] == t.params[name]
 
