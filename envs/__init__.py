@@ -75,6 +75,7 @@ from ._scenarios import (
     scenario_config,
     scenario_of,
 )
+from ._suggest import closest_name, did_you_mean
 
 ENV_ID = "linkadapt/InXLink-v0"
 if ENV_ID not in registry:
@@ -93,6 +94,8 @@ __all__ = [
     "scenario_config",
     "scenario_of",
     "formulation_of",
+    "closest_name",
+    "did_you_mean",
     "EDGE_TOL_DB",
     "ENV_ID",
     "ConditionedPolicy",

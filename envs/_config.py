@@ -14,6 +14,8 @@ import typing
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
+from ._suggest import did_you_mean
+
 
 def _f(default: Any, doc: str, **kw: Any) -> Any:
     """A dataclass field carrying its documentation in ``metadata['doc']``."""
@@ -255,9 +257,9 @@ def parse_value(key: str, text: str) -> Any:
     """Parse ``text`` as the type of field ``key``; raise :class:`ConfigError` with one line."""
     hints = _hints()
     if key not in hints:
-        raise ConfigError(
-            f"unknown scenario key '{key}' (known: {', '.join(field_names())})"
-        )
+        # one line a terminal shows whole: the closest key, not all of them
+        raise ConfigError(f"unknown scenario key '{key}'{did_you_mean(key, field_names())} "
+                          "(`linkadapt scenario` lists every setting)")
     tp = hints[key]
     try:
         if typing.get_origin(tp) is Literal:

@@ -12,13 +12,13 @@ compose in either order::
 from __future__ import annotations
 
 import dataclasses
-import difflib
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from types import MappingProxyType
 from typing import Any
 
 from ._config import FORMULATIONS, ConfigError, ScenarioConfig, field_names
+from ._suggest import did_you_mean
 
 #: Fields that define the exogenous channel, the link's physics and its targets: what a
 #: scenario may change. Every other field belongs to the formulation or the agent (reward,
@@ -84,9 +84,8 @@ def get_scenario(name: str) -> Scenario:
     """The scenario called ``name``; unknown names raise :class:`ConfigError` (one line)."""
     if name in SCENARIOS:
         return SCENARIOS[name]
-    close = difflib.get_close_matches(name, list(SCENARIOS), n=1, cutoff=0.0)
-    hint = f"; did you mean '{close[0]}'?" if close else ""
-    raise ConfigError(f"unknown scenario '{name}' (choose from {', '.join(SCENARIOS)}){hint}")
+    raise ConfigError(f"unknown scenario '{name}' (choose from {', '.join(SCENARIOS)})"
+                      f"{did_you_mean(name, SCENARIOS)}")
 
 
 def scenario_config(name: str, base: ScenarioConfig | None = None) -> ScenarioConfig:

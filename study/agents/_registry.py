@@ -7,14 +7,13 @@ hyperparameters over an Optuna trial. Learners sweep ω1; references sweep their
 
 from __future__ import annotations
 
-import difflib
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
 import optuna
 
-from linkadapt.envs import REFERENCE_POLICIES, SWEEP_PARAMS, SweepParam
+from linkadapt.envs import REFERENCE_POLICIES, SWEEP_PARAMS, SweepParam, did_you_mean
 from linkadapt.study.core import LinkadaptError
 
 from ._hpcheck import check_value
@@ -158,11 +157,8 @@ def get_algo(name: str) -> AlgoSpec:
     name (``SAC`` → ``sac``, ``sacc`` → ``sac``)."""
     if name in ALGORITHMS:
         return ALGORITHMS[name]
-    close = [a for a in ALGORITHMS if a == name.lower()] or difflib.get_close_matches(
-        name.lower(), list(ALGORITHMS), n=1)
-    hint = f"; did you mean '{close[0]}'?" if close else ""
     raise LinkadaptError(f"unknown algorithm '{name}' (choose from {', '.join(ALGORITHMS)})"
-                         f"{hint}")
+                         f"{did_you_mean(name, ALGORITHMS)}")
 
 
 SPACES = ("paper", "tune", "aligned")
@@ -223,9 +219,8 @@ def parse_hyperparams(spec: AlgoSpec, items: Sequence[str]) -> dict[str, Any]:
         if not sep or not key:
             raise LinkadaptError(f"--hyperparams expects KEY=VALUE, got '{item}'")
         if key not in known:
-            close = difflib.get_close_matches(key, sorted(known), n=1)
-            hint = f"; did you mean '{close[0]}'?" if close else ""
-            raise LinkadaptError(f"{spec.name} has no hyperparameter '{key}'{hint}")
+            raise LinkadaptError(f"{spec.name} has no hyperparameter '{key}'"
+                                 f"{did_you_mean(key, sorted(known))}")
         try:
             out[key] = ast.literal_eval(text.strip())
         except (ValueError, SyntaxError):

@@ -5,19 +5,19 @@ from __future__ import annotations
 import time
 import uuid
 import warnings
-from typing import Any
+from typing import Any, NamedTuple
 
 import optuna
 
 from linkadapt.study.core import LinkadaptError, __version__
 from linkadapt.study.storage import (
     METRIC_NAMES,
+    NoStorage,
     check_schema,
     open_storage,
     read_study_attr,
     redact,
     set_study_token,
-    storage_file,
     study_meta,
     study_token,
     trial_attrs,
@@ -29,26 +29,33 @@ from ._config import StudyConfig, check_metadata
 from ._sampling import make_sampler
 
 
-def existing_study(cfg: StudyConfig) -> tuple[str | None, dict[int, dict[str, Any]]]:
-    """``cfg``'s study as its storage holds it, read without writing anything: its creation
-    token (None when the storage file or the study does not exist yet, or predates tokens)
-    and, per trial number, the training seed and parameters each trial recorded. A server that
-    does not answer fails here, in one line, as it would in ``open_study``; a study in a
-    newer storage layout is refused."""
-    path = storage_file(cfg.storage)
-    if path is not None and not path.is_file():
-        return None, {}
-    storage = open_storage(cfg.storage, cfg.heartbeat_interval, cfg.grace_period, create=False)
+class Existing(NamedTuple):
+    """What the storage holds of a study before a run opens it."""
+
+    new_storage: bool  # there is no storage at the URL yet: the run creates it
+    token: str | None  # None: no such study yet, or one from before tokens
+    trials: dict[int, dict[str, Any]]  # per trial number: its training seed, params and hashes
+
+
+def existing_study(cfg: StudyConfig) -> Existing:
+    """``cfg``'s study as its storage holds it, read without writing anything (no file, no
+    schema). A server that does not answer fails here, in one line, as it would in
+    ``open_study``; a study in a newer storage layout is refused."""
+    try:
+        storage = open_storage(cfg.storage, cfg.heartbeat_interval, cfg.grace_period,
+                               create=False)
+    except NoStorage:
+        return Existing(True, None, {})
     try:
         sid = storage.get_study_id_from_name(cfg.study_name)
     except KeyError:
-        return None, {}
+        return Existing(False, None, {})
     check_schema(storage, sid, cfg.study_name)
     token = read_study_attr(storage, sid, "token")
     trials = {t.number: {"seed": trial_attrs(t).get("seed"), "params": dict(t.params),
                          "sha": trial_attrs(t).get("artifact_sha256")}
               for t in storage.get_all_trials(sid, deepcopy=False)}
-    return (str(token) if token else None), trials
+    return Existing(False, str(token) if token else None, trials)
 
 
 def open_study(cfg: StudyConfig, create: bool = True) -> optuna.Study:

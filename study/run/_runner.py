@@ -25,6 +25,8 @@ from linkadapt.study.storage import (
     AVAILABILITY,
     SURPLUS_ATTR,
     count_states,
+    redact,
+    storage_file,
     storage_identity,
     study_token,
     trial_attrs,
@@ -144,8 +146,8 @@ def run_study(cfg: StudyConfig, callbacks: Sequence[Callback] = (),
     ``callbacks``: called as Optuna's ``optimize(callbacks=...)`` are, ``cb(study, trial)``,
     once per trial that finishes during this run, in this process (with ``jobs`` > 1 too,
     within a few seconds of the trial's end). ``notify(line)`` is told what the user should
-    know before the run goes on: a study created by another linkadapt version (default:
-    stderr).
+    know before the run goes on: a storage it creates (a typo in a path would otherwise make
+    one silently), a study created by another linkadapt version (default: stderr).
     """
     cfg.validate()
     _check_results_writable(Path(cfg.results))
@@ -153,13 +155,15 @@ def run_study(cfg: StudyConfig, callbacks: Sequence[Callback] = (),
     # Before the study is opened (or created): a folder of another storage's study is refused
     # with nothing written, in either storage; the claim itself waits for the storage to open.
     identity = storage_identity(cfg.storage)
-    token, stored = existing_study(cfg)
-    claim_folder(folder, cfg.study_name, identity, token, stored, write=False)
+    before = existing_study(cfg)
+    claim_folder(folder, cfg.study_name, identity, before.token, before.trials, write=False)
+    if before.new_storage:
+        notify(f"creating new storage {storage_file(cfg.storage) or redact(cfg.storage)}")
     study = open_study(cfg)
     note = version_note(study)
     if note:
         notify(note)
-    claim_folder(folder, cfg.study_name, identity, study_token(study), stored)  # its token
+    claim_folder(folder, cfg.study_name, identity, study_token(study), before.trials)
     recover(study, folder, cfg.grace_period)
     left = cfg.target - count_states(study)["complete"]
     if cfg.agent == "conditioned" and left > 0:

@@ -18,7 +18,7 @@ from ._attrs import (
     write_study_meta,
 )
 from ._journal import SafeJournalFileBackend, repair_torn_tail
-from ._open import LinkadaptStudy, check_heartbeat, open_storage, open_studies
+from ._open import LinkadaptStudy, NoStorage, check_heartbeat, open_storage, open_studies
 from ._retry import RetryingRDBStorage, is_transient, with_retries
 from ._schema import (
     AVAILABILITY,
@@ -85,6 +85,7 @@ __all__ = [
     "HEARTBEAT_ATTR",
     "LEGACY_CONSTRAINTS_KEY",
     "LinkadaptStudy",
+    "NoStorage",
     "MAX_RETRY",
     "META_KEY",
     "METRIC_NAMES",

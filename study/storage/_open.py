@@ -55,6 +55,11 @@ def _serialize_sqlite(engine: Any) -> None:
     engine.dispose()  # connections made before the listeners would keep the old behaviour
 
 
+class NoStorage(LinkadaptError):
+    """A command that only reads (or a run that looks before it writes) found no storage at
+    the URL: no file, or a database without Optuna's tables."""
+
+
 def check_heartbeat(interval: int, grace_period: int) -> None:
     """Heartbeats every ``interval`` s, a trial failed after ``grace_period`` s without one."""
     if interval < 1 or grace_period <= interval:
@@ -69,9 +74,10 @@ def open_storage(
 ) -> BaseStorage:
     """Open the storage at ``url``; one-line LinkadaptError on failure.
 
-    Only ``create=True`` (``linkadapt run``) may create a SQLite or journal file; every other
-    command refuses a storage that does not exist, naming the one it tried, so a mistyped path
-    never leaves an empty database behind.
+    Only ``create=True`` (``linkadapt run``) may create a SQLite or journal file, or Optuna's
+    tables in an empty database; otherwise a storage that does not exist is refused
+    (:class:`NoStorage`), naming the one tried, so a mistyped path never leaves an empty
+    database behind and a read never writes a schema.
     """
     url = resolve_url(url)
     if is_journal(url):
@@ -85,13 +91,15 @@ def open_storage(
         engine_kwargs["connect_args"] = {"timeout": 60}
     elif url.startswith(("postgres", "mysql")):
         engine_kwargs["connect_args"] = {"connect_timeout": 10}
-    return _open_rdb(url, engine_kwargs, heartbeat_interval, grace_period)
+    return _open_rdb(url, engine_kwargs, heartbeat_interval, grace_period, create)
 
 
 def _open_journal(url: str, create: bool) -> JournalStorage:
     path = Path(url)
-    if not create and not path.is_file():
-        raise LinkadaptError(f"no journal storage at {url} (run `linkadapt run` first)")
+    if not create and not path.exists():
+        raise NoStorage(f"no journal storage at {url} (run `linkadapt run` first)")
+    if path.exists() and not path.is_file():
+        raise LinkadaptError(f"cannot open journal storage {url}: it is not a file")
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         lock = JournalFileOpenLock(str(path))
@@ -101,8 +109,10 @@ def _open_journal(url: str, create: bool) -> JournalStorage:
 
 
 def _prepare_sqlite(db: Path, url: str, create: bool) -> None:
-    if not create and not db.is_file():
-        raise LinkadaptError(f"no SQLite storage at {db} (from {redact(url)})")
+    if not create and not db.exists():
+        raise NoStorage(f"no SQLite storage at {db} (from {redact(url)})")
+    if db.exists() and not db.is_file():
+        raise LinkadaptError(f"cannot open SQLite storage {redact(url)}: {db} is not a file")
     try:
         db.parent.mkdir(parents=True, exist_ok=True)
         with sqlite3.connect(db, timeout=60) as con:  # WAL: readers never block the writer
@@ -111,13 +121,28 @@ def _prepare_sqlite(db: Path, url: str, create: bool) -> None:
         raise LinkadaptError(f"cannot open SQLite storage {url}: {e}") from None
 
 
+def _has_schema(driver_url: str, engine_kwargs: dict) -> bool:
+    """Whether the database holds Optuna's tables, read without creating any (RDBStorage
+    creates them as it opens)."""
+    import sqlalchemy
+
+    engine = sqlalchemy.create_engine(driver_url, **engine_kwargs)
+    try:
+        return sqlalchemy.inspect(engine).has_table("studies")
+    finally:
+        engine.dispose()
+
+
 def _open_rdb(url: str, engine_kwargs: dict, heartbeat_interval: int,
-              grace_period: int) -> RetryingRDBStorage:
+              grace_period: int, create: bool = True) -> RetryingRDBStorage:
     scheme = url.partition("://")[0]
     driver_url = _driver_url(url)
     attempts = 8
     for attempt in range(attempts):
         try:
+            if not create and not _has_schema(driver_url, engine_kwargs):
+                raise NoStorage(f"no Optuna storage in {redact(url)}: the database has no "
+                                "Optuna tables (run `linkadapt run` first)")
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
                 storage = RetryingRDBStorage(
@@ -130,6 +155,8 @@ def _open_rdb(url: str, engine_kwargs: dict, heartbeat_interval: int,
             if url.startswith("sqlite:"):
                 _serialize_sqlite(storage.engine)
             return storage
+        except LinkadaptError:
+            raise
         except ImportError:
             raise LinkadaptError(
                 f"cannot open storage {redact(url)}: no database driver for '{scheme}' is "

@@ -211,8 +211,9 @@ def test_delete_refuses_while_trials_run_and_a_forced_delete_stops_the_run(
     (tmp_path / "_release").touch()  # the old run's trial now ends
     out, err = p.communicate(timeout=120)
     assert p.returncode == 2, err
-    assert len(err.strip().splitlines()) == 1 and "Traceback" not in err, err
-    assert "was deleted from" in err and "its trial 0 is lost" in err
+    notice, error = err.strip().splitlines()  # it made the storage, then the one-line error
+    assert "creating new storage" in notice and "Traceback" not in err, err
+    assert "was deleted from" in error and "its trial 0 is lost" in err
     after = load_trials(db, "live")  # the new study is untouched: its trial, its folder
     assert [(t.number, t.state, trial_attrs(t)) for t in after] == \
         [(t.number, t.state, trial_attrs(t)) for t in new]
@@ -272,7 +273,8 @@ def test_a_journal_on_a_full_disk_stops_in_one_line_and_resumes(small_disk: Path
     args = ["run", "--storage", str(journal), "--study", "s", "--results",
             str(tmp_path / "res"), "--trials", "60", *REF]
     rc, out, err = run_cli(*args)
-    assert rc != 0 and len(err.strip().splitlines()) == 1, err
+    notice, _ = err.strip().splitlines()  # the new storage is told, then one line of error
+    assert rc != 0 and "creating new storage" in notice, err
     assert "AssertionError" not in err and "Should not reach" not in err
     assert "No space left" in err or "full" in err, err
     for backup in small_disk.glob("j.log.torn-*"):  # a backup is whole, or not there at all

@@ -116,7 +116,9 @@ def test_full_disk_journal_resumes_after_space_is_freed(tmp_path, run_cli, load_
         args = ["run", "--storage", str(journal), "--study", "s", "--results", str(disk / "r"),
                 "--trials", "40", *FBL]
         rc, out, err = run_cli(*args)
-        assert rc != 0 and "Traceback" not in err and len(err.strip().splitlines()) == 1
+        notice, error = err.strip().splitlines()  # the new storage is told, then the error
+        assert rc != 0 and "Traceback" not in err and "creating new storage" in notice, err
+        assert error.startswith("linkadapt: error: "), err
         subprocess.run(["mount", "-o", "remount,size=50m", str(disk)], check=True)
         rc, out, err = run_cli(*args)
         assert rc == 0, err
