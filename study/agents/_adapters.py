@@ -123,6 +123,7 @@ class SB3Adapter(Adapter):
             StepsCallback,
             ValidationCallback,
             build_model,
+            log_interval,
             parameters_finite,
         )
 
@@ -142,6 +143,7 @@ class SB3Adapter(Adapter):
             callbacks.append(val)
         try:
             model.learn(total_timesteps=steps, progress_bar=False,
+                        log_interval=log_interval(model, steps, cfg.episode_slots),
                         callback=CallbackList(callbacks) if callbacks else None)
         finally:
             menv.close()

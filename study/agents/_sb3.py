@@ -15,7 +15,7 @@ from sb3_contrib import RecurrentPPO
 from stable_baselines3 import A2C, DDPG, PPO, SAC, TD3
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback
-from stable_baselines3.common.logger import CSVOutputFormat, Logger
+from stable_baselines3.common.logger import Logger, make_output_format
 from stable_baselines3.common.noise import NormalActionNoise
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
@@ -95,15 +95,18 @@ def build_model(
 ) -> BaseAlgorithm:
     """An untrained SB3 model of ``algo`` on ``env`` with hyperparameters ``hp`` (see _registry).
 
-    ``log_folder``: SB3's logger writes its ``progress.csv`` there (else nowhere).
+    ``log_folder``: SB3's logger writes its ``progress.csv`` there (else nowhere); ``hp``'s
+    ``tensorboard_log`` (not a hyperparameter: never stored) is the run's TensorBoard folder.
     """
     hp = dict(hp)
     net = list(hp.pop("net"))
+    tensorboard = hp.pop("tensorboard_log", None)
     backend = hp.pop("backend", "sb3")
     if hp.pop("ent_auto", False):  # SAC's automatic entropy tuning (--space tune samples it)
         hp["ent_coef"] = "auto"
     if backend == "sbx":
-        return _build_sbx(algo, env, hp, net, seed, total_steps, log_folder)
+        return _with_logger(_build_sbx(algo, env, hp, net, seed, total_steps), log_folder,
+                            tensorboard)
     kw: dict[str, Any] = {"seed": seed, "device": "cpu", "verbose": 0}
     if algo == "ppo-lstm":
         # observation -> LSTM(lstm) -> MLP(net) -> heads, one LSTM for the actor and one for
@@ -133,7 +136,7 @@ def build_model(
     kw.update(hp)
     if "learning_starts" in kw:  # a tiny budget still learns from a tenth of its steps
         kw["learning_starts"] = min(int(kw["learning_starts"]), max(total_steps // 10, 1))
-    return _with_logger(SB3_CLASSES[algo](POLICY_NAMES[algo], env, **kw), kw, log_folder)
+    return _with_logger(SB3_CLASSES[algo](POLICY_NAMES[algo], env, **kw), log_folder, tensorboard)
 
 
 def _off_policy_kwargs(env: gym.Env, hp: dict[str, Any], total_steps: int) -> dict[str, Any]:
@@ -147,7 +150,7 @@ def _off_policy_kwargs(env: gym.Env, hp: dict[str, Any], total_steps: int) -> di
 
 
 def _build_sbx(algo: str, env: gym.Env, hp: dict[str, Any], net: list[int], seed: int,
-               total_steps: int, log_folder: Path | None) -> BaseAlgorithm:
+               total_steps: int) -> BaseAlgorithm:
     """The SBX (JAX) model of ``algo``: the same networks (ReLU MLPs ``net`` for actor and
     critics), the same settings and noise as the torch one."""
     cls = sbx_classes()[algo]
@@ -157,18 +160,32 @@ def _build_sbx(algo: str, env: gym.Env, hp: dict[str, Any], net: list[int], seed
     kw.update(_off_policy_kwargs(env, hp, total_steps))
     kw.update(hp)
     kw["learning_starts"] = min(int(kw["learning_starts"]), max(total_steps // 10, 1))
-    return _with_logger(cls("MlpPolicy", env, **kw), kw, log_folder)
+    return cls("MlpPolicy", env, **kw)
 
 
-def _with_logger(model: BaseAlgorithm, kw: dict[str, Any], log_folder: Path | None
+def _with_logger(model: BaseAlgorithm, log_folder: Path | None, tensorboard: str | None
                  ) -> BaseAlgorithm:
-    """``model`` writing its ``progress.csv`` to ``log_folder`` (or nowhere), unless it logs to
-    TensorBoard (SB3's own logger then). Without a logger of its own, every learn() makes an
-    empty tempdir/SB3-<time> folder (logger.configure)."""
-    if kw.get("tensorboard_log") is None:
-        formats = [CSVOutputFormat(str(log_folder / "progress.csv"))] if log_folder else []
-        model.set_logger(Logger(folder=None, output_formats=formats))
+    """``model`` logging through one SB3 logger to its ``progress.csv`` in ``log_folder`` and,
+    with ``tensorboard``, to that TensorBoard run too: the same rows in both (SB3's own
+    ``tensorboard_log`` would name the run ``PPO_1`` and write no CSV). Without a logger of
+    its own, every learn() makes an empty tempdir/SB3-<time> folder (logger.configure)."""
+    formats = [make_output_format("csv", str(log_folder))] if log_folder else []
+    if tensorboard is not None:
+        formats.append(make_output_format("tensorboard", tensorboard))
+    model.set_logger(Logger(folder=str(log_folder) if log_folder else None,
+                            output_formats=formats))
     return model
+
+
+def log_interval(model: BaseAlgorithm, total_steps: int, episode_slots: int,
+                 rows: int = 20) -> int:
+    """SB3's ``learn(log_interval=...)`` for about ``rows`` rows of ``progress.csv`` whatever
+    the budget: SB3 logs every ``log_interval`` episodes (off-policy) or rollouts (on-policy),
+    by default 4 episodes or 100 rollouts, so a budget of 2 episodes wrote no row."""
+    from stable_baselines3.common.on_policy_algorithm import OnPolicyAlgorithm
+
+    per = model.n_steps * model.n_envs if isinstance(model, OnPolicyAlgorithm) else episode_slots
+    return max(total_steps // max(per, 1) // rows, 1)
 
 
 def _deterministic_forward(policy: BasePolicy) -> Callable[[torch.Tensor], torch.Tensor] | None:

@@ -14,7 +14,7 @@ from typing import Any
 
 import optuna
 
-from linkadapt.study.core import LinkadaptError, pid_alive
+from linkadapt.study.core import LinkadaptError, pid_alive, remove_if_empty
 from linkadapt.study.storage import open_storage, redact
 
 from ._config import StudyConfig
@@ -93,6 +93,11 @@ def run_parallel(cfg: StudyConfig, bar: ProgressBar | None,
     scratch = joblib_folder(Path(cfg.results) / cfg.study_name)
     scratch.mkdir(parents=True, exist_ok=True)
 
+    # Set when the workers have all returned. Not Thread.join: a join that a Ctrl-C interrupts
+    # leaves the thread marked stopped on CPython 3.11 while it still runs, so the run's last
+    # line counted the workers' trials before they had recorded them as failed.
+    done = threading.Event()
+
     def target() -> None:
         try:
             box["reports"] = Parallel(n_jobs=cfg.jobs, backend="loky", temp_folder=str(scratch),
@@ -101,12 +106,13 @@ def run_parallel(cfg: StudyConfig, bar: ProgressBar | None,
             )
         except BaseException as e:  # re-raised in the main thread
             box["error"] = e
+        finally:
+            done.set()
 
-    th = threading.Thread(target=target, daemon=True)
-    th.start()
+    threading.Thread(target=target, daemon=True).start()
     try:
-        while th.is_alive():
-            th.join(timeout=2.0)
+        while True:
+            over = done.wait(timeout=2.0)
             if bar:
                 bar.update()
             if on_poll is not None:
@@ -114,14 +120,18 @@ def run_parallel(cfg: StudyConfig, bar: ProgressBar | None,
                     on_poll()
                 except BaseException:  # a user's callback failed: stop the workers cleanly
                     _interrupt_children()
-                    th.join(timeout=60)
+                    done.wait(timeout=60)
                     raise
+            if over:
+                break
     except KeyboardInterrupt:
         _interrupt_children()
-        th.join(timeout=60)  # workers record their trials as FAIL, re-queue them and return
+        done.wait(timeout=60)  # workers record their trials as FAIL, re-queue them and return
         reap_dead_workers(optuna.load_study(study_name=cfg.study_name, storage=open_storage(
             cfg.storage, cfg.heartbeat_interval, cfg.grace_period)))
         return box.get("reports", []), True
+    finally:
+        remove_if_empty(scratch)
     if "error" in box:
         err = box["error"]
         if isinstance(err, LinkadaptError):

@@ -11,10 +11,11 @@ from __future__ import annotations
 
 import json
 import os
+import sys
 import threading
 import time
 from pathlib import Path
-from typing import Any
+from typing import Any, TextIO
 
 import optuna
 from optuna.trial import TrialState
@@ -23,6 +24,7 @@ from linkadapt.study.agents import get_algo
 from linkadapt.study.storage import count_states
 
 from ._config import StudyConfig
+from ._display import Clock, Eta, Snapshot, make_display
 
 PROGRESS_DIR = ".progress"
 
@@ -43,9 +45,13 @@ class StepReporter:
             return
         self._last = now
         tmp = self.path.with_name(f".{self.path.name}.{os.getpid()}")
+        text = json.dumps({"trial": self.number, "steps": int(steps), "total": self.total})
         try:
-            tmp.write_text(json.dumps({"trial": self.number, "steps": int(steps),
-                                       "total": self.total}))
+            try:
+                tmp.write_text(text)
+            except FileNotFoundError:  # removed as empty by a run that ended meanwhile
+                tmp.parent.mkdir(parents=True, exist_ok=True)
+                tmp.write_text(text)
             os.replace(tmp, self.path)
         except OSError:  # progress is a courtesy: never fail a trial over it
             pass
@@ -78,53 +84,48 @@ def steps_in_flight(folder: Path, running: set[int]) -> int:
 
 
 class ProgressBar:
-    """tqdm bar. Learners: training steps of the whole study (complete trials count in full),
-    with an ETA from the step rate; references (no training): trials. The postfix shows
-    complete/target trials, feasible so far, running and failed."""
+    """The study's progress as the parent process shows it (``_display``: a bar on a
+    terminal, plain lines elsewhere). Learners: training steps of the whole study (complete
+    trials count in full), with an ETA from them; references and conditioned studies (no
+    training per trial): trials. Beside them, complete/target trials, feasible so far,
+    running and failed, read in the same update."""
 
-    def __init__(self, cfg: StudyConfig, study: optuna.Study) -> None:
-        from tqdm import tqdm
-
+    def __init__(self, cfg: StudyConfig, study: optuna.Study, stream: TextIO | None = None,
+                 clock: Clock = time.monotonic) -> None:
         self.study, self.target = study, cfg.target
         self.folder = Path(cfg.results) / cfg.study_name
         preset = cfg.resolved_preset()
         # Trials of references and of a shared (conditioned) agent train nothing: count trials.
         trains = get_algo(cfg.algo).kind != "reference" and cfg.agent != "conditioned"
         self.per_trial = preset.train_episodes * cfg.scenario.episode_slots if trains else 0
-        c = count_states(study)
-        total = self.target * (self.per_trial or 1)
-        import sys
-
-        # Not a terminal (a log file, CI): a line a minute, not a refresh every 0.1 s.
-        tty = sys.stderr.isatty()
-        self.bar = tqdm(total=total, initial=min(self._n(c), total), desc=cfg.study_name,
-                        unit="step" if self.per_trial else "trial",
-                        unit_scale=bool(self.per_trial),
-                        dynamic_ncols=True, mininterval=0.1 if tty else 60.0)
+        self.total = self.target * (self.per_trial or 1)
+        self.n = 0
+        self.eta = Eta(clock)
         self._lock = threading.Lock()
-        self._show(c)
+        first = self._snapshot()
+        self.display = make_display(stream or sys.stderr, cfg.study_name,
+                                    "step" if self.per_trial else "trial", first, clock)
+        self._show(first)
 
-    def _n(self, c: dict[str, int], in_flight: int = 0) -> int:
-        return min(c["complete"], self.target) * (self.per_trial or 1) + in_flight
+    def _snapshot(self) -> Snapshot:
+        c = count_states(self.study)
+        in_flight = 0
+        if self.per_trial and c["running"]:
+            running = {t.number for t in (self.study.get_trials(
+                deepcopy=False, states=(TrialState.RUNNING,)))}
+            in_flight = steps_in_flight(self.folder, running)
+        n = min(c["complete"], self.target) * (self.per_trial or 1) + in_flight
+        # never backwards: a failed trial's steps are held until the study passes them
+        self.n = max(self.n, min(n, self.total))
+        return Snapshot(self.n, self.total, c["complete"], self.target, c["feasible"],
+                        c["running"], c["fail"])
 
-    def _show(self, c: dict[str, int]) -> None:
-        # refresh=False: the bar draws at its own pace (mininterval), not at every update
-        self.bar.set_postfix(trials=f"{min(c['complete'], self.target)}/{self.target}",
-                             feasible=c["feasible"], running=c["running"], failed=c["fail"],
-                             refresh=False)
+    def _show(self, s: Snapshot, final: bool = False) -> None:
+        self.display.show(s, self.eta.update(s.n, s.total), final)
 
     def update(self, *_: Any) -> None:
         with self._lock:
-            c = count_states(self.study)
-            in_flight = 0
-            if self.per_trial and c["running"]:
-                running = {t.number for t in (self.study.get_trials(
-                    deepcopy=False, states=(TrialState.RUNNING,)))}
-                in_flight = steps_in_flight(self.folder, running)
-            n = min(self._n(c, in_flight), self.bar.total)
-            if n > self.bar.n:  # never backwards (a failed trial's steps: held until passed)
-                self.bar.update(n - self.bar.n)
-            self._show(c)
+            self._show(self._snapshot())
 
     def start_ticker(self, period: float = 2.0) -> threading.Event:
         """Refresh from a thread every ``period`` s (``--jobs 1`` trains in this process)."""
@@ -141,4 +142,6 @@ class ProgressBar:
         return stop
 
     def close(self) -> None:
-        self.bar.close()
+        with self._lock:
+            self._show(self._snapshot(), final=True)
+            self.display.close()

@@ -20,7 +20,7 @@ import optuna
 from optuna.trial import TrialState
 
 from linkadapt.study.artifacts import claim_folder
-from linkadapt.study.core import LinkadaptError
+from linkadapt.study.core import LinkadaptError, remove_if_empty
 from linkadapt.study.storage import (
     AVAILABILITY,
     SURPLUS_ATTR,
@@ -35,8 +35,8 @@ from linkadapt.study.storage import (
 from ._config import StudyConfig, check_study_name
 from ._open import existing_study, open_study, version_note
 from ._parallel import run_parallel
-from ._progress import ProgressBar
-from ._recovery import recover
+from ._progress import PROGRESS_DIR, ProgressBar
+from ._recovery import joblib_folder, recover
 from ._worker import WorkerReport, run_worker
 
 __all__ = ["AVAILABILITY", "StudyConfig", "StudyResult", "check_study_name", "count_states",
@@ -194,10 +194,11 @@ def run_study(cfg: StudyConfig, callbacks: Sequence[Callback] = (),
             reports, interrupted = run_parallel(cfg, bar, on_poll=finished)
     finally:
         if bar:
-            bar.update()
             bar.close()
     finished()  # the last trials of the parallel workers
     # Trials reaped while this run went on (by heartbeat, or another host's) may have left
     # partial folders, or a complete-looking folder of a trial that is FAIL in the storage.
     recover(study, folder, cfg.grace_period)
+    for scratch in (folder / PROGRESS_DIR, joblib_folder(folder)):  # no empty folder left
+        remove_if_empty(scratch)
     return StudyResult(cfg.study_name, count_states(study), interrupted, reports)

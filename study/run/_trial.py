@@ -20,7 +20,7 @@ import numpy as np
 from linkadapt.envs import ScenarioConfig, SimResult, make_reference, policy_diagnostics, simulate
 from linkadapt.study.agents import AlgoSpec, Trained
 from linkadapt.study.artifacts import artifact_hashes, partial_name, place, write_artifacts
-from linkadapt.study.core import TrialError
+from linkadapt.study.core import PrunedTraining, TrialError
 
 from ._pruning import VALIDATION_ATTR
 
@@ -36,7 +36,7 @@ class TrialSpec:
     train_seed: int
     hyperparameters: dict[str, Any] = field(default_factory=dict)
     params: dict[str, float] = field(default_factory=dict)  # reference sweep parameter
-    tensorboard: str | None = None  # SB3's tensorboard_log folder (run name: trial-N)
+    tensorboard: str | None = None  # the trial's TensorBoard run: TENSORBOARD/STUDY/trial-N
     shared: Any = None  # the study's SharedAgent under --agent conditioned: evaluated, not trained
     device: str = "cpu"  # torch device SB3 trains on (the test phase runs on the CPU)
     validation: tuple[int, tuple[int, ...]] | None = None  # (every, seeds): --eval-freq
@@ -112,6 +112,8 @@ def run_trial(spec: TrialSpec, artifact_dir: Path, meta: dict[str, Any],
     artifact_dir.parent.mkdir(parents=True, exist_ok=True)
     tmp = artifact_dir.parent / partial_name(artifact_dir.name)
     tmp.mkdir()
+    run = start_run(spec.tensorboard) if spec.algo.kind == "sb3" else None
+    ended = "failed"
     reporter = None
     if spec.algo.kind != "reference" and spec.shared is None:
         from ._progress import StepReporter
@@ -137,12 +139,42 @@ def run_trial(spec: TrialSpec, artifact_dir: Path, meta: dict[str, Any],
             before_place()
         place(tmp, artifact_dir, meta)
         out.write_seconds = time.perf_counter() - t1
+        ended = ""
         return out
+    except PrunedTraining:
+        ended = "pruned"
+        raise
     finally:
+        end_run(run, ended)
         if reporter is not None:
             reporter.close()
         if tmp.exists():
             shutil.rmtree(tmp, ignore_errors=True)
+
+
+def start_run(folder: str | None) -> Path | None:
+    """The trial's TensorBoard run folder, emptied: what it holds is a dead attempt's under
+    the same trial number (a study deleted and made again), never this trial's."""
+    if folder is None:
+        return None
+    run = Path(folder)
+    if run.exists():
+        shutil.rmtree(run, ignore_errors=True)
+    return run
+
+
+def end_run(run: Path | None, ended: str) -> None:
+    """Mark a TensorBoard run whose trial did not complete (``trial-N-pruned``, ``-failed``),
+    so that TensorBoard tells them from the runs that count; one that logged nothing is
+    removed."""
+    if run is None or not run.is_dir():
+        return
+    if not any(run.iterdir()):
+        run.rmdir()
+    elif ended:
+        marked = run.with_name(f"{run.name}-{ended}")
+        shutil.rmtree(marked, ignore_errors=True)
+        run.rename(marked)
 
 
 @functools.lru_cache(maxsize=8)

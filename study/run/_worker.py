@@ -108,8 +108,10 @@ class _Objective:
         set_trial_attr(trial, WORKER_ATTR, host_tag())
         cfg, spec, scenario = self.cfg, self.spec, self.cfg.scenario
         w1, params, hp, train_seed = self._sample(trial)
+        run = str(Path(cfg.tensorboard) / cfg.study_name / f"trial-{trial.number}") \
+            if cfg.tensorboard and spec.kind == "sb3" and self.shared is None else None
         tspec = TrialSpec(spec, scenario.replace(w1=w1), self.preset.train_episodes,
-                          self.test_seeds, train_seed, hp, params, cfg.tensorboard,
+                          self.test_seeds, train_seed, hp, params, run,
                           self.shared, cfg.resolved_device(), self.validation)
         artifact_dir = self.folder / f"trial-{trial.number}"
         meta = {"study": cfg.study_name, "number": trial.number, "algo": spec.name,

@@ -117,7 +117,9 @@ def test_progress_bar_counts_training_steps(tmp_path: Path) -> None:
     r = _cli(["run", "--algo", "ql", "--trials", "1", "--train-episodes", "40",
               "--test-episodes", "5"], tmp_path)
     assert r.returncode == 0, r.stderr
-    assert "20.0k/20.0k" in r.stderr and "step/s" in r.stderr and "trials=1/1" in r.stderr
+    # stderr is a pipe here: plain lines, not a bar's carriage returns
+    assert "20,000/20,000 steps (100%)" in r.stderr and "trials=1/1" in r.stderr, r.stderr
+    assert "\r" not in r.stderr
     assert not list((tmp_path / "results" / "ql-quick" / ".progress").glob("*.json"))
 
 

@@ -356,8 +356,7 @@ def test_a_killed_two_job_run_leaves_nothing_in_dev_shm(tmp_path: Path, start_cl
     assert rc == 0, err
     check_exact(load_trials(db, "k"), 2, res / "k", 5,
                 files=("episodes.csv", "bursts.csv", "metrics.json", "trial.json"))
-    assert not [x for x in scratch.iterdir() if x.name.startswith(
-        f"joblib_memmapping_folder_{p.pid}_")]
+    assert not scratch.exists()  # the dead run's folder removed, then the empty scratch one
 
 
 def test_joblib_folders_of_dead_runs_are_removed_and_live_ones_kept(tmp_path: Path) -> None:
