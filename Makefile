@@ -4,7 +4,7 @@ PY := $(VENV)/bin/python
 PIP := $(VENV)/bin/pip
 STAMP := $(VENV)/.installed
 
-.PHONY: install install-test demo test test-slow bench bench-quick lint clean
+.PHONY: install install-test demo test test-slow bench bench-quick lint docs clean
 
 install: $(STAMP)
 
@@ -43,6 +43,10 @@ install-test: $(TEST_STAMP)
 
 demo: install
 	$(VENV)/bin/linkadapt demo
+
+# docs/cli.md is generated from the parser and ScenarioConfig (a test checks it is current)
+docs: install
+	$(PY) -m linkadapt.study.cli._doc > docs/cli.md
 
 lint: install-test
 	$(VENV)/bin/ruff check .

@@ -238,7 +238,7 @@ def field_names() -> list[str]:
 
 
 def field_docs() -> dict[str, str]:
-    """Field name → its documentation line (for ``--help`` and the README table)."""
+    """Field name → its documentation line (``--help``, the settings table of docs/cli.md)."""
     return {f.name: f.metadata["doc"] for f in dataclasses.fields(ScenarioConfig)}
 
 

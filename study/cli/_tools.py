@@ -96,13 +96,17 @@ def suite_text() -> str:
 
 
 def scenario_markdown(cfg: object | None = None) -> str:
-    """The README's scenario table, generated from ``ScenarioConfig``."""
+    """Every field of ``ScenarioConfig`` (sparse ones included) with ``cfg``'s value and its
+    meaning: the settings table of docs/cli.md, generated from the dataclass."""
+    import dataclasses
+
     from linkadapt.envs import ScenarioConfig, field_docs
 
     cfg = cfg or ScenarioConfig()
     docs = field_docs()
     rows = ["| setting | default | meaning |", "|---|---|---|"]
-    rows += [f"| `{k}` | `{v}` | {docs[k]} |" for k, v in cfg.to_dict().items()]
+    rows += [f"| `{f.name}` | `{getattr(cfg, f.name)}` | {docs[f.name]} |"
+             for f in dataclasses.fields(ScenarioConfig)]
     return "\n".join(rows)
 
 
@@ -136,7 +140,7 @@ def add_evaluate(sub: argparse._SubParsersAction) -> None:
 def add_scenario(sub: argparse._SubParsersAction) -> None:
     sc = sub.add_parser("scenario", help="list every scenario setting with its default")
     sc.add_argument("--json", action="store_true", help="machine-readable output")
-    sc.add_argument("--markdown", action="store_true", help="the README table")
+    sc.add_argument("--markdown", action="store_true", help="the settings table of docs/cli.md")
     add_scenario_args(sc)
     sc.set_defaults(func=cmd_scenario)
 

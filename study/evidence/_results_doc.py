@@ -296,21 +296,7 @@ def write_results(storage_url: str, out: str = "docs/results.md",
     path = Path(out)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_suffix(path.suffix + ".tmp")
-    tmp.write_text(render_markdown(info) + kept_tail(path))
+    # the file holds only what this function writes: no hand-written tail survives a rebuild
+    tmp.write_text(render_markdown(info))
     os.replace(tmp, path)
     return info
-
-
-#: Sections of docs/results.md below this line are measured by other commands (``linkadapt
-#: compare``, ``make bench``) and written by hand; regenerating the evidence keeps them.
-KEEP_MARKER = "<!-- kept by linkadapt results: sections below come from other runs -->"
-
-
-def kept_tail(path: Path) -> str:
-    """The part of ``path`` from :data:`KEEP_MARKER` on ("" if none)."""
-    try:
-        text = path.read_text()
-    except OSError:
-        return ""
-    i = text.find(KEEP_MARKER)
-    return "" if i < 0 else "\n" + text[i:]

@@ -51,10 +51,17 @@ def test_report_on_empty_storage_fails_cleanly(tmp_path: Path) -> None:
     assert "Traceback" not in r.stderr and len(r.stderr.strip().splitlines()) == 1
 
 
-def test_readme_scenario_table_is_generated_from_config() -> None:
+def test_the_settings_table_is_generated_from_config_and_complete() -> None:
+    import dataclasses
+
+    from linkadapt.envs import ScenarioConfig
     from linkadapt.study.cli._tools import scenario_markdown
 
-    assert scenario_markdown() in (ROOT / "README.md").read_text()
+    table = scenario_markdown()
+    assert table in (ROOT / "docs" / "cli.md").read_text()
+    # sparse fields too (obs_history, obs_change_flag, obs_level ...): every field has its row
+    rows = [r.split("|")[1].strip(" `") for r in table.splitlines()[2:]]
+    assert rows == [f.name for f in dataclasses.fields(ScenarioConfig)]
 
 
 def test_ci_runs_the_readme_test_command() -> None:

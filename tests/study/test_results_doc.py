@@ -1,5 +1,5 @@
 """docs/results.md rendering: the four rules and the ratios against brute force, on real
-reference edges (a small scenario), and the hand-written tail kept across regenerations."""
+reference edges (a small scenario); a rebuild keeps nothing written by hand."""
 
 import dataclasses
 from pathlib import Path
@@ -9,11 +9,9 @@ import pytest
 from linkadapt.envs import ScenarioConfig, episode_seeds
 from linkadapt.study.evidence._judge import reference_rows, verdict
 from linkadapt.study.evidence._results_doc import (
-    KEEP_MARKER,
     LearnRow,
     ResultsInfo,
     SeedRow,
-    kept_tail,
     render_markdown,
 )
 
@@ -114,14 +112,12 @@ def test_markdown_without_optional_sections_or_an_fbl_la_edge(refs) -> None:
     assert row[7] == "–" and row[4] != "–"  # f1 ratio to a zero f1: "–", energy ratio kept
 
 
-def test_the_hand_written_tail_is_kept(tmp_path: Path) -> None:
+def test_a_rebuild_holds_only_what_the_generator_writes(tmp_path: Path, monkeypatch) -> None:
+    from linkadapt.study.evidence import _results_doc
+
     doc = tmp_path / "results.md"
-    assert kept_tail(doc) == ""
-    doc.write_text("generated\n")
-    assert kept_tail(doc) == ""
-    tail = f"{KEEP_MARKER}\n## By hand\n\nmeasured elsewhere\n"
-    doc.write_text("old generated\n" + tail)
-    assert kept_tail(doc) == "\n" + tail
-    doc.write_text("new generated\n" + kept_tail(doc))  # regenerated twice: kept once
-    doc.write_text("newer\n" + kept_tail(doc))
-    assert doc.read_text().count(KEEP_MARKER) == 1 and doc.read_text().endswith(tail)
+    doc.write_text("old generated\n## Update, by hand\n\nan appended session log\n")
+    monkeypatch.setattr(_results_doc, "results_info", lambda url, results: "INFO")
+    monkeypatch.setattr(_results_doc, "render_markdown", lambda info: f"generated from {info}\n")
+    _results_doc.write_results("sqlite:///unused.db", str(doc), str(tmp_path))
+    assert doc.read_text() == "generated from INFO\n"
