@@ -180,25 +180,18 @@ def add_report(sub: argparse._SubParsersAction) -> None:
 
 
 def add_evidence(sub: argparse._SubParsersAction) -> None:
-    from linkadapt.study.evidence._plan import PLANS
+    from linkadapt.study.evidence._plan import PLANS, plan_description
 
-    ev = sub.add_parser("evidence", help="train the studies behind docs/results.md (resumable)")
+    ev = sub.add_parser("evidence", help="train the studies of an evidence plan (resumable)")
     storage_arg(ev, EVIDENCE_STORAGE, "storage of the evidence studies")
     ev.add_argument("--results", default="results/evidence",
                     help="artifact root (default: %(default)s)")
     ev.add_argument("--part", default="1/1",
                     help="K/N: run the K-th of N interleaved shares (one process per core)")
-    ev.add_argument("--plan", default="formulation", choices=list(PLANS),
-                    help="formulation: docs/results.md's learners and ablations; scenarios: "
-                         "conditioned SAC and DDPG, 5 training seeds on block and ar1-100, "
-                         "TD3, PPO, A2C and QL 3 there, DDPG 5 on the other four; backends: "
-                         "SAC's and DDPG's SBX twins on block and ar1-100; history: the "
-                         "learners with memory on block and ar1-500, and sac-sbx-log-h10f on "
-                         "the other four; slots: SAC (SBX) at 100,000 training slots on every "
-                         "scenario (SAC's seeds beyond block and ar1-100), and at 50,000 with "
-                         "one or two updates a slot on block and ar1-100 (the last four feed "
-                         "docs/scenarios.md); budget: PPO and A2C per trial at 200,000 slots "
-                         "(docs/results.md; default: %(default)s)")
+    ev.add_argument("--plan", default="formulation", metavar="NAME|FILE.toml",
+                    help="a built-in plan (" + "; ".join(
+                        f"{name}: {plan_description(name)}" for name in PLANS)
+                    + ") or a plan file of your own (docs/extending.md; default: %(default)s)")
     ev.add_argument("--only", action="append", metavar="PATTERN",
                     help="run only the plan's studies whose name or label matches this shell "
                          "pattern ('sac-sbx-h10f-*', '*/block'); repeatable")

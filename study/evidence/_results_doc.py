@@ -36,7 +36,7 @@ from ._judge import (
     verdict,
 )
 from ._judge import fmt_fixed as _f
-from ._plan import ABLATIONS, PLANNED_LEARNERS, SEED_W1, plan
+from ._plan import plan
 
 _HOLDOUT_REFS = ("genie", "fbl-la", "olla", "causal", "const")
 
@@ -71,6 +71,7 @@ class ResultsInfo:
     #: on a second unseen seed set (label → summary).
     holdout: dict[str, dict[str, Any]] = field(default_factory=dict)
     holdout_seed: int = HOLDOUT_SEED
+    ablation_w1: float | None = None  # the ω1 the plan's ablations train at
 
 
 def _row(label: str, trials: list[dict[str, Any]]) -> LearnRow:
@@ -100,17 +101,21 @@ def results_info(storage_url: str, results: str = "results/evidence") -> Results
     cfg = ScenarioConfig()
     info = ResultsInfo(cfg, test_episodes,
                        reference_rows(cfg, episode_seeds(0, test_episodes)), storage=storage_url)
-    for form in ("aligned", "paper"):
-        for algo in PLANNED_LEARNERS:
-            info.learners.append(_row(f"{algo}/{form}", by_label.get(f"{algo}/{form}", [])))
+    labels = list(dict.fromkeys(p.label for p in planned))  # the plan file's order
+    for label in labels:
+        if not label.startswith("ablation/"):
+            info.learners.append(_row(label, by_label.get(label, [])))
     for p in planned:  # every study trained with 3 or more seeds
         rows = per_study.get(p.config.study_name, [])
         if len(rows) >= 3 and p.config.w1 is not None:
             info.seeds.append(SeedRow(p.label, p.config.w1,
                                       [r["energy_fraction"] for r in rows],
                                       [r["feasible"] for r in rows]))
-    for name in ABLATIONS:
-        info.ablations.append(_row(f"ablation/{name}", by_label.get(f"ablation/{name}", [])))
+    for label in labels:
+        if label.startswith("ablation/"):
+            info.ablations.append(_row(label, by_label.get(label, [])))
+    info.ablation_w1 = next((p.config.w1 for p in planned if p.label.startswith("ablation/")),
+                            None)
     info.holdout = holdout(info, episode_seeds(HOLDOUT_SEED, test_episodes))
     return info
 
@@ -220,10 +225,14 @@ def _seeds_section(info: ResultsInfo, e_fbl: float | None) -> list[str]:
     return lines
 
 
+def _g(x: float | None) -> str:
+    return "–" if x is None else f"{x:g}"
+
+
 def _ablation_section(info: ResultsInfo, e_fbl: float | None) -> list[str]:
     if not any(r.trials for r in info.ablations):
         return []
-    lines = ["", f"## Ablation (SAC, ω1 = {SEED_W1:g}, one ingredient of the aligned "
+    lines = ["", f"## Ablation (SAC, ω1 = {_g(info.ablation_w1)}, one ingredient of the aligned "
              "formulation undone each; one training seed)", "",
              "| variant | feasible | energy_fraction | × fbl-la | feasible episodes | "
              "power moves [dB] | verdict |", "|---|---|---|---|---|---|---|"]

@@ -51,6 +51,7 @@ def _info(refs) -> ResultsInfo:
         LearnRow("sac/paper", _trial(1.5 * e_fbl, dep=0.1), None, 1, 1),
     ]
     info.seeds = [SeedRow("sac/aligned", 0.35, [0.03, 0.05, 0.04], [True, True, False])]
+    info.ablation_w1 = 0.35
     info.ablations = [LearnRow("ablation/linear", _trial(2 * e_fbl), None, 1, 1),
                       LearnRow("ablation/none", None, None, 0, 0)]
     info.holdout = {"fbl-la": {"energy_fraction": 0.08, "f1": 1e-3,

@@ -333,11 +333,11 @@ def test_a_study_off_the_plan_is_refused(tmp_path: Path, cli_in) -> None:
 
 
 def test_budget_plan_is_per_trial_at_200k_slots_on_the_formulation_points() -> None:
-    from linkadapt.study.evidence._plan import ALIGNED_W1, budget_plan
+    from linkadapt.study.evidence._plan import budget_plan
 
     p = budget_plan("sqlite:///x.db", "r")
     assert [(x.config.algo, x.config.w1) for x in p] == [
-        (a, w) for a in ("a2c", "ppo") for w in ALIGNED_W1]
+        (a, w) for a in ("a2c", "ppo") for w in (0.35, 0.45, 0.6)]
     for x in p:
         c = x.config
         assert c.agent == "per-trial" and c.trials == 1 and c.seed == 0
@@ -563,10 +563,10 @@ def test_memory_check_sets_each_history_learner_against_its_memoryless_version()
 
 
 def test_each_history_learner_has_planned_memoryless_versions_on_its_backend() -> None:
-    from linkadapt.study.evidence._plan import HISTORY_LEARNERS, MEMORYLESS_VERSIONS, seed_plans
+    from linkadapt.study.evidence._plan import MEMORYLESS_VERSIONS, history_plan, seed_plans
     from linkadapt.study.evidence._scenarios_info import _stands_for
 
-    assert set(MEMORYLESS_VERSIONS) == set(HISTORY_LEARNERS)
+    assert set(MEMORYLESS_VERSIONS) == {p.learner for p in history_plan('sqlite:///x.db', 'r')}
     plans = seed_plans("sqlite:///x.db", "r")
     by = {x.label: x.config for x in plans}
     for label, versions in MEMORYLESS_VERSIONS.items():
