@@ -121,7 +121,7 @@ __all__ = [
 def __getattr__(name: str) -> object:
     """``write_seed_fronts`` loads matplotlib: only when asked for (the CLI starts faster)."""
     if name == "write_seed_fronts":
-        from ._plots import write_seed_fronts
+        from ._seed_fronts import write_seed_fronts
 
         return write_seed_fronts
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

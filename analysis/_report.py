@@ -8,6 +8,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import pandas as pd
 
@@ -26,8 +27,11 @@ from ._report_md import diagnostics_lines, format_summary, markdown_table, rende
 from ._stats import DEFAULT_ALPHA
 from ._table import ALGO_COLUMNS
 
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
+
 __all__ = ["FIGURES", "Fronts", "MissingArtifact", "ReportInfo", "ReportResult",
-           "build_report_info", "compute_fronts", "diagnostics_lines",
+           "build_report_info", "compute_fronts", "diagnostics_lines", "report_figures",
            "format_summary", "markdown_table", "shared_scale", "train_time_table",
            "write_report"]
 
@@ -66,15 +70,16 @@ def _burst_th(info: ReportInfo) -> int:
     return int(vals.iloc[0]) if len(vals) else ScenarioConfig().burst_th
 
 
-def _draw_figures(info: ReportInfo, out_dir: Path, formats: Sequence[str]
-                  ) -> dict[str, list[Path]]:
+def report_figures(info: ReportInfo) -> dict[str, Figure]:
+    """The report's figures, drawn from its info (what the tables and REPORT.md read too),
+    by name: pareto, cdf_unavailability, cdf_energy, cdf_bursts, train_reward."""
     from . import _plots  # matplotlib loads only when a figure is drawn
 
     fronts, data = info.fronts, info.rep
     colors = _plots.algo_colors(fronts.algos)
     learners = fronts.learners
     a_th, frac = info.availability_th, info.feasible_fraction
-    figs = {
+    return {
         "pareto": _plots.plot_pareto(fronts.fronts, fronts.algos, colors, learners),
         "cdf_unavailability": _plots.plot_cdf(
             {a: d["unavailability"].to_numpy(float) for a, d in data.episodes.items()},
@@ -90,7 +95,14 @@ def _draw_figures(info: ReportInfo, out_dir: Path, formats: Sequence[str]
         "cdf_bursts": _plots.plot_burst_ccdf(data.bursts, colors, learners, _burst_th(info)),
         "train_reward": _plots.plot_train_reward(data.curves, colors, learners),
     }  # fmt: skip
-    return {name: _plots.save_figure(fig, out_dir, name, formats) for name, fig in figs.items()}
+
+
+def _draw_figures(info: ReportInfo, out_dir: Path, formats: Sequence[str]
+                  ) -> dict[str, list[Path]]:
+    from ._figstyle import save_figure
+
+    return {name: save_figure(fig, out_dir, name, formats)
+            for name, fig in report_figures(info).items()}
 
 
 def _trials_csv(trials: pd.DataFrame) -> pd.DataFrame:

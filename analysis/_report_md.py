@@ -11,6 +11,7 @@ import pandas as pd
 from ._format import fmt
 from ._judged import DEPENDENCE_DB, judged_trial
 from ._report_info import FIGURES, ReportInfo
+from ._series import MAX_SERIES, pareto_series
 from ._table import learner_algos
 from ._verdict import BARS, LIMIT, bar_energies, rank_learners
 
@@ -162,14 +163,24 @@ def coinciding(samples: dict[str, np.ndarray]) -> list[list[str]]:
     return [g for g in groups if len(g) > 1]
 
 
+def _left_out(info: ReportInfo) -> str:
+    _, left_out = pareto_series(info.fronts.fronts, info.fronts.algos)
+    if not left_out:
+        return ""
+    return (f" At most {MAX_SERIES} algorithms are drawn, those of least energy; not drawn "
+            f"(their trials are in fronts.csv): {', '.join(left_out)}.")
+
+
 def _figure_lines(info: ReportInfo, figure_files: dict[str, list[Path]]) -> list[str]:
     """The figures with their captions (naming coinciding curves)."""
     frac = info.feasible_fraction
     lines: list[str] = []
     captions = {
-        "pareto": "Feasible trials per algorithm: dominated ○, non-dominated ★, lower hull "
-        "as a line (learners solid, references dashed). f1 = 0 is drawn on a symlog axis "
-        "when the values span decades.",
+        "pareto": "Feasible trials per algorithm: dominated as small rings, non-dominated "
+        "as large markers (learners filled, references hollow; references at one spot are "
+        "drawn side by side, a marker apart), the lower hull as a line (learners solid, "
+        "references dashed) where it spans both objectives. f1 = 0 is drawn on a symlog axis "
+        "when the values span decades." + _left_out(info),
         "cdf_unavailability": "CDF of per-episode unavailability of the representative "
         f"models; dotted line at 1 − A_th, dash-dotted line at CDF = {frac:g}.",
         "cdf_energy": "CDF of per-episode energy fraction of the representative models.",

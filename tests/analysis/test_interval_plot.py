@@ -1,43 +1,34 @@
-"""The verdicts' figure: every tick label readable (no two overlap), one row per policy."""
+"""The verdicts' figure: one labelled row per policy, every panel with labelled ticks, nothing
+overlapping (the shared checker, analysis/_legibility.py)."""
 
 from __future__ import annotations
 
-import matplotlib
+from _figdata import interval_panels
 
-matplotlib.use("Agg")
-
-import matplotlib.pyplot as plt  # noqa: E402
-
-from linkadapt.analysis._interval_plot import IntervalRow, interval_figure  # noqa: E402
+from linkadapt.analysis._interval_plot import draw_intervals, interval_figure
+from linkadapt.analysis._legibility import legibility_faults
 
 
-def _overlaps(texts) -> list[tuple[str, str]]:
-    boxes = [(t.get_text(), t.get_window_extent()) for t in texts if t.get_text()]
-    return [(a, b) for i, (a, x) in enumerate(boxes) for b, y in boxes[i + 1:] if x.overlaps(y)]
-
-
-def test_no_tick_labels_overlap(tmp_path, monkeypatch):
-    seen = []
-    real = plt.Figure.savefig
-
-    def keep(fig, *a, **k):
-        seen.append(fig)
-        return real(fig, *a, **k)
-
-    monkeypatch.setattr(plt.Figure, "savefig", keep)
-    rows = [IntervalRow(f"policy {i} (with a long name)", 0.01 * (1 + i), 0.009 * (1 + i),
-                        0.012 * (1 + i), "rule") for i in range(12)]
-    panels = {"block": rows, "narrow": rows[3:5], "wide": [*rows[:2], IntervalRow(
-        "const", 0.24, 0.24, 0.24, "rule")]}
-    path = interval_figure(panels, tmp_path / "v.png")
-    assert path.is_file() and path.stat().st_size > 10_000
-    (fig,) = seen
-    fig.canvas.draw()
+def test_one_row_per_policy_and_labelled_ticks_in_every_panel() -> None:
+    panels = interval_panels()
+    fig = draw_intervals(panels)
+    assert [str(f) for f in legibility_faults(fig)] == []
     for ax in fig.axes:
         if not ax.get_visible():
             continue
         assert len(ax.get_yticklabels()) == len(panels[ax.get_title(loc="left")])
-        assert not _overlaps(ax.get_yticklabels())
-        xt = [t for t in ax.get_xticklabels() if t.get_text()]
-        assert len(xt) >= 2  # a narrow panel still has labelled ticks
-        assert not _overlaps(xt)
+        lo, hi = ax.get_xlim()
+        shown = [t for t, x in zip(ax.get_xticklabels(), ax.get_xticks(), strict=True)
+                 if lo <= x <= hi and t.get_text()]
+        assert len(shown) >= 2  # a narrow panel still has labelled ticks
+        assert not [t for t in ax.get_xticklabels(minor=True) if t.get_text()]
+
+
+def test_the_figure_is_written_where_asked(tmp_path) -> None:
+    path = interval_figure(interval_panels(), tmp_path / "img" / "v.png")
+    assert path.is_file() and path.stat().st_size > 10_000
+
+
+def test_a_scenario_without_rows_gets_no_panel() -> None:
+    fig = draw_intervals({"block": interval_panels()["narrow"], "empty": []})
+    assert [ax.get_title(loc="left") for ax in fig.axes if ax.get_visible()] == ["block"]
