@@ -11,8 +11,8 @@ from ._plan import run_evidence
 from ._report import write_study_report
 from ._results_doc import write_results
 from ._robustness import Cell, matrix_markdown, robustness_matrix
-from ._scenarios_doc import write_scenarios
 from ._scenarios_info import ScenarioResult, scenarios_info
+from ._scenarios_write import write_scenarios
 from ._status import study_status, verify_study
 from ._table import algo_kind, load_trials, param_importances
 

@@ -14,6 +14,7 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from linkadapt.envs import ScenarioConfig
 from linkadapt.study.core import LinkadaptError
@@ -21,6 +22,9 @@ from linkadapt.study.storage import open_studies
 
 from ._plan import SCENARIO_ORDER, seed_plans
 from ._protocol import REFERENCES, is_judged, judge_agent, judge_reference, save
+
+if TYPE_CHECKING:
+    from ._verdicts_info import ScenarioVerdicts
 
 #: Learners in the order they are judged: the history learners and the best memoryless one
 #: (every verdict of docs/scenarios.md hinges on them), then the rest in plan order.
@@ -114,17 +118,26 @@ def planned_seeds(url: str, results: str) -> dict[tuple[str, str], int]:
     return out
 
 
-def write_scenarios_doc(url: str, results: str, judged: str | Path, out: str | Path,
-                        scenarios: Sequence[str] = SCENARIO_ORDER) -> Path:
-    """docs/scenarios.md and its CSV from the judged files under ``judged``."""
+def judged_verdicts(url: str, results: str, judged: str | Path,
+                    scenarios: Sequence[str] = SCENARIO_ORDER) -> list[ScenarioVerdicts]:
+    """The verdicts of every scenario with judged files under ``judged`` (the storage is
+    named for the plan alone: nothing is opened)."""
     from ._protocol import load_all
-    from ._verdicts_doc import write_verdicts
-    from ._verdicts_info import coverage_check, scenario_verdicts
+    from ._verdicts_info import scenario_verdicts
 
     files = load_all(Path(judged))
     planned = planned_seeds(url, results)
     landed = {j.scenario for j in files}
-    verdicts = [scenario_verdicts(files, planned, s) for s in scenarios if s in landed]
+    return [scenario_verdicts(files, planned, s) for s in scenarios if s in landed]
+
+
+def write_scenarios_doc(url: str, results: str, judged: str | Path, out: str | Path,
+                        scenarios: Sequence[str] = SCENARIO_ORDER) -> Path:
+    """docs/scenarios.md and its CSV from the judged files under ``judged``."""
+    from ._verdicts_doc import write_verdicts
+    from ._verdicts_info import coverage_check
+
+    verdicts = judged_verdicts(url, results, judged, scenarios)
     return write_verdicts(verdicts, coverage_check(verdicts),
                           per_trial_studies(url, results, scenarios), out)
 

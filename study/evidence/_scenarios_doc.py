@@ -1,7 +1,7 @@
 """docs/scenarios.md: where does learning pay? The scenario plan's seeds, per scenario, beside
 fbl-la, ``causal`` and the genie on that scenario's common test slots, formatted from the
-:class:`ScenarioResult` objects that ``_scenarios_info.scenarios_info`` computes (the figure
-is drawn from the same objects by ``analysis.scenario_figure``).
+:class:`ScenarioResult` objects that ``_scenarios_info.scenarios_info`` computes
+(``_scenarios_write`` writes it, with the figures drawn from the same objects).
 """
 
 from __future__ import annotations
@@ -9,10 +9,7 @@ from __future__ import annotations
 import datetime
 import os
 import platform
-from pathlib import Path
 from typing import Any
-
-import numpy as np
 
 from linkadapt.analysis import hypervolume_2d
 from linkadapt.envs import formulation
@@ -24,7 +21,6 @@ from ._plan import (
     CHEAPER_TWINS,
     OTHER_SEEDS,
     QL_TRAIN_EPISODES,
-    SCENARIO_ORDER,
     SCENARIO_SEEDS,
     SCENARIO_TRIALS,
     seed_plans,
@@ -34,15 +30,11 @@ from ._scenarios_info import (
     N_RESAMPLES,
     REFS,
     MemoryCheck,
-    Progress,
     ScenarioResult,
     cheapest_twin,
     hv_box,
-    judged_models,
     memory_checks,
     memory_status,
-    scenarios_info,
-    seed_rows,
 )
 
 
@@ -395,63 +387,3 @@ def plan_section(results: list[ScenarioResult], storage: str) -> list[str]:
               f"on its cheapest measured twin{_rest(unknown)}: {after:.1f} core-hours, about "
               f"{after / 2:.1f} h on 2 cores.", ""]
     return lines
-
-
-def write_scenarios(storage_url: str, out: str = "docs/scenarios.md",
-                    img_dir: str | None = None,
-                    scenarios: tuple[str, ...] = SCENARIO_ORDER,
-                    robustness_episodes: int = 0,
-                    progress: Progress | None = None) -> list[ScenarioResult]:
-    """docs/scenarios.md, its CSV (same stem) and one Pareto figure per scenario; with
-    ``robustness_episodes`` > 0 also the robustness matrix of the judged policies.
-    ``progress(step, steps, what)`` is called before each scenario, then before each policy of
-    the matrix (a second count, its ``what`` starting with "robustness")."""
-    import pandas as pd
-
-    from linkadapt.analysis import write_seed_fronts
-
-    path = Path(out)
-    img = Path(img_dir) if img_dir else path.parent / "img"
-    results = scenarios_info(storage_url, scenarios, progress)
-    figures = {}
-    for r in results:
-        if not r.learners:
-            continue
-        refs = pd.DataFrame([{"name": n, "f1": x.summary["f1"],
-                              "energy_fraction": x.summary["energy_fraction"]}
-                             for n, x in r.refs.items()])
-        edges = pd.DataFrame([
-            {"algo": lr.algo, "seed": s.agent_seed,
-             "edge": s.edge if s.edge is not None else np.nan,
-             "iqm": lr.iqm.point if lr.iqm else np.nan, "low": lr.iqm.low if lr.iqm else np.nan,
-             "high": lr.iqm.high if lr.iqm else np.nan}
-            for lr in r.learners for s in lr.seeds])
-        write_seed_fronts(pd.DataFrame(r.points), refs, img, f"scenario-{r.name}",
-                          f"{r.name}: every training seed's front, and its edge against the bars",
-                          edges=edges)
-        figures[r.name] = os.path.relpath(img / f"scenario-{r.name}.png", path.parent)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    csv = path.with_suffix(".csv")
-    pd.DataFrame(seed_rows(results)).to_csv(csv.with_suffix(".csv.tmp"), index=False)
-    os.replace(csv.with_suffix(".csv.tmp"), csv)
-    extra: list[str] = []
-    if robustness_episodes > 0:
-
-        from ._robustness import robustness_matrix
-
-        models = judged_models(results)
-
-        def after_scenarios(i: int, n: int, what: str) -> None:
-            if progress is not None:
-                progress(i, n, f"robustness: {what}")
-
-        # one table per learner, each row its best seed on that row's training scenario
-        cells = robustness_matrix(models=models, scenarios=scenarios,
-                                  episodes=robustness_episodes, storage=storage_url,
-                                  progress=after_scenarios)
-        extra = robustness_section(cells, robustness_episodes)
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    tmp.write_text("\n".join([scenarios_markdown(results, storage_url, figures), *extra,
-                             *plan_section(results, storage_url)]) + "\n")
-    os.replace(tmp, path)
-    return results

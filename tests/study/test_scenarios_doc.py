@@ -233,6 +233,25 @@ def test_a_scenario_is_answered_by_its_settled_learners_and_names_the_rest() -> 
     assert "Not answered yet" not in text and "Answer: no (no settled learner" in text
 
 
+def test_the_scenario_figure_of_real_seeds_is_legible(seeded: tuple[str, Path]) -> None:
+    """The figure ``write_scenarios`` draws, from real seed studies: nothing overlaps, no
+    legend covers data, the front panel shows one seed per learner family."""
+    from linkadapt.analysis._legibility import legibility_faults
+    from linkadapt.analysis._seed_fronts import plot_seed_fronts
+    from linkadapt.study.evidence._plan import seed_plans
+    from linkadapt.study.evidence._scenarios_info import scenarios_info
+    from linkadapt.study.evidence._scenarios_write import figure_inputs
+
+    url, _ = seeded
+    (r,) = scenarios_info(url, ("block",))
+    family = {p.label.split("/")[0]: p.config.algo for p in seed_plans(url, "results")}
+    points, refs, edges = figure_inputs(r, family)
+    assert set(edges["family"]) == {"sac"}
+    fig = plot_seed_fronts(points, refs, "block", edges)
+    assert [str(f) for f in legibility_faults(fig)] == []
+    assert len(fig.axes[0].get_lines()) <= 1  # sac's best seed, if one was feasible
+
+
 def test_results_cli_writes_markdown_csv_and_figure(seeded: tuple[str, Path], cli_in) -> None:
     url, root = seeded
     out = root / "docs" / "scenarios.md"
