@@ -486,8 +486,8 @@ def test_plan_cost_projects_each_learner_on_its_cheapest_measured_twin() -> None
     after = (0.15 * (left["sac"] + left["sac-sbx"] + left["sac-sbx-100k"])
              + 0.2 * (left["ddpg"] + left["ddpg-sbx"]))
     rest = ("(td3, ppo, a2c, ql, sac-h11, ppo-lstm, sac-sbx-h10f, sac-sbx-flag, "
-            "sac-sbx-log-h10f, sac-sbx-ctx, sac-sbx-50k, sac-sbx-50k-utd2: not measured yet, "
-            "not counted)")
+            "sac-sbx-log-h10f, sac-sbx-ctx, sac-sbx-50k, sac-sbx-50k-utd2, td3-sbx: "
+            "not measured yet, not counted)")
     assert f"measured {rest}: {before:.1f} core-hours, about {before / 2:.1f} h on 2 cores, " \
            f"as planned. With each learner on its cheapest measured twin {rest}: " \
            f"{after:.1f} core-hours, about {after / 2:.1f} h on 2 cores." in text
