@@ -62,8 +62,10 @@ from ._table import (
     feasible_trials,
     learner_algos,
 )
+from ._verdict import REFERENCE_ROLES
 
 __all__ = [
+    "REFERENCE_ROLES",
     "SeedInterval",
     "PoiInterval",
     "SeedComparison",

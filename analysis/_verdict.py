@@ -13,10 +13,31 @@ import pandas as pd
 from ._judged import judged_trial
 from ._table import algo_order, learner_algos
 
-#: References that see what a transmitter knows: the bars a learner must beat.
-BARS = ("fbl-la", "causal", "olla", "const")
-#: The limit: it sees the current slot's gain, so nobody is expected to beat it.
-LIMIT = "genie"
+#: The one table of what each reference is for, by role, each in the order it is shown:
+#: every list of references in a verdict, a report or a doc is one of these rows.
+REFERENCE_ROLES: dict[str, tuple[str, ...]] = {
+    # the limit: it sees the current slot's gain, so nobody is expected to beat it
+    "limit": ("genie",),
+    # a learned result counts only if it beats these at their feasibility edges
+    "must-beat": ("const", "fbl-la"),
+    # the classical bars a learner is set against by name (memoryless, then one bit of history)
+    "classical": ("fbl-la", "causal", "causal-h"),
+    # every fixed bar of a verdict row, before the bar of the learner's own information
+    "verdict-bars": ("const", "fbl-la", "causal", "causal-h", "causal-ctx"),
+    # what `judge` and the per-scenario tables show beside a learner
+    "judged": ("genie", "fbl-la", "causal", "causal-h", "const"),
+    # REPORT.md's bars: references a study of the report may hold, seeing what a transmitter knows
+    "report": ("fbl-la", "causal", "olla", "const"),
+    # docs/results.md's out-of-sample check
+    "holdout": ("genie", "fbl-la", "olla", "causal", "const"),
+    # the fronts whose hypervolume a scenario table quotes beside the learners'
+    "hypervolume": ("fbl-la", "causal", "genie"),
+    # every row `reference_rows` computes by default (docs/results.md's references table)
+    "rows": ("mr", "genie", "genie (mr in hopeless slots)", "fbl-la", "olla", "causal",
+             "causal-h", "const"),
+}
+BARS = REFERENCE_ROLES["report"]
+LIMIT = REFERENCE_ROLES["limit"][0]
 
 
 @dataclass(frozen=True)

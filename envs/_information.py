@@ -122,23 +122,25 @@ def _simplest(atoms: Iterable[Atom]) -> list[Atom]:
     return [a for a in out if a[0] != "phase" or a[1] == longest]
 
 
+#: What each parameter-free reading of a reference sees (causal-ctx's depends on its setting).
+_READS: dict[str, tuple[Atom, ...]] = {
+    "mr": (), "ra": (), "const": (),
+    "genie": (("now",),),
+    "fbl-la": (("pilots", 1),),
+    "causal": (("pilots", 1),),
+    "olla": (("pilots", 1), ("acks",)),
+    "causal-h": (("pilots", 1), ("phase", 1)),
+}
+
+
 def reference_information(name: str, params: dict | None = None) -> Information:
     """What reference ``name`` (with ``params``) reads."""
-    p = params or {}
-    if name in ("mr", "ra", "const"):
-        return information()
-    if name == "genie":
-        return information(("now",))
-    if name in ("fbl-la", "causal"):
-        return information(("pilots", 1))
-    if name == "olla":
-        return information(("pilots", 1), ("acks",))
-    if name == "causal-h":
-        return information(("pilots", 1), ("phase", 1))
+    if name in _READS:
+        return information(*_READS[name])
     if name == "causal-ctx":
         from ._context import context_setting
 
-        c = context_setting(p)
+        c = context_setting(params or {})
         atoms: list[Atom] = [("pilots", 1)]
         if c.phase_periods:
             atoms.append(("phase", c.phase_periods))

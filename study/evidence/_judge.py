@@ -20,7 +20,7 @@ from typing import Any
 import optuna
 from optuna.trial import TrialState
 
-from linkadapt.analysis import DEPENDENCE_DB, fmt, judged_trial
+from linkadapt.analysis import DEPENDENCE_DB, REFERENCE_ROLES, fmt, judged_trial
 from linkadapt.envs import (
     TEST_STREAM,
     ScenarioConfig,
@@ -42,7 +42,7 @@ from ._table import algo_kind, learner_label, study_information
 HOLDOUT_SEED = 777
 #: The references a learned result is judged against, the best memoryless rule of the same
 #: observation (``causal``: information, not a rule) and the limit beside them.
-JUDGED_REFS = ("genie", "fbl-la", "causal", "causal-h", "const")
+JUDGED_REFS = REFERENCE_ROLES["judged"]
 
 
 @dataclass
@@ -64,9 +64,7 @@ class RefRow:
 
 
 def reference_rows(cfg: ScenarioConfig, seeds: list[int],
-                   names: Sequence[str] = ("mr", "genie", "genie (mr in hopeless slots)",
-                                           "fbl-la", "olla", "causal", "causal-h", "const"),
-                   ) -> dict[str, RefRow]:
+                   names: Sequence[str] = REFERENCE_ROLES["rows"]) -> dict[str, RefRow]:
     """MR, the genie (least energy in hopeless slots, and MR there), and the feasibility edges
     of fbl-la, olla, causal and const (bisection to ``envs.EDGE_TOL_DB``), those of ``names``,
     all on ``seeds``. A reference feasible nowhere in its range has no row. ``causal`` is
@@ -140,7 +138,7 @@ class Judgement:
             return None
         ratios = ", ".join(f"{e['energy_fraction'] / r.summary['energy_fraction']:.2f}× {n}"
                            for n, r in self.refs.items()
-                           if n in ("fbl-la", "causal", "causal-h")
+                           if n in REFERENCE_ROLES["classical"]
                            and r.summary["energy_fraction"] > 0)
         return (f"Its agent's own edge, ω1 bisected to {W1_TOL:g} on these slots as the "
                 f"references' parameters are: ω1 {e['w1']:.3f}, energy "
@@ -264,7 +262,7 @@ def judge_studies(url: str, studies: Sequence[str] | None = None,
                       sum(r["feasible"] for r in rows), best, refs,
                       verdict(best, refs) if best is not None else ["no complete trial"],
                       notes=[f"{n} is feasible nowhere in its range on these slots: the rule "
-                             f"to beat it cannot bite" for n in ("const", "fbl-la")
+                             f"to beat it cannot bite" for n in REFERENCE_ROLES["must-beat"]
                              if n not in refs], scenario=scenario_of(cfg),
                       agent_edge=conditioned_edge(st, rows, cfg, seeds)
                       if meta.get("agent") == "conditioned" else None,

@@ -13,10 +13,11 @@ docs' wording (seeds, trials, budgets), the learners' memoryless versions and ch
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from fnmatch import fnmatch
 from functools import cache
+from typing import Any
 
 from linkadapt.study.core import LinkadaptError
 from linkadapt.study.run import StudyConfig, run_study
@@ -42,6 +43,60 @@ def builtin_learners() -> dict[str, Learner]:
         for label, lr in _builtin(name).learners.items():
             out.setdefault(label, lr)
     return out
+
+
+#: What makes two studies the same learner: its algorithm and training setup, and every
+#: scenario field that is not the channel's physics (observation, reward, action mapping).
+_LEARNER_KEYS = {"algo": None, "agent": "per-trial", "shared_episodes": None, "backend": "sb3",
+                 "w1_scale": "linear", "hyperparams": {}}
+
+
+def _learner_key(meta: Mapping[str, Any]) -> tuple:
+    from linkadapt.envs import PHYSICS_FIELDS, ScenarioConfig
+
+    scen = ScenarioConfig.from_dict(dict(meta.get("scenario") or {})).to_dict()
+    own = tuple(sorted((k, repr(v)) for k, v in scen.items()
+                       if k not in PHYSICS_FIELDS and k != "w1"))
+    setup = tuple(repr(meta.get(k, d) if meta.get(k) is not None else d)
+                  for k, d in _LEARNER_KEYS.items())
+    return setup + own
+
+
+def _literal_hyperparams(pairs: tuple[str, ...]) -> dict[str, Any]:
+    """``KEY=VALUE`` pairs as ``hp_overrides`` stores them, without importing the learner
+    (SBX's JAX) to check their names: a plan's are checked when its studies run."""
+    import ast
+
+    out: dict[str, Any] = {}
+    for pair in pairs:
+        key, _, value = pair.partition("=")
+        try:
+            out[key.strip()] = ast.literal_eval(value.strip())
+        except (ValueError, SyntaxError):
+            out[key.strip()] = value.strip()
+    return out
+
+
+@cache
+def _labels_by_setup() -> dict[tuple, str]:
+    out: dict[tuple, str] = {}
+    first = {p.learner: p.config for p in reversed(seed_plans("sqlite:///unused.db", "r"))}
+    for label, c in first.items():  # the fields of metadata() the key reads, at less cost
+        meta = {"algo": c.algo, "agent": c.agent, "backend": c.backend,
+                "w1_scale": c.w1_scale, "scenario": c.scenario.to_dict(),
+                "shared_episodes": c.shared_train_episodes if c.agent == "conditioned"
+                else None, "hyperparams": _literal_hyperparams(c.hyperparams)}
+        out.setdefault(_learner_key(meta), label)
+    return out
+
+
+def plan_label(meta: Mapping[str, Any]) -> str | None:
+    """The label a built-in plan file gives the learner of a study's metadata ``meta`` (None
+    when no plan trains that learner): the one name a learner has in every table."""
+    try:
+        return _labels_by_setup().get(_learner_key(meta))
+    except (TypeError, ValueError, KeyError):  # metadata too old or odd to compare
+        return None
 
 
 def studies_of(name: str, storage: str, results: str) -> list[PlannedStudy]:

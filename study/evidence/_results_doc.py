@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 from optuna.trial import TrialState
 
+from linkadapt.analysis import REFERENCE_ROLES
 from linkadapt.envs import (
     EDGE_TOL_DB,
     ScenarioConfig,
@@ -38,7 +39,7 @@ from ._judge import (
 from ._judge import fmt_fixed as _f
 from ._plan import plan
 
-_HOLDOUT_REFS = ("genie", "fbl-la", "olla", "causal", "const")
+_HOLDOUT_REFS = REFERENCE_ROLES["holdout"]
 
 
 @dataclass

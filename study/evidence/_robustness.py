@@ -10,6 +10,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from linkadapt.analysis import REFERENCE_ROLES
 from linkadapt.envs import (
     SCENARIOS,
     TEST_STREAM,
@@ -83,7 +84,7 @@ def model_cells(path: Path, scenarios: Sequence[str], seeds: list[int],
 
 #: The classical rules every robustness matrix carries: fbl-la, and the best rules of the
 #: learners' information without and with one bit of history.
-ROBUSTNESS_REFS = ("fbl-la", "causal", "causal-h")
+ROBUSTNESS_REFS = REFERENCE_ROLES["classical"]
 
 
 def robustness_matrix(references: Sequence[str] = ROBUSTNESS_REFS,

@@ -11,7 +11,7 @@ import os
 import platform
 from typing import Any
 
-from linkadapt.analysis import hypervolume_2d
+from linkadapt.analysis import REFERENCE_ROLES, hypervolume_2d
 from linkadapt.envs import formulation
 
 from ._agent_edge import W1_TOL
@@ -55,7 +55,7 @@ def answer(r: ScenarioResult) -> str:
         return (f"no{', so far' if pending else ''} (no settled learner has every seed "
                 f"feasible: {', '.join(never)}){landing}")
     settled = sum(not lr.preliminary for lr in r.learners)
-    bars = [b for b in ("fbl-la", "causal", "causal-h") if b in best.verdicts]
+    bars = [b for b in REFERENCE_ROLES["classical"] if b in best.verdicts]
     ratios = ", ".join(f"{best.iqm.point / v:.2f}× {b}" for b in bars
                        if (v := r.bar(b)))
     said = "; ".join(_said(best.verdicts[b], b) for b in bars)
@@ -197,8 +197,8 @@ def scenario_section(r: ScenarioResult, figure: str | None = None) -> list[str]:
         x_c = f"{point / causal:.2f}" if point is not None and causal else "–"
         shown = _iv(lr.iqm) if lr.iqm is not None else (
             f"{point:.4f} (one seed: no interval)" if point is not None else "–")
-        words = ("; ".join(_said(lr.verdicts.get(b), b) for b in ("fbl-la", "causal")
-                           + (("causal-h",) if "causal-h" in lr.verdicts else ()))
+        words = ("; ".join(_said(lr.verdicts.get(b), b) for b in REFERENCE_ROLES["classical"]
+                           if b != "causal-h" or b in lr.verdicts)
                  if lr.iqm is not None else
                  ("needs ≥ 2 seeds" if n < 2 else f"{n - k} of {n} seeds never feasible"))
         if lr.preliminary and lr.iqm is not None:
@@ -225,7 +225,7 @@ def scenario_section(r: ScenarioResult, figure: str | None = None) -> list[str]:
     if box is not None and any(lr.hv is not None for lr in r.learners):
         refs_hv = ", ".join(
             f"{n} {hypervolume_2d([(x.summary['f1'], x.summary['energy_fraction'])], box):.2e}"
-            for n, x in r.refs.items() if n in ("fbl-la", "causal", "genie"))
+            for n, x in r.refs.items() if n in REFERENCE_ROLES["hypervolume"])
         hvs = "; ".join(f"{lr.algo} IQM {lr.hv.iqm.point:.2e} [{lr.hv.iqm.low:.2e}, "
                         f"{lr.hv.iqm.high:.2e}]" for lr in r.learners if lr.hv is not None)
         lines.append(f"Hypervolume of each seed's feasible front in the box bounded by const's "

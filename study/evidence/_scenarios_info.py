@@ -21,6 +21,7 @@ import numpy as np
 from optuna.trial import TrialState
 
 from linkadapt.analysis import (
+    REFERENCE_ROLES,
     SeedComparison,
     compare_seeds,
     hypervolume_seeds,
@@ -46,7 +47,7 @@ from ._plan import (
 #: The references shown on each scenario: the limit, the two classical bars, the history bar
 #: (causal-h: causal with one bit of its own pilot history, the bar of a learner with memory)
 #: and const.
-REFS = ("genie", "fbl-la", "causal", "causal-h", "const")
+REFS = REFERENCE_ROLES["judged"]
 #: Bootstrap settings (one seed: the same evidence gives the same intervals).
 N_RESAMPLES = 10_000
 BOOT_SEED = 0
@@ -152,7 +153,7 @@ def _learner(algo: str, scores: list[SeedScore], refs: dict[str, RefRow],
     kw = dict(rng=BOOT_SEED, n_resamples=N_RESAMPLES)
     lr.iqm = seed_interval({"edge": e}, "iqm", **kw)
     lr.mean = seed_interval({"edge": e}, "mean", **kw)
-    for bar in ("fbl-la", "causal", "causal-h"):
+    for bar in REFERENCE_ROLES["classical"]:
         if bar not in refs:
             continue
         v = float(refs[bar].summary["energy_fraction"])

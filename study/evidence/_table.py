@@ -62,23 +62,34 @@ def algo_kind(meta: dict[str, Any]) -> str:
 
 
 def learner_label(meta: dict[str, Any], algo: str) -> str:
-    """The name a study's trials report under: the algorithm, marked when it trained on
-    another backend (``sac-sbx``), observed a history (``sac-h11``) or the change flag
-    (``sac-f``, ``sac-h10f``), the change phase over K periods and the running level
-    (``sac-h10fc3l``), or trained over log ω1 (``sac-log``), so that a report never merges two
-    different learners into one front."""
+    """The name a study's trials report under. A learner that a built-in plan file trains has
+    the plan's label (``sac-sbx-100k``, ``sac-sbx-ctx``); any other is named from its setup
+    in the same grammar, so that a report never merges two different learners into one
+    front: the algorithm, then the backend when not SB3 (``sac-sbx``), log ω1 (``-log``),
+    and what it observes beyond the last pilot: k pilots (``-h11``), the change flag
+    (``-h10f``, or ``-flag`` alone), the change phase over K periods (``c3``) and the running
+    level (``l``)."""
+    from ._plan import plan_label
+
+    planned = plan_label(meta) if meta.get("algo") == algo else None
+    if planned is not None:
+        return planned
     label = algo
-    scenario = meta.get("scenario") or {}
-    k = int(scenario.get("obs_history", 0) or 0)
-    flag = "f" if scenario.get("obs_change_flag") else ""
-    periods = int(scenario.get("obs_change_periods", 0) or 0)
-    flag += (f"c{periods}" if periods else "") + ("l" if scenario.get("obs_level") else "")
-    if k or flag:
-        label += f"-h{k}{flag}" if k else f"-{flag}"
+    backend = meta.get("backend") or "sb3"
+    if backend != "sb3":
+        label += f"-{backend}"
     if (meta.get("w1_scale") or "linear") != "linear":
         label += f"-{meta['w1_scale']}"
-    backend = meta.get("backend") or "sb3"
-    return label if backend == "sb3" else f"{label}-{backend}"
+    scenario = meta.get("scenario") or {}
+    k = int(scenario.get("obs_history", 0) or 0)
+    periods = int(scenario.get("obs_change_periods", 0) or 0)
+    extra = ("f" if scenario.get("obs_change_flag") else "") + (
+        f"c{periods}" if periods else "") + ("l" if scenario.get("obs_level") else "")
+    if k:
+        label += f"-h{k}{extra}"
+    elif extra:
+        label += "-flag" if extra == "f" else f"-{extra}"
+    return label
 
 
 def _study_meta(study: optuna.Study) -> dict[str, Any]:

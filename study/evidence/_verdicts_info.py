@@ -23,6 +23,7 @@ from typing import Any
 
 import numpy as np
 
+from linkadapt.analysis import REFERENCE_ROLES
 from linkadapt.analysis._twolevel import (
     METHOD,
     TwoLevelInterval,
@@ -39,7 +40,7 @@ from ._protocol import REFERENCES, TESTS, Judged
 #: Classical rules a learner may be barred by (the genie is the limit, not a rule).
 RULES = tuple(r for r in REFERENCES if r != "genie")
 #: The fixed bars every learner row shows beside the bar of its information.
-FIXED_BARS = ("const", "fbl-la", "causal", "causal-h", "causal-ctx")
+FIXED_BARS = REFERENCE_ROLES["verdict-bars"]
 FIRST_TEST, SECOND_TEST = tuple(TESTS)
 
 

@@ -380,20 +380,27 @@ def test_learner_label_keeps_backends_and_histories_apart() -> None:
     assert learner_label({"backend": "sbx"}, "sac") == "sac-sbx"
     assert learner_label({"scenario": {"obs_history": 11}}, "sac") == "sac-h11"
     assert learner_label({"backend": "sbx", "scenario": {"obs_history": 3}}, "td3") \
-        == "td3-h3-sbx"
+        == "td3-sbx-h3"
     flag = {"obs_history": 10, "obs_change_flag": True}
-    assert learner_label({"backend": "sbx", "scenario": flag}, "sac") == "sac-h10f-sbx"
+    assert learner_label({"backend": "sbx", "scenario": flag}, "sac") == "sac-sbx-h10f"
     assert learner_label({"backend": "sbx", "scenario": flag, "w1_scale": "log"}, "sac") \
-        == "sac-h10f-log-sbx"
+        == "sac-sbx-log-h10f"
     assert learner_label({"scenario": {"obs_change_flag": True}, "w1_scale": "linear"},
-                         "sac") == "sac-f"
-    # every learner of the evidence plans reports under a label of its own
+                         "sac") == "sac-flag"
+    ctx = {**flag, "obs_change_periods": 3, "obs_level": True}
+    assert learner_label({"scenario": ctx}, "sac") == "sac-h10fc3l"
+
+
+def test_a_planned_learner_has_its_plan_label_everywhere() -> None:
+    """One learner, one name: every learner entry of the built-in plans reports under its own
+    label, budget twins (sac-sbx against sac-sbx-100k) and context learners included."""
     from linkadapt.study.evidence._plan import seed_plans
+    from linkadapt.study.evidence._table import learner_label
 
     labels: dict[str, set[str]] = {}
     for p in seed_plans("sqlite:///x.db", "r"):
         c = p.config
-        if c.shared_train_episodes == 400:  # the slots plan differs in its budget alone
-            labels.setdefault(learner_label(c.metadata(), c.algo), set()).add(
-                p.label.split("/")[0])
+        got = learner_label(c.metadata(), c.algo)
+        assert got == p.learner, (p.config.study, got)
+        labels.setdefault(got, set()).add(p.learner)
     assert all(len(v) == 1 for v in labels.values()), labels
