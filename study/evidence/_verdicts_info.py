@@ -214,6 +214,33 @@ def verdict_rows(results: list[ScenarioVerdicts]) -> list[dict[str, Any]]:
     return rows
 
 
+#: The columns of docs/scenarios-comparisons.csv (written even when no learner has two seeds).
+COMPARISON_COLUMNS = ("scenario", "learner", "learner_information", "seeds", "planned_seeds",
+                      "settled", "bar", "its_bar", "bar_sees_more", "test", "difference", "low",
+                      "high", "relative", "relative_low", "relative_high", "verdict")
+
+
+def comparison_rows(results: list[ScenarioVerdicts]) -> list[dict[str, Any]]:
+    """One CSV row per (learner, rule, test set): the paired difference learner − rule with
+    its interval, absolute and as a share of the rule's energy, and its verdict."""
+    rows = []
+    for r in results:
+        for lr in r.learners:
+            for c in lr.comparisons.values():
+                for t, d in c.diff.items():
+                    base = r.refs[c.bar].interval[t].point
+                    rows.append({
+                        "scenario": r.name, "learner": lr.label,
+                        "learner_information": describe(lr.information),
+                        "seeds": len(lr.seeds), "planned_seeds": lr.planned,
+                        "settled": lr.settled, "bar": c.bar, "its_bar": c.bar == lr.same_info_bar,
+                        "bar_sees_more": c.sees_more, "test": t, "difference": d.point,
+                        "low": d.low, "high": d.high, "relative": d.point / base,
+                        "relative_low": d.low / base, "relative_high": d.high / base,
+                        "verdict": d.verdict if lr.settled else "no verdict yet"})
+    return rows
+
+
 def figure_rows(results: list[ScenarioVerdicts]) -> dict[str, list[Any]]:
     """Per scenario the figure's rows: the genie, the rules, then each learner with an
     interval (mean over its judged seeds), all on the first test set."""

@@ -8,6 +8,7 @@ import dataclasses
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 import pytest
 from _seeded import seed_sac_block
 
@@ -90,10 +91,13 @@ def test_rejudge_chooses_on_validation_and_replays_on_test(small, seeded, tmp_pa
     doc = write_scenarios_doc(url, str(root / "res"), out, tmp_path / "scen.md",
                               scenarios=("block",))
     text = doc.read_text()
-    assert "## block" in text and "2 of 5 seeds judged" in text
+    assert "## block" in text and "| 2 of 5 |" in text
     assert "no learner settled yet" in text  # 2 of 5 seeds: no verdict
     csv = doc.with_suffix(".csv").read_text().splitlines()
     assert len(csv) == 1 + len(REFS) + 2
+    pairs = pd.read_csv(doc.with_name("scen-comparisons.csv"))  # learner x rule x test set
+    assert {"learner", "bar", "test", "low", "high", "verdict"} <= set(pairs.columns)
+    assert set(pairs["verdict"]) <= {"no verdict yet"}
 
 
 def _judged(label: str, kind: str, energy: np.ndarray, info: list, val: float,
@@ -133,6 +137,18 @@ def test_the_bar_of_a_learner_is_the_cheapest_on_validation_of_its_information()
     assert r.best is hist
     four = scenario_verdicts(files[:-1], {("block", "sac-h"): 5}, "block")
     assert not next(x for x in four.learners if x.label == "sac-h").settled
+    # the doc's learner table: one row each, against its own bar; every pair in the CSV
+    from linkadapt.study.evidence._verdicts_doc import _learner_table
+    from linkadapt.study.evidence._verdicts_info import comparison_rows
+
+    rows = {ln.split(" | ")[0].strip("| "): ln.split(" | ") for ln in _learner_table(r)
+            if ln.startswith("| sac")}
+    assert rows["sac"][6:9] == ["causal", rows["sac"][7], "**beats**"]
+    assert rows["sac-h"][6] == "causal-h" and rows["sac-h"][8] == "ties"
+    pairs = comparison_rows([r])
+    assert len(pairs) == sum(len(lr.comparisons) for lr in r.learners) * 2  # two test sets
+    assert {(p["learner"], p["bar"]) for p in pairs if p["its_bar"]} == {
+        ("sac", "causal"), ("sac-h", "causal-h")}
 
 
 def test_rejudge_refuses_a_missing_storage_in_one_line(run_cli, tmp_path) -> None:
