@@ -39,6 +39,8 @@ CliResult = tuple[int, str, str]
 KILLER = str(ROOT / "tests" / "hooks" / "killpoints.py")
 #: The folder whose ``sitecustomize`` stalls every trial's training (the ``stall`` fixture).
 HOOKS = ROOT / "tests" / "hooks"
+#: ``python RACER URL STUDY ACTION FOLDER``: one racer of the ``race`` fixture.
+RACER = str(HOOKS / "race.py")
 
 
 
@@ -202,6 +204,48 @@ def pg_url(uid: str) -> str:
                 if uid in s.study_name:
                     optuna.delete_study(study_name=s.study_name, storage=storage)
         con.close()
+
+
+@pytest.fixture(params=["sqlite", "journal",
+                        pytest.param("postgres", marks=pytest.mark.postgres)])
+def any_storage(request: pytest.FixtureRequest, tmp_path: Path) -> str:
+    """The URL of an empty storage of each kind in turn: SQLite, a journal, PostgreSQL."""
+    if request.param == "sqlite":
+        return f"sqlite:///{tmp_path / 's.db'}"
+    if request.param == "journal":
+        return str(tmp_path / "s.log")
+    return request.getfixturevalue("pg_url")
+
+
+@pytest.fixture
+def race() -> Callable[..., list[dict[str, Any]]]:
+    """``race(n, url, study, action, folder)``: n processes (tests/hooks/race.py) that do
+    ``action`` on the study at the same instant (all ready, then one start signal through
+    their stdin); their JSON outcomes, in start order."""
+
+    def run(n: int, url: str, study: str, action: str, folder: Path) -> list[dict[str, Any]]:
+        procs = [subprocess.Popen([sys.executable, RACER, url, study, action, str(folder)],
+                                  cwd=ROOT, env=cli_env(), stdin=subprocess.PIPE,
+                                  stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                 for _ in range(n)]
+        try:
+            for p in procs:
+                if p.stdout.readline() != "ready\n":  # type: ignore[union-attr]
+                    raise AssertionError(p.communicate(timeout=60))
+            for p in procs:  # the start signal, as close together as two writes
+                p.stdin.write("go\n")  # type: ignore[union-attr]
+                p.stdin.flush()  # type: ignore[union-attr]
+            outs = [p.communicate(timeout=120) for p in procs]
+        finally:
+            for p in procs:
+                if p.poll() is None:
+                    p.kill()
+                    p.communicate()
+        for p, (_, err) in zip(procs, outs, strict=True):
+            assert p.returncode == 0, err
+        return [json.loads(out) for out, _ in outs]
+
+    return run
 
 
 # --- study checks shared by tests/study, as fixtures: ``load_trials``, ``check_exact`` ---

@@ -1,7 +1,9 @@
 """linkadapt.study.storage — Optuna storages: URLs and their redaction, one retry mechanism,
 the journal file, opening a storage and listing its linkadapt studies, the stored names
-(schema), and the queries and writes on trial states."""
+(schema), the queries and writes on trial states, and the check-and-write transactions that
+two processes must never both make (a lock, a publication, a re-queue)."""
 
+from ._atomic import Writes, add_trial_once, study_system_attrs, update_study
 from ._journal import SafeJournalFileBackend, repair_torn_tail
 from ._open import LinkadaptStudy, check_heartbeat, open_storage, open_studies
 from ._retry import RetryingRDBStorage, is_transient, with_retries
@@ -47,6 +49,10 @@ from ._url import (
 )
 
 __all__ = [
+    "Writes",
+    "add_trial_once",
+    "study_system_attrs",
+    "update_study",
     "storage_identity",
     "storage_file",
     "TOKEN_KEY",

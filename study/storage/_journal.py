@@ -4,10 +4,13 @@ record.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import shutil
 import sys
+import threading
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -22,20 +25,45 @@ class SafeJournalFileBackend(JournalFileBackend):
     torn bytes: from then on every read fails. Here, under the journal's own lock, a torn tail
     is cut back to the last complete record before each append; the cut bytes are kept in a
     ``FILE.torn-N`` copy of the whole file, and a one-line warning names it.
+
+    :meth:`exclusive` holds the lock across several reads and appends of one thread: the
+    journal's check-and-write transaction (``_atomic``).
     """
+
+    #: The thread that holds the file lock through :meth:`exclusive` (None: nobody here).
+    _holder: int | None = None
+
+    @contextlib.contextmanager
+    def exclusive(self) -> Iterator[None]:
+        """Hold the journal's file lock until the block ends; this thread's appends inside it
+        go straight to the file (the lock is not re-entrant), every other writer waits."""
+        from optuna.storages.journal._file import get_lock_file
+
+        with get_lock_file(self._lock):
+            self._holder = threading.get_ident()
+            try:
+                yield
+            finally:
+                self._holder = None
 
     def append_logs(self, logs: list[dict[str, Any]]) -> None:
         from optuna.storages.journal._file import get_lock_file
 
         # The body of Optuna's append_logs (5.1), with the repair inside the same lock: calling
         # super() would take the lock again, and the journal's file lock is not re-entrant.
+        if self._holder == threading.get_ident():
+            self._append(logs)
+            return
         with get_lock_file(self._lock):
-            repair_torn_tail(Path(self._file_path))
-            text = "\n".join(json.dumps(log, separators=(",", ":")) for log in logs) + "\n"
-            with open(self._file_path, "ab") as f:
-                f.write(text.encode("utf-8"))
-                f.flush()
-                os.fsync(f.fileno())
+            self._append(logs)
+
+    def _append(self, logs: list[dict[str, Any]]) -> None:
+        repair_torn_tail(Path(self._file_path))
+        text = "\n".join(json.dumps(log, separators=(",", ":")) for log in logs) + "\n"
+        with open(self._file_path, "ab") as f:
+            f.write(text.encode("utf-8"))
+            f.flush()
+            os.fsync(f.fileno())
 
 
 def repair_torn_tail(path: Path) -> Path | None:

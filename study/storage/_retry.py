@@ -13,6 +13,7 @@ import functools
 import random
 import re
 import sqlite3
+import threading
 import time
 from collections.abc import Callable
 from typing import Any, TypeVar
@@ -109,7 +110,18 @@ del _name
 
 class RetryingJournalStorage(JournalStorage):
     """JournalStorage whose reads retry transient file errors. Writes append a log record and
-    are not retried: one that failed half-way may already be in the file."""
+    are not retried: one that failed half-way may already be in the file.
+
+    Its thread lock is re-entrant, so a check-and-write transaction (``_atomic``) can hold it
+    around the storage's own reads and writes."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self._thread_lock = threading.RLock()  # type: ignore[assignment]
+
+    def __setstate__(self, state: dict[Any, Any]) -> None:  # a joblib worker's copy
+        super().__setstate__(state)
+        self._thread_lock = threading.RLock()  # type: ignore[assignment]
 
 
 for _name in (

@@ -13,7 +13,15 @@ from optuna.storages import RetryHeartbeatStaleTrialCallback as _Retry
 from optuna.trial import FrozenTrial, TrialState
 
 from ..core import host_name, pid_alive
-from ._schema import AVAILABILITY, SURPLUS_ATTR, TOKEN_KEY, WORKER_ATTR, is_feasible
+from ._atomic import add_trial_once
+from ._schema import (
+    AVAILABILITY,
+    RETRY_OF_ATTR,
+    SURPLUS_ATTR,
+    TOKEN_KEY,
+    WORKER_ATTR,
+    is_feasible,
+)
 
 #: System attributes a re-queued configuration keeps (the rest is the dead attempt's state).
 _RETRY_KEYS = ("retry_history",)
@@ -43,17 +51,16 @@ class RequeueCallback(_Retry):
         system_attrs["retry_history"] = history
         if len(history) > MAX_RETRY:
             return
-        # A trial failed by two paths (heartbeat and reaper) is still re-queued once.
-        if any(t.user_attrs.get("retry_of") == trial.number
-               for t in study.get_trials(deepcopy=False)):
-            return
-        study.add_trial(optuna.create_trial(  # Optuna retries trial creation itself
+        # A trial failed by two paths (heartbeat and reaper), or found by two runs recovering
+        # the study at the same instant, is still re-queued once: the check for an existing
+        # retry and the insert are one storage transaction.
+        add_trial_once(study, optuna.create_trial(
             state=TrialState.WAITING,
             params=trial.params,
             distributions=trial.distributions,
-            user_attrs={"retry_of": trial.number},
+            user_attrs={RETRY_OF_ATTR: trial.number},
             system_attrs=system_attrs,
-        ))
+        ), RETRY_OF_ATTR, trial.number)
 
 
 def retry_callback() -> RequeueCallback:
