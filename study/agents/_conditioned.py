@@ -4,14 +4,19 @@ The agent is trained once (``shared_episodes`` episodes, ω1 drawn per episode a
 envs.OmegaConditioned); each trial then only evaluates it at its own ω1 on the study's test
 seeds. Safety across workers and hosts that share the results folder:
 
-- **Built once.** The builder holds ``RESULTS/STUDY/.shared-agent.lock``, created with
-  ``O_EXCL`` and touched every few seconds. Others wait; a lock whose process is dead (same
-  host) or untouched for ``grace_period`` s (any host) is taken over.
+- **Built once.** The builder holds the study's lock, in the storage (``_lock``): one per
+  study, whatever results folder or host a run uses. Others wait; the lock of a dead builder
+  (same host) or one silent for ``grace_period`` s (any host) is taken over.
+- **One results folder.** The agent lives in the results folder of the run that built it,
+  recorded with its hashes (``AGENT_HOME_KEY``). A run of the study with another
+  ``--results`` is refused while that agent is being built or once it is published: its trials
+  would evaluate another agent.
 - **Never half-written.** The model is written into a hidden partial folder; its SHA-256 goes
-  to the study's user attribute ``shared_agent``; the ``.complete`` marker is added; the folder
-  is fsynced and renamed into place as ``shared-agent/`` — so it appears complete in one step.
-  A trial loads the model only if the marker is there and the bytes it loads have the stored
-  SHA-256. A builder that lost its lock (taken over) never publishes.
+  to the study's user attribute ``shared_agent``, only while the lock is still the builder's
+  (checked in the same storage transaction: a builder stopped past the grace period, whose lock
+  was taken over, stores nothing); the ``.complete`` marker is added; the folder is fsynced and
+  renamed into place as ``shared-agent/`` — so it appears complete in one step. A trial loads
+  the model only if the marker is there and the bytes it loads have the stored SHA-256.
 - **Not retrained on resume.** A complete agent is found and reused.
 """
 
@@ -41,15 +46,19 @@ from linkadapt.study.artifacts import (
     sha256_file,
 )
 from linkadapt.study.core import LinkadaptError, host_name
-from linkadapt.study.storage import SHARED_AGENT_ATTR, recorded_url
+from linkadapt.study.storage import (
+    AGENT_HOME_KEY,
+    SHARED_AGENT_ATTR,
+    recorded_url,
+    study_system_attrs,
+)
 
-from ._lock import Held, break_if_stale, builder_lock
+from ._lock import Holder, Lease, same_folder
 from ._registry import get_algo, hyperparameters
 
 SHARED_DIR = "shared-agent"
 #: The agent's description, in the shared folder and (as a pointer) in each trial's folder.
 AGENT_FILE = "agent.json"
-_LOCK = ".shared-agent.lock"
 #: Spawn key of the shared agent's training seed; trial n uses (TRAIN_STREAM, n), n < 2**31.
 _SHARED_KEY = 2**31
 
@@ -172,39 +181,71 @@ def _evaluated_hashes(study: optuna.Study) -> set[str]:
 def ensure_shared_agent(cfg: Any, study: optuna.Study,
                         progress: Callable[[int, int], None] | None = None,
                         on_wait: Callable[[str], None] | None = None) -> SharedAgent:
-    """The study's shared agent: found, or trained here under the lock, or awaited.
+    """The study's shared agent: found, or trained here under the study's lock, or awaited.
 
-    Refused (one line) when complete trials evaluated an agent that is no longer there: a new
-    one would mix two agents in one study.
+    Refused (one line) when complete trials evaluated an agent that is no longer there (a new
+    one would mix two agents in one study), and when the study's agent is built or published
+    in another results folder.
     """
     folder = Path(cfg.results) / cfg.study_name
     folder.mkdir(parents=True, exist_ok=True)
+    lease = Lease(study, folder, cfg.heartbeat_interval, cfg.grace_period)
     told = False
     while True:
         agent = find_shared_agent(folder, study)
         if agent is not None:
-            break_if_stale(folder / _LOCK, cfg.grace_period)  # a builder that died after
             return agent
-        with builder_lock(folder / _LOCK, cfg.heartbeat_interval, cfg.grace_period) as held:
-            if held.mine:
-                agent = find_shared_agent(folder, study)  # built while we waited for it
-                if agent is not None:
-                    return agent
-                used = _evaluated_hashes(study)
-                if used:
-                    raise LinkadaptError(
-                        f"complete trials of study '{cfg.study_name}' evaluated a shared agent "
-                        f"that is missing or changed in {folder / SHARED_DIR}; restore it, or "
-                        "start a new --study (a second agent would mix two in one study)")
-                return _build(cfg, study, folder, progress, held)
-            if on_wait is not None and not told and held.owner:
-                on_wait(held.owner)
-                told = True
+        _check_home(cfg.study_name, study_system_attrs(study), folder)
+        holder = lease.take()
+        if holder is None:
+            with lease.held():
+                return _build_once(cfg, study, folder, progress, lease)
+        _check_builder(cfg.study_name, holder, folder)
+        if on_wait is not None and not told:
+            on_wait(holder.tag)
+            told = True
         time.sleep(1.0)
 
 
+def _elsewhere(name: str, where: str, what: str, folder: Path) -> LinkadaptError:
+    return LinkadaptError(
+        f"study '{name}' {what} in {where}, not in {folder.absolute()}: a study keeps one "
+        "results folder "
+        f"(its trials would evaluate another agent); run it with --results {Path(where).parent}")
+
+
+def _check_home(name: str, attrs: dict[str, Any], folder: Path) -> None:
+    """Refuse a results folder other than the one the study's agent was published in."""
+    home = attrs.get(AGENT_HOME_KEY)
+    if isinstance(home, dict) and isinstance(home.get("folder"), str) \
+            and not same_folder(home["folder"], folder):
+        raise _elsewhere(name, home["folder"], f"has its shared agent (built by {home.get('by')})",
+                         folder)
+
+
+def _check_builder(name: str, holder: Holder, folder: Path) -> None:
+    """Refuse to wait for an agent that is being built into another results folder."""
+    if not same_folder(holder.folder, folder):
+        raise _elsewhere(name, holder.folder, f"is building its shared agent ({holder.tag})",
+                         folder)
+
+
+def _build_once(cfg: Any, study: optuna.Study, folder: Path,
+                progress: Callable[[int, int], None] | None, lease: Lease) -> SharedAgent:
+    """Under the lock: the agent built while we waited for it, or a new one."""
+    agent = find_shared_agent(folder, study)
+    if agent is not None:
+        return agent
+    if _evaluated_hashes(study):
+        raise LinkadaptError(
+            f"complete trials of study '{cfg.study_name}' evaluated a shared agent "
+            f"that is missing or changed in {folder / SHARED_DIR}; restore it, or "
+            "start a new --study (a second agent would mix two in one study)")
+    return _build(cfg, study, folder, progress, lease)
+
+
 def _build(cfg: Any, study: optuna.Study, folder: Path,
-           progress: Callable[[int, int], None] | None, held: Held) -> SharedAgent:
+           progress: Callable[[int, int], None] | None, lease: Lease) -> SharedAgent:
     from linkadapt.study.artifacts import write_curve
 
     from ._adapters import MODEL_FILES
@@ -238,23 +279,39 @@ def _build(cfg: Any, study: optuna.Study, folder: Path,
             "built_by": f"{host_name()}:{os.getpid()}", "built_at": time.time()},
             indent=1, default=str))
         hashes = {n: sha256_file(tmp / n) for n in (AGENT_FILE, MODEL_FILES["sb3"])}
-        if not held.still_mine():  # taken over while we trained: the new holder publishes
-            raise LinkadaptError("lost the shared agent's lock while training it "
-                                 "(stopped for longer than --grace-period?); run again")
-        # Hashes first, then the marker, then one rename: the folder appears complete.
-        study.set_user_attr(SHARED_AGENT_ATTR, hashes)
+        # Hashes first (fenced), then the marker, then one rename: the folder appears complete.
+        store_hashes(lease, hashes)
         (tmp / COMPLETE_MARKER).write_text("complete\n")
         fsync_tree(tmp)
-        publish(tmp, final)
+        publish(tmp, final, lease)
         return read_agent(final, hashes)
     finally:
         if tmp.exists():
             shutil.rmtree(tmp, ignore_errors=True)
 
 
-def publish(tmp: Path, final: Path) -> None:
-    """Rename the finished agent into place, durably."""
-    os.replace(tmp, final)
+def _lost() -> LinkadaptError:
+    return LinkadaptError("lost the shared agent's lock while building it (stopped for longer "
+                          "than --grace-period?): another process took it over and stored "
+                          "nothing of this one; run again to use the study's agent")
+
+
+def store_hashes(lease: Lease, hashes: dict[str, str]) -> None:
+    """Store the agent's hashes in the study, only if its lock is still this process's."""
+    if not lease.publish(hashes):
+        raise _lost()
+
+
+def publish(tmp: Path, final: Path, lease: Lease) -> None:
+    """Rename the finished agent into place, durably, while the lock is still ours (a
+    successor's agent is never replaced, and a stopped builder places no agent whose hashes
+    its study no longer holds)."""
+    if not lease.holds():
+        raise _lost()
+    try:
+        os.replace(tmp, final)
+    except OSError as e:  # a successor's agent already in place
+        raise LinkadaptError(f"cannot place the shared agent at {final} ({e.strerror})") from None
     fsync_path(final.parent)
 
 

@@ -15,6 +15,7 @@ from linkadapt.study.storage import (
     AVAILABILITY,
     LEGACY_CONSTRAINTS_KEY,
     META_KEY,
+    SHARED_AGENT_ATTR,
     availability_constraint,
     count_states,
     is_feasible,
@@ -91,6 +92,19 @@ def verify_trial(t: optuna.trial.FrozenTrial, feasible_fraction: float,
     return problems
 
 
+def _shared_agent_problem(t: optuna.trial.FrozenTrial, stored: Any) -> str | None:
+    """A conditioned trial that evaluated another agent than the one its study stores: two
+    agents in one study (its hashes overwritten by a second builder)."""
+    from linkadapt.study.agents import MODEL_FILES
+
+    used = t.user_attrs.get("shared_agent_sha256")
+    want = stored.get(MODEL_FILES["sb3"]) if isinstance(stored, dict) else None
+    if used is None or used == want:
+        return None
+    return (f"evaluated shared agent {str(used)[:12]}…, but the study stores "
+            f"{str(want)[:12]}… (two agents in one study)")
+
+
 def verify_study(storage_url: str, study: str | None = None) -> list[dict[str, Any]]:
     """Every inconsistency between a storage and its trials' artifacts (``status --verify``)."""
     out = []
@@ -98,7 +112,9 @@ def verify_study(storage_url: str, study: str | None = None) -> list[dict[str, A
         name = st.study_name
         scen = st.user_attrs.get(META_KEY, {}).get("scenario", {})
         ff = float(scen.get("feasible_fraction", ScenarioConfig().feasible_fraction))
+        stored = st.user_attrs.get(SHARED_AGENT_ATTR)
         for t in st.get_trials(deepcopy=False, states=(TrialState.COMPLETE,)):
-            for p in verify_trial(t, ff, name, storage_url):
-                out.append({"study": name, "number": t.number, "problem": p})
+            problems = verify_trial(t, ff, name, storage_url)
+            problems += [p for p in [_shared_agent_problem(t, stored)] if p]
+            out.extend({"study": name, "number": t.number, "problem": p} for p in problems)
     return out

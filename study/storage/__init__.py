@@ -8,6 +8,8 @@ from ._journal import SafeJournalFileBackend, repair_torn_tail
 from ._open import LinkadaptStudy, check_heartbeat, open_storage, open_studies
 from ._retry import RetryingRDBStorage, is_transient, with_retries
 from ._schema import (
+    AGENT_HOME_KEY,
+    AGENT_LOCK_KEY,
     AVAILABILITY,
     FAIL_REASON_ATTR,
     HEARTBEAT_ATTR,
@@ -49,6 +51,8 @@ from ._url import (
 )
 
 __all__ = [
+    "AGENT_HOME_KEY",
+    "AGENT_LOCK_KEY",
     "Writes",
     "add_trial_once",
     "study_system_attrs",

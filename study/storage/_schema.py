@@ -25,6 +25,13 @@ RETRY_OF_ATTR = "retry_of"  # number of the failed trial whose configuration thi
 SURPLUS_ATTR = "surplus"
 #: Study user attribute: SHA-256 of the files of the ``--agent conditioned`` shared agent.
 SHARED_AGENT_ATTR = "shared_agent"
+#: Study system attribute: the lock of the shared agent's builder (``agents._lock``): its
+#: token, process, results folder and last beat; None once released.
+AGENT_LOCK_KEY = "linkadapt:shared_agent_lock"
+#: Study system attribute: the results folder, builder and lock token the hashes in
+#: SHARED_AGENT_ATTR were published with, in the same transaction (absent for agents
+#: published before it).
+AGENT_HOME_KEY = "linkadapt:shared_agent_home"
 #: A journal trial's heartbeat (seconds since the epoch, by its host's clock).
 HEARTBEAT_ATTR = "heartbeat"
 

@@ -1,6 +1,9 @@
 """``python tests/hooks/killpoints.py ARGS``: the real ``linkadapt`` CLI in a process that
 SIGKILLs itself at the point named by ``KILL_AT``, on the ``KILL_NTH``-th time it gets there
-(default 2: the second trial). Precise kill points without any test hook in the product code."""
+(default 2: the second trial). Precise kill points without any test hook in the product code.
+
+``KILL_SIGNAL=STOP`` stops the process there instead (SIGSTOP): it goes on where it stopped
+once it gets SIGCONT. A test sees the stop with ``os.waitpid(pid, os.WUNTRACED)``."""
 
 from __future__ import annotations
 
@@ -19,6 +22,7 @@ from linkadapt.study.run import _worker as R
 
 POINT = os.environ["KILL_AT"]
 NTH = int(os.environ.get("KILL_NTH", "2"))
+SIGNAL = {"KILL": signal.SIGKILL, "STOP": signal.SIGSTOP}[os.environ.get("KILL_SIGNAL", "KILL")]
 _calls = [0]
 
 
@@ -28,7 +32,7 @@ def due() -> bool:
 
 
 def die() -> None:
-    os.kill(os.getpid(), signal.SIGKILL)
+    os.kill(os.getpid(), SIGNAL)
 
 
 def after(real: Any) -> Any:
@@ -88,6 +92,8 @@ elif POINT == "shared-before-rename":  # hashed, marked and flushed, not yet in 
     patch(S, "fsync_tree", after)
 elif POINT == "shared-after-publish":  # in place, complete; the builder dies before using it
     patch(S, "publish", after)
+elif POINT == "shared-before-store":  # trained and hashed; its hashes not yet stored
+    patch(S, "store_hashes", before)
 else:
     raise SystemExit(f"unknown KILL_AT {POINT!r}")
 

@@ -21,7 +21,7 @@ def _stall(kind: str) -> None:
 
 def _install() -> None:
     from _patch import patch
-    from stable_baselines3.common.callbacks import BaseCallback
+    from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 
     from linkadapt.study.agents import _ql, _sb3
 
@@ -41,8 +41,16 @@ def _install() -> None:
     def build(real: Any) -> Any:
         def build_model(*a: Any, **k: Any) -> Any:
             model = real(*a, **k)
-            learn = model.learn
-            model.learn = lambda *a2, **k2: learn(*a2, **{**k2, "callback": StallCallback()})
+
+            def learn(*a2: Any, callback: Any = None, **k2: Any) -> Any:
+                # The class's own learn again, so that model.save (after a release) pickles
+                # no stand-in holding the model; the learner's own callbacks still run.
+                del model.learn
+                stall = StallCallback() if callback is None else \
+                    CallbackList([callback, StallCallback()])
+                return model.learn(*a2, callback=stall, **k2)
+
+            model.learn = learn
             return model
         return build_model
 

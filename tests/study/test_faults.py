@@ -8,10 +8,12 @@ import os
 import time
 from pathlib import Path
 
+import optuna
 import pytest
 
-from linkadapt.study.agents._lock import break_if_stale
+from linkadapt.study.agents._lock import Lease
 from linkadapt.study.core import host_name, process_start
+from linkadapt.study.storage import AGENT_LOCK_KEY, Writes, open_storage, update_study
 
 COND = ["--algo", "sac", "--agent", "conditioned", "--formulation", "aligned", "--space",
         "aligned", "--train-episodes", "1", "--shared-episodes", "1", "--test-episodes", "5",
@@ -19,53 +21,42 @@ COND = ["--algo", "sac", "--agent", "conditioned", "--formulation", "aligned", "
 REF = ["--algo", "ra", "--test-episodes", "5", "--set", "episode_slots=50", "--no-progress"]
 
 
-def _lock(path: Path, **content: object) -> Path:
-    path.write_text(json.dumps({"host": host_name(), "token": "t", **content}))
-    return path
+def _study(url: str, name: str = "cond") -> optuna.Study:
+    return optuna.create_study(study_name=name, storage=open_storage(url),
+                               directions=["minimize", "minimize"])
 
 
-def _age(path: Path, seconds: float) -> None:
-    t = time.time() - seconds
-    os.utime(path, (t, t))
+def _lock(study: optuna.Study, age: float = 0.0, **content: object) -> None:
+    """Plant the study's agent lock, held by ``content`` (this host), last beaten ``age`` s
+    ago."""
+    held = {"host": host_name(), "token": "t", "start": None, "folder": "/elsewhere",
+            "beat": 0, "at": time.time() - age, **content}
+    update_study(study, lambda _: Writes(system={AGENT_LOCK_KEY: held}))
 
 
 # ---- 3. a lock naming this host and a live, unrelated PID --------------------------------
 
-def test_old_lock_of_a_live_unrelated_pid_without_start_time_is_broken(tmp_path: Path) -> None:
-    lock = _lock(tmp_path / ".lock", pid=1)  # PID 1 lives in every container
-    _age(lock, 2 * 3600)
-    break_if_stale(lock, grace=30)
-    assert not lock.exists()
+_ME = os.getpid()
 
 
-def test_fresh_lock_of_a_live_pid_without_start_time_is_kept(tmp_path: Path) -> None:
-    lock = _lock(tmp_path / ".lock", pid=1)
-    break_if_stale(lock, grace=30)
-    assert lock.exists()
-
-
-def test_lock_whose_pid_now_names_another_process_is_broken(tmp_path: Path) -> None:
-    me = os.getpid()
-    lock = _lock(tmp_path / ".lock", pid=me, start=process_start(me) + 1)  # PID reused
-    break_if_stale(lock, grace=3600)
-    assert not lock.exists()
-
-
-def test_lock_of_a_live_stopped_builder_is_kept_however_old(tmp_path: Path) -> None:
-    me = os.getpid()
-    lock = _lock(tmp_path / ".lock", pid=me, start=process_start(me))
-    _age(lock, 2 * 3600)  # a SIGSTOPped builder touches nothing, and is alive
-    break_if_stale(lock, grace=30)
-    assert lock.exists()
+@pytest.mark.parametrize(("age", "holder", "grace", "taken"), [
+    (2 * 3600, {"pid": 1}, 30, True),  # PID 1 lives in every container: old means dead
+    (0, {"pid": 1}, 30, False),  # without a start time, a fresh lock may be its builder's
+    (0, {"pid": _ME, "start": process_start(_ME) + 1}, 3600, True),  # its PID reused
+    (2 * 3600, {"pid": _ME, "start": process_start(_ME)}, 30, False),  # stopped, alive
+], ids=["old-pid-1", "fresh-pid-1", "pid-reused", "stopped-builder"])
+def test_a_lock_naming_this_host_is_taken_only_from_a_dead_builder(
+        tmp_path: Path, age: float, holder: dict, grace: float, taken: bool) -> None:
+    study = _study(f"sqlite:///{tmp_path / 's.db'}")
+    _lock(study, age=age, **holder)
+    assert (Lease(study, tmp_path / "res", 1, grace).take() is None) == taken
 
 
 def test_a_run_never_waits_on_a_stale_pid_1_lock(tmp_path: Path, run_cli) -> None:
-    """End to end: the campaign's case hung for ever; now the run breaks the lock and builds."""
+    """End to end: the campaign's case hung for ever; now the run takes the lock and builds.
+    (The study is planted half-made, as a run killed before its metadata leaves it.)"""
     db, res = f"sqlite:///{tmp_path / 's.db'}", tmp_path / "res"
-    folder = res / "cond"
-    folder.mkdir(parents=True)
-    lock = _lock(folder / ".shared-agent.lock", pid=1)
-    _age(lock, 2 * 3600)
+    _lock(_study(db), age=2 * 3600, pid=1, folder=str(res / "cond"))
     rc, out, err = run_cli("run", "--storage", db, "--results", str(res), "--study", "cond",
                            "--trials", "1", *COND, timeout=300)
     assert rc == 0, err
