@@ -23,6 +23,8 @@ def cmd_run(a: argparse.Namespace) -> int:
             f"{c['feasible']} feasible, {c['fail']} failed, {c['surplus']} surplus"
             + (f", {c['pruned']} pruned" if c.get("pruned") else ""))
     print(line)
+    for d in res.dropped:  # never silently: these configurations are not in the study
+        print(f"configuration {d.describe()}; it is not re-queued again")
     if res.interrupted:
         print("interrupted: finished trials are kept; run the same command to resume",
               file=sys.stderr)
@@ -57,8 +59,12 @@ def cmd_status(a: argparse.Namespace) -> int:
     if not rows:
         print("no studies")
         return 0
-    print(table(rows, ["study", "algo", "preset", "complete", "running", "failed", "surplus",
-                       "pruned", "feasible"]))
+    print(table([{**r, "dropped": len(r["dropped"])} for r in rows],
+                ["study", "algo", "preset", "complete", "running", "failed", "surplus",
+                 "pruned", "feasible", "dropped"]))
+    for r in rows:
+        for d in r["dropped"]:
+            print(f"{r['study']}: configuration {d['text']}")
     for r in rows:
         if r["best"]:
             print(f"\n{r['study']}: best feasible trade-offs (non-dominated, by energy)")

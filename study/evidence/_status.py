@@ -18,6 +18,7 @@ from linkadapt.study.storage import (
     SHARED_AGENT_ATTR,
     availability_constraint,
     count_states,
+    dropped_configurations,
     is_feasible,
     open_studies,
 )
@@ -48,13 +49,15 @@ def study_status(storage_url: str, study: str | None = None, best: int = 5) -> l
                       "param": sweep, "value": t.params.get(sweep, t.user_attrs.get("w1"))}
                      for t in chosen]
         preset = meta.get("preset", {})
+        dropped = [{"params": d.params, "trials": list(d.trials), "text": d.describe()}
+                   for d in dropped_configurations(st.get_trials(deepcopy=False))]
         out.append({
             "study": name, "algo": meta.get("algo"),
             "preset": preset.get("name") if isinstance(preset, dict) else preset,
             "complete": counts["complete"], "running": counts["running"],
             "failed": counts["fail"], "surplus": counts["surplus"], "pruned": counts["pruned"],
             "waiting": counts["waiting"],
-            "feasible": counts["feasible"], "best": front,
+            "feasible": counts["feasible"], "best": front, "dropped": dropped,
         })
     return out
 

@@ -23,7 +23,9 @@ from linkadapt.study.core import LinkadaptError
 from linkadapt.study.storage import (
     AVAILABILITY,
     SURPLUS_ATTR,
+    Dropped,
     count_states,
+    dropped_configurations,
     storage_identity,
     study_token,
 )
@@ -62,6 +64,8 @@ class StudyResult:
     counts: dict[str, int]
     interrupted: bool = False
     reports: list[WorkerReport] = field(default_factory=list)
+    #: configurations of the study that were re-queued as often as allowed and never ran
+    dropped: list[Dropped] = field(default_factory=list)
 
     @property
     def timed_out(self) -> bool:
@@ -184,4 +188,5 @@ def run_study(cfg: StudyConfig, callbacks: Sequence[Callback] = ()) -> StudyResu
     # Trials reaped while this run went on (by heartbeat, or another host's) may have left
     # partial folders, or a complete-looking folder of a trial that is FAIL in the storage.
     recover(study, folder, cfg.grace_period)
-    return StudyResult(cfg.study_name, count_states(study), interrupted, reports)
+    return StudyResult(cfg.study_name, count_states(study), interrupted, reports,
+                       dropped_configurations(study.get_trials(deepcopy=False)))

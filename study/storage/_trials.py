@@ -5,6 +5,8 @@ trial and re-queuing its configuration, and storing a finished trial's result.
 from __future__ import annotations
 
 import warnings
+from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -50,7 +52,7 @@ class RequeueCallback(_Retry):
         history = [*trial.system_attrs.get("retry_history", []), trial.number]
         system_attrs["retry_history"] = history
         if len(history) > MAX_RETRY:
-            return
+            return  # dropped: dropped_configurations names it (the run's output, status)
         # A trial failed by two paths (heartbeat and reaper), or found by two runs recovering
         # the study at the same instant, is still re-queued once: the check for an existing
         # retry and the insert are one storage transaction.
@@ -61,6 +63,36 @@ class RequeueCallback(_Retry):
             user_attrs={RETRY_OF_ATTR: trial.number},
             system_attrs=system_attrs,
         ), RETRY_OF_ATTR, trial.number)
+
+
+@dataclass(frozen=True)
+class Dropped:
+    """A configuration whose attempts all failed, re-queued :data:`MAX_RETRY` times and
+    never again: ``trials`` are its attempts, first to last."""
+
+    params: dict[str, Any]
+    trials: tuple[int, ...]
+
+    def describe(self) -> str:
+        params = ", ".join(f"{k}={v:.6g}" if isinstance(v, float) else f"{k}={v}"
+                           for k, v in sorted(self.params.items())) or "no parameters"
+        return (f"{params}: dropped after {len(self.trials)} failed attempts "
+                f"(trials {', '.join(map(str, self.trials))})")
+
+
+def dropped_configurations(trials: Sequence[FrozenTrial]) -> list[Dropped]:
+    """The configurations :class:`RequeueCallback` gave up on: a FAIL trial that was itself
+    the last allowed retry (its history holds :data:`MAX_RETRY` failed attempts) and that
+    nothing re-runs."""
+    retried = {t.user_attrs.get(RETRY_OF_ATTR) for t in trials}
+    out = []
+    for t in trials:
+        history = t.system_attrs.get("retry_history", [])
+        if t.state == TrialState.FAIL and not t.user_attrs.get(SURPLUS_ATTR) \
+                and isinstance(history, list) and len(history) >= MAX_RETRY \
+                and t.number not in retried:
+            out.append(Dropped(dict(t.params), (*map(int, history), t.number)))
+    return out
 
 
 def retry_callback() -> RequeueCallback:
