@@ -98,6 +98,41 @@ def difference_interval(learner: np.ndarray, bar: np.ndarray,
     return _interval(x.mean(axis=1) - y.mean(), x.mean(axis=0) - y, confidence)
 
 
+def learners_difference(a: np.ndarray, b: np.ndarray,
+                        confidence: float = 0.95) -> TwoLevelInterval:
+    """a − b for two learners, each (seeds, episodes) on the same test episodes: the seeds of
+    each add their own variance, the episodes are paired. Degrees of freedom are capped at
+    the smaller seed count less one, as in the one-learner interval."""
+    x, y = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    _check(x, y[0] if y.ndim == 2 else None)
+    sa, sb = x.mean(axis=1), y.mean(axis=1)
+    ep = x.mean(axis=0) - y.mean(axis=0)
+    va = float(sa.var(ddof=1)) / sa.size if sa.size > 1 else 0.0
+    vb = float(sb.var(ddof=1)) / sb.size if sb.size > 1 else 0.0
+    ve = float(ep.var(ddof=1)) / ep.size
+    point = float(sa.mean() - sb.mean())
+    se = float(np.sqrt(va + vb + ve))
+    if se == 0.0:
+        return TwoLevelInterval(point, point, point, 0.0, np.inf, sa.size + sb.size, ep.size)
+    den = sum(v * v / (n - 1) for v, n in ((va, sa.size), (vb, sb.size), (ve, ep.size))
+              if n > 1)
+    df = (va + vb + ve) ** 2 / den if den > 0 else np.inf
+    n_min = min(sa.size, sb.size)
+    df = min(df, n_min - 1.0) if n_min > 1 and va + vb > 0 else df
+    q = float(stats.t.ppf(0.5 + confidence / 2.0, df))
+    return TwoLevelInterval(point, point - q * se, point + q * se, se, float(df),
+                            sa.size + sb.size, ep.size)
+
+
+def paired_improvement(a: np.ndarray, b: np.ndarray) -> float:
+    """P(a spends less than b on an episode): over every pair of a seed of each, the share
+    of the shared test episodes where a's energy is lower (ties count half)."""
+    x, y = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    less = (x[:, None, :] < y[None, :, :]).mean()
+    tie = (x[:, None, :] == y[None, :, :]).mean()
+    return float(less + 0.5 * tie)
+
+
 def coverage(n_seeds: int, n_episodes: int, seed_sigma: float, episode_sigma: float,
              effect: float = 0.0, reps: int = 2000, confidence: float = 0.95,
              rng: int = 0) -> float:

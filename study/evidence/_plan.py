@@ -105,6 +105,11 @@ def studies_of(name: str, storage: str, results: str) -> list[PlannedStudy]:
                   storage, results)
 
 
+def load_plan_file(name: str) -> PlanFile:
+    """A built-in plan's parsed file (cached)."""
+    return _builtin(name)
+
+
 def plan_description(name: str) -> str:
     """The one-line description a built-in plan file gives itself."""
     return _builtin(name).description

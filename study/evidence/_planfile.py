@@ -87,6 +87,7 @@ class PlanFile:
     defaults: Mapping[str, Any]
     learners: Mapping[str, Learner]
     phases: tuple[Phase, ...]
+    paper: Mapping[str, float] = field(default_factory=dict)  # what the paper reports, by algo
 
 
 @dataclass(frozen=True)
@@ -158,7 +159,8 @@ def parse_plan(text: str, name: str = "<plan>") -> PlanFile:
     except tomllib.TOMLDecodeError as e:
         raise _fail(name, f"not valid TOML: {e}") from None
     _check_keys(name, {k: v for k, v in data.items()
-                       if k not in ("description", "defaults", "learners", "phases")}, frozenset())
+                       if k not in ("description", "defaults", "learners", "phases", "paper")},
+                frozenset())
     defaults = data.get("defaults", {})
     _check_keys(f"{name}, [defaults]", defaults, PHASE_KEYS)
     learners = {label: _learner(name, label, t)
@@ -166,7 +168,8 @@ def parse_plan(text: str, name: str = "<plan>") -> PlanFile:
     phases = tuple(_phase(name, i, t, learners) for i, t in enumerate(data.get("phases", [])))
     if not phases:
         raise _fail(name, "no [[phases]]")
-    return PlanFile(name, str(data.get("description", "")), defaults, learners, phases)
+    paper = {str(k): float(v) for k, v in data.get("paper", {}).items()}
+    return PlanFile(name, str(data.get("description", "")), defaults, learners, phases, paper)
 
 
 def load_plan(which: str) -> PlanFile:

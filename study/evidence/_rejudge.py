@@ -134,12 +134,14 @@ def judged_verdicts(url: str, results: str, judged: str | Path,
 def write_scenarios_doc(url: str, results: str, judged: str | Path, out: str | Path,
                         scenarios: Sequence[str] = SCENARIO_ORDER) -> Path:
     """docs/scenarios.md and its CSV from the judged files under ``judged``."""
+    from ._ranking import ranking_section
     from ._verdicts_doc import write_verdicts
     from ._verdicts_info import coverage_check
 
     verdicts = judged_verdicts(url, results, judged, scenarios)
     return write_verdicts(verdicts, coverage_check(verdicts),
-                          per_trial_studies(url, results, scenarios), out)
+                          per_trial_studies(url, results, scenarios), out,
+                          ranking_section(verdicts))
 
 
 def per_trial_studies(url: str, results: str,

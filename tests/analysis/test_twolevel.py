@@ -73,3 +73,22 @@ def test_coverage_would_catch_an_interval_that_ignores_the_seeds(monkeypatch):
 
     monkeypatch.setattr(tl, "_interval", episodes_only)
     assert coverage(5, 1000, 0.3, 0.5, reps=300, rng=7) < 0.8
+
+
+def test_two_learners_difference_and_improvement_against_brute_force() -> None:
+    from linkadapt.analysis._twolevel import learners_difference, paired_improvement
+
+    g = np.random.default_rng(3)
+    a = np.exp(g.normal(0, 0.3, (5, 1))) * np.exp(g.normal(0, 0.5, 200))[None, :]
+    b = 1.2 * np.exp(g.normal(0, 0.3, (4, 1))) * np.exp(g.normal(0, 0.5, 200))[None, :]
+    d = learners_difference(a, b)
+    sa, sb = a.mean(axis=1), b.mean(axis=1)
+    ep = a.mean(axis=0) - b.mean(axis=0)
+    se = np.sqrt(sa.var(ddof=1) / 5 + sb.var(ddof=1) / 4 + ep.var(ddof=1) / 200)
+    assert d.point == pytest.approx(sa.mean() - sb.mean()) and d.se == pytest.approx(se)
+    assert d.df <= 3.0 and d.low < d.point < d.high  # capped at the smaller count less one
+    wins = sum((a[i] < b[j]).mean() + 0.5 * (a[i] == b[j]).mean()
+               for i in range(5) for j in range(4)) / 20
+    assert paired_improvement(a, b) == pytest.approx(wins)
+    assert paired_improvement(a, a) == pytest.approx(0.5)
+    assert learners_difference(a, a).point == 0.0
