@@ -198,6 +198,34 @@ def judge_agent(scenario: str, label: str, study: str, agent_seed: int, agent: A
     return _tested(j, lambda: agent.policy(w1), cfg.replace(w1=w1))
 
 
+def judge_trials(scenario: str, label: str, study: str, agent_seed: int,
+                 trials: Sequence[tuple[int, Any, ScenarioConfig]]) -> Judged:
+    """One training seed of a per-trial learner (QL): each complete trial's own policy at its
+    own ω1 (``trials``: number, policy, its scenario) on the validation episodes; the
+    feasible one of least validation energy is chosen, then run on each test set. Choosing
+    among the trials is the per-trial study's counterpart of bisecting a conditioned agent's
+    ω1: both pick the policy on validation, never on test."""
+    best: tuple[int, Any, ScenarioConfig, dict[str, Any]] | None = None
+    tried: dict[str, Any] | None = None
+    for number, policy, cfg in trials:
+        val = _summary(simulate(policy, cfg, seeds=validation_seeds()))
+        tried = tried or val
+        if val["feasible"] and (best is None or val["energy_fraction"]
+                                < best[3]["energy_fraction"]):
+            best = (number, policy, cfg, val)
+    if not trials:
+        raise ValueError(f"study '{study}' has no complete trial to judge")
+    info = sorted(list(a) for a in config_information(trials[0][2], False))
+    if best is None:
+        return Judged(scenario, label, "learner", info, "trial", None,
+                      {"evaluations": len(trials), **(tried or {})}, study=study,
+                      agent_seed=agent_seed)
+    number, policy, cfg, val = best
+    j = Judged(scenario, label, "learner", info, "trial", float(number),
+               {"evaluations": len(trials), **val}, study=study, agent_seed=agent_seed)
+    return _tested(j, lambda: policy, cfg)
+
+
 # ---- the judged files ------------------------------------------------------------------------
 
 def entry_path(root: Path, scenario: str, label: str, agent_seed: int | None = None) -> Path:

@@ -105,9 +105,6 @@ def ranking_section(results: list[ScenarioVerdicts]) -> list[str]:
     studies = expand(plan, "sqlite:///unused.db", "r")
     learners = {label: lr.algo for label, lr in plan.learners.items()}
     scenarios = [s for ph in plan.phases for s in ph.scenarios if s is not None]
-    per_trial = {label: "per trial: no ω1-conditioned agent to choose on validation (not "
-                 "judged under this protocol)" for label, lr in plan.learners.items()
-                 if lr.config.get("agent", plan.defaults.get("agent")) != "conditioned"}
     out = ["## The paper's ranking", "",
            "The question of Salehi et al.: which algorithm spends least? Each learner of "
            "`plans/ranking.toml` at its cheapest adopted twin, ranked by its mean test "
@@ -123,5 +120,5 @@ def ranking_section(results: list[ScenarioVerdicts]) -> list[str]:
                               for p in studies) for label in learners}
         if r is not None:
             out += [f"**{name}**", "", *ranking_lines(ranking(r, learners, dict(plan.paper),
-                                                               per_trial, planned))]
+                                                               {}, planned))]
     return out

@@ -5,8 +5,9 @@ No retraining: each conditioned study's shared agent is loaded from its folder (
 against the SHA-256 its study stored) and replayed. References come first on each scenario
 (seconds each), then learners in ``LEARNER_ORDER`` (the ones a verdict hinges on first), seeds
 outermost, so an interrupted run holds whole verdicts rather than one learner everywhere.
-Per-trial studies (QL) have no conditioned agent to bisect in ω1; they are listed as not
-judged under this protocol, never mixed in.
+Per-trial studies (QL) have no conditioned agent to bisect in ω1: of their trials, the one
+feasible on validation with the least validation energy is chosen (``judge_trials``), then
+tested once, as a conditioned agent's ω1 is.
 """
 
 from __future__ import annotations
@@ -21,7 +22,7 @@ from linkadapt.study.core import LinkadaptError
 from linkadapt.study.storage import open_studies
 
 from ._plan import SCENARIO_ORDER, seed_plans
-from ._protocol import REFERENCES, is_judged, judge_agent, judge_reference, save
+from ._protocol import REFERENCES, is_judged, judge_agent, judge_reference, judge_trials, save
 
 if TYPE_CHECKING:
     from ._verdicts_info import ScenarioVerdicts
@@ -41,6 +42,7 @@ class Task:
     study: str | None = None  # None: a reference
     agent_seed: int | None = None
     algo: str | None = None
+    per_trial: bool = False  # its trials each trained their own policy (QL)
 
 
 def tasks(url: str, results: str, scenarios: Sequence[str] = SCENARIO_ORDER,
@@ -61,16 +63,19 @@ def tasks(url: str, results: str, scenarios: Sequence[str] = SCENARIO_ORDER,
         ls = opened.get(p.config.study)
         if ls is None or (labels and label not in labels):
             continue
-        if p.config.agent != "conditioned":
-            continue  # per_trial_studies lists them
-        if find_shared_agent(Path(results) / p.config.study, ls.study) is None:
+        per_trial = p.config.agent != "conditioned"
+        if per_trial and _complete_trials(ls.study) < p.config.target:
+            continue  # still training
+        if not per_trial and find_shared_agent(Path(results) / p.config.study,
+                                               ls.study) is None:
             continue  # its agent is still training
-        learners.append(Task(scen, label, p.config.study, p.config.agent_seed, p.config.algo))
+        learners.append(Task(scen, label, p.config.study, p.config.agent_seed, p.config.algo,
+                             per_trial))
     learners.sort(key=lambda t: (order.get(t.label, len(order)), t.agent_seed,
                                  scenarios.index(t.scenario)))
     landed = {t.scenario for t in learners}
     refs = [Task(s, r) for s in scenarios if s in landed for r in REFERENCES]
-    return refs + learners, per_trial_studies(url, results, scenarios)
+    return refs + learners, []
 
 
 def run_task(t: Task, url: str, results: str, out: Path) -> Path:
@@ -80,6 +85,9 @@ def run_task(t: Task, url: str, results: str, out: Path) -> Path:
     if t.study is None:
         return save(judge_reference(t.scenario, t.label), out)
     ls = open_studies(url, [t.study])[0]
+    if t.per_trial:
+        return save(judge_trials(t.scenario, t.label, t.study, int(t.agent_seed or 0),
+                                 _trial_policies(ls.study, url, results)), out)
     agent = find_shared_agent(Path(results) / t.study, ls.study)
     if agent is None:
         raise LinkadaptError(f"study '{t.study}': no complete shared agent in "
@@ -88,6 +96,27 @@ def run_task(t: Task, url: str, results: str, out: Path) -> Path:
     j = judge_agent(t.scenario, t.label, t.study, int(t.agent_seed or 0), agent, cfg,
                     recurrent=t.algo == "ppo-lstm")
     return save(j, out)
+
+
+def _complete_trials(study: object) -> int:
+    from optuna.trial import TrialState
+
+    return len(study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,)))  # type: ignore[attr-defined]
+
+
+def _trial_policies(study: object, url: str, results: str) -> list[tuple[int, object, object]]:
+    """(number, policy, scenario) of each complete trial, each model checked against the
+    SHA-256 its trial stored."""
+    from optuna.trial import TrialState
+
+    from linkadapt.study.agents import load_trial_policy
+
+    out = []
+    for t in study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,)):  # type: ignore[attr-defined]
+        folder = Path(results) / study.study_name / f"trial-{t.number}"  # type: ignore[attr-defined]
+        policy, cfg, _ = load_trial_policy(folder, storage=url)
+        out.append((t.number, policy, cfg))
+    return out
 
 
 def rejudge(url: str, results: str, out: str | Path, scenarios: Sequence[str] = SCENARIO_ORDER,
@@ -140,16 +169,18 @@ def write_scenarios_doc(url: str, results: str, judged: str | Path, out: str | P
 
     verdicts = judged_verdicts(url, results, judged, scenarios)
     return write_verdicts(verdicts, coverage_check(verdicts),
-                          per_trial_studies(url, results, scenarios), out,
+                          per_trial_studies(url, results, scenarios, judged), out,
                           ranking_section(verdicts))
 
 
-def per_trial_studies(url: str, results: str,
-                      scenarios: Sequence[str] = SCENARIO_ORDER) -> list[str]:
-    """The landed seed studies this protocol cannot judge (per-trial: no conditioned agent),
-    read from the storage alone (no agent is opened or hashed)."""
+def per_trial_studies(url: str, results: str, scenarios: Sequence[str] = SCENARIO_ORDER,
+                      judged: str | Path | None = None) -> list[str]:
+    """The landed per-trial seed studies (no conditioned agent) with no judged file under
+    ``judged`` yet, read from the storage alone (no model is opened or hashed)."""
     plans = [p for p in seed_plans(url, results) if p.label.split("/")[1] in scenarios
              and p.config.agent != "conditioned"]
     landed = {ls.name for ls in open_studies(url, [p.config.study for p in plans],
                                              missing_ok=True)}
-    return [p.config.study for p in plans if p.config.study in landed]
+    return [p.config.study for p in plans if p.config.study in landed and (
+        judged is None or not is_judged(Path(judged), p.label.split("/")[1],
+                                        p.label.split("/")[0], p.config.agent_seed))]

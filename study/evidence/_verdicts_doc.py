@@ -178,10 +178,10 @@ def scenarios_markdown(results: list[ScenarioVerdicts], cov: CoverageCheck,
     for r in results:
         lines += [f"## {r.name}", "", r.meaning + ".", "", *_ref_table(r), *_learner_table(r)]
     if not_judged:
-        lines += ["## Not judged under this protocol", "",
-                  "Per-trial studies have no ω1-conditioned agent to choose on validation: "
-                  + ", ".join(f"`{s}`" for s in not_judged) + ". Their old figures (edge on "
-                  "test) are in the git history only.", ""]
+        lines += ["## Not judged yet", "",
+                  "Landed per-trial studies not judged yet (`linkadapt rejudge` judges them: "
+                  "the trial chosen on validation): "
+                  + ", ".join(f"`{s}`" for s in not_judged) + ".", ""]
     return "\n".join(lines)
 
 

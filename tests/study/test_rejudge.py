@@ -176,3 +176,43 @@ def test_evaluate_runs_causal_ctx_in_a_named_setting(run_cli):
                            "3", "--json")
     assert rc == 0, err
     assert '"setting": "h10f"' in out
+
+
+@pytest.mark.parametrize("algo", ["ql", "fbl-la"])
+def test_a_per_trial_study_is_judged_by_its_trial_chosen_on_validation(small, tmp_path,
+                                                                      algo) -> None:
+    """QL trains per trial: the feasible trial of least validation energy is chosen (brute
+    force over every trial on the validation episodes), then replayed on both test sets.
+    fbl-la's per-trial study (margins sampled over its range) has feasible trials, so the
+    choice itself is exercised; QL at this budget may have none."""
+    from linkadapt.study.agents import load_trial_policy
+    from linkadapt.study.evidence._rejudge import Task, run_task
+    from linkadapt.study.run import StudyConfig, run_study
+
+    url = f"sqlite:///{tmp_path / 'q.db'}"
+    cfg = scenario_config("block", formulation("aligned")).replace(ql_bins=5)
+    name = f"{algo}-trial-block-s0"
+    run_study(StudyConfig(algo=algo, study=name, storage=url,
+                          results=str(tmp_path / "res"), trials=12, preset="quick",
+                          train_episodes=2, test_episodes=20, space="aligned", scenario=cfg,
+                          progress=False))
+    path = run_task(Task("block", algo, name, 0, algo, True), url,
+                    str(tmp_path / "res"), tmp_path / "judged")
+    j = load(path)
+    val = episode_seeds(proto.VALIDATION[0], proto.VALIDATION[1], VALIDATION_STREAM)
+    runs = {}
+    for n in range(12):
+        policy, tcfg, _ = load_trial_policy(tmp_path / "res" / name / f"trial-{n}",
+                                            storage=url)
+        runs[n] = (simulate(policy, tcfg, seeds=val).summary, policy, tcfg)
+    feasible = {n: r[0]["energy_fraction"] for n, r in runs.items() if r[0]["feasible"]}
+    assert j.kind == "learner" and j.param == "trial" and j.validation["evaluations"] == 12
+    if not feasible:
+        assert algo == "ql" and j.value is None and not j.tests
+        return
+    best = min(feasible, key=feasible.get)
+    assert j.value == best and j.validation["energy_fraction"] == feasible[best]
+    _, policy, tcfg = runs[best]
+    for test, (seed, n) in proto.TESTS.items():
+        r = simulate(policy, tcfg, seeds=episode_seeds(seed, n))
+        assert np.array_equal(r.episodes["energy_fraction"], j.energy[test])
