@@ -30,7 +30,7 @@ from typing import Any
 
 import optuna
 
-from linkadapt.envs import ConditionedPolicy, check_w1_scale, train_seed
+from linkadapt.envs import ConditionedPolicy, ScenarioConfig, check_w1_scale, train_seed
 from linkadapt.study.artifacts import (
     COMPLETE_MARKER,
     fsync_path,
@@ -70,6 +70,9 @@ class SharedAgent:
     steps: int
     seconds: float
     scale: str = "linear"  # how it trained over ω1 and sees it (envs.W1_SCALES)
+    #: The checked hash of its actor file when the agent is read from that file alone (its
+    #: model.zip packed away: the compact evidence store); "" when model.zip is read.
+    actor_sha256: str = ""
 
     @property
     def model_file(self) -> Path:
@@ -85,8 +88,20 @@ class SharedAgent:
 
     def policy(self, w1: float) -> ConditionedPolicy:
         """The agent's batched policy at ``w1`` (the model is loaded once per process)."""
+        if self.actor_sha256:
+            return ConditionedPolicy(self._actor(), w1, self.low, self.high, self.scale)
         model = load_agent_model(self.algo, str(self.model_file), self.model_sha256)
         return ConditionedPolicy(model, w1, self.low, self.high, self.scale)
+
+    def _actor(self) -> Any:
+        from ._actor import actor_file_name
+        from ._actors import actor_policy
+
+        d = json.loads((self.folder / AGENT_FILE).read_text())
+        hp = dict(d["hyperparameters"])
+        return actor_policy(self.folder / actor_file_name(hp), self.actor_sha256, self.algo,
+                            hp, ScenarioConfig.from_dict(d["scenario"]),
+                            (self.low, self.high, self.scale))
 
     def curve(self) -> list[float]:
         path = self.folder / "train_curve.csv"
@@ -130,6 +145,9 @@ def read_agent(folder: Path, stored: dict[str, str] | None, used: bool = False) 
         raise LinkadaptError(f"{folder / AGENT_FILE} is unreadable or incomplete ({e})") from None
     agent = SharedAgent(folder, algo, "", low, high, steps, seconds, scale)
     sha = sha256_file(agent.model_file) if agent.model_file.is_file() else None
+    actor = _stored_actor(folder, d, stored) if sha is None else ""
+    if actor and stored:  # model.zip packed away: the agent is still named by its hash
+        sha = stored.get(agent.model_file.name)
     if not stored or sha is None or stored.get(agent.model_file.name) != sha \
             or stored.get(AGENT_FILE) != sha256_file(folder / AGENT_FILE):
         fix = ("restore its files, or start a new --study (its complete trials evaluated this "
@@ -138,7 +156,18 @@ def read_agent(folder: Path, stored: dict[str, str] | None, used: bool = False) 
         raise LinkadaptError(
             f"refusing the shared agent in {folder}: its files are not the ones its study "
             f"stored (changed or half-written); {fix}")
-    return SharedAgent(folder, algo, sha, low, high, steps, seconds, scale)
+    return SharedAgent(folder, algo, sha, low, high, steps, seconds, scale, actor)
+
+
+def _stored_actor(folder: Path, d: dict[str, Any], stored: dict[str, str] | None) -> str:
+    """The hash of the agent's actor file when the file is there with the hash ``stored``
+    records for it, else ""."""
+    from ._actor import actor_file_name
+
+    name = actor_file_name(dict(d.get("hyperparameters") or {}))
+    want = (stored or {}).get(name)
+    path = folder / name
+    return want if want and path.is_file() and sha256_file(path) == want else ""
 
 
 def find_shared_agent(folder: Path, study: optuna.Study) -> SharedAgent | None:

@@ -25,6 +25,9 @@ RETRY_OF_ATTR = "retry_of"  # number of the failed trial whose configuration thi
 SURPLUS_ATTR = "surplus"
 #: Study user attribute: SHA-256 of the files of the ``--agent conditioned`` shared agent.
 SHARED_AGENT_ATTR = "shared_agent"
+#: Study user attribute: trial number -> SHA-256 of its actor file (a finished trial's own
+#: attributes can no longer be written, so the per-trial actors' hashes are kept here).
+TRIAL_ACTORS_ATTR = "trial_actors"
 #: A journal trial's heartbeat (seconds since the epoch, by its host's clock).
 HEARTBEAT_ATTR = "heartbeat"
 
