@@ -62,8 +62,28 @@ from ._table import (
     feasible_trials,
     learner_algos,
 )
+from ._trial_tables import (
+    SHARED_ROWS,
+    TABLE_FILES,
+    TableError,
+    pack_table,
+    read_study_table,
+    read_trial_csv,
+    shared_file_bytes,
+    trial_file,
+    trial_file_bytes,
+)
 
 __all__ = [
+    "SHARED_ROWS",
+    "TABLE_FILES",
+    "TableError",
+    "pack_table",
+    "read_study_table",
+    "read_trial_csv",
+    "shared_file_bytes",
+    "trial_file",
+    "trial_file_bytes",
     "SeedInterval",
     "PoiInterval",
     "SeedComparison",

@@ -29,6 +29,7 @@ from ._hull import lower_hull
 from ._pareto import DEFAULT_REF, hypervolume_2d
 from ._stats import DEFAULT_ALPHA, add_intervals
 from ._table import ReportError, algo_order, feasible_trials, learner_algos
+from ._trial_tables import read_trial_csv
 
 FRONT_COLUMNS: tuple[str, ...] = (
     "study", "algo", "number", "w1", "param", "param_value", "f1", "energy_fraction",
@@ -229,15 +230,15 @@ def train_time_table(df: pd.DataFrame) -> pd.DataFrame:
 
 
 def _read_csv(adir: object, name: str, columns: Sequence[str]) -> pd.DataFrame | None:
-    """``adir/name`` as a DataFrame when it exists and has ``columns``; else None."""
+    """``adir/name`` as a DataFrame when it exists (as a file, or as the trial's rows in its
+    study's table: ``_trial_tables``) and has ``columns``; else None."""
     if not isinstance(adir, str) or not adir:
         return None
-    path = Path(adir) / name
-    if not path.is_file():
-        return None
     try:
-        data = pd.read_csv(path)
+        data = read_trial_csv(Path(adir), name)
     except (OSError, ValueError):
+        return None
+    if data is None:
         return None
     if not set(columns) <= set(data.columns):
         return None

@@ -26,7 +26,7 @@ from ._registry import (
     hyperparameters,
     parse_hyperparams,
 )
-from ._saved import load_trial_policy, verify_model
+from ._saved import load_trial_policy, trial_policy, verify_model
 
 #: Names of the SB3 module, loaded on first use: importing linkadapt must not import torch.
 _SB3_NAMES = ("PredictPolicy", "SB3Policy", "SB3_CLASSES", "build_model", "load_model")
@@ -63,6 +63,7 @@ __all__ = [
     "parse_hyperparams",
     "load_agent_model",
     "load_trial_policy",
+    "trial_policy",
     "read_agent",
     "verify_model",
 ]

@@ -104,12 +104,18 @@ class SharedAgent:
                             (self.low, self.high, self.scale))
 
     def curve(self) -> list[float]:
-        path = self.folder / "train_curve.csv"
-        if not path.is_file():
-            return []
+        """Its training curve: its ``train_curve.csv``, else its rows in the study's curves
+        table (the compact store), else none."""
         import pandas as pd
 
-        return pd.read_csv(path)["mean_reward"].tolist()
+        from linkadapt.analysis import shared_file_bytes
+
+        path = self.folder / "train_curve.csv"
+        data = path.read_bytes() if path.is_file() else \
+            shared_file_bytes(self.folder.parent, "train_curve.csv")
+        if data is None:
+            return []
+        return pd.read_csv(io.BytesIO(data))["mean_reward"].tolist()
 
 
 @lru_cache(maxsize=4)

@@ -89,6 +89,15 @@ def load_trial_policy(
             f"{folder} is not the folder of a complete trial (no {COMPLETE_MARKER} marker: its "
             "trial failed or never finished); run the study again to complete it"
         )
+    return trial_policy(folder, meta, overrides, storage, trust)
+
+
+def trial_policy(folder: Path, meta: dict[str, Any], overrides: dict[str, Any] | None = None,
+                 storage: str | None = None, trust: bool = False
+                 ) -> tuple[Any, ScenarioConfig, str]:
+    """Policy, scenario and label of the trial in ``folder`` whose ``trial.json`` is ``meta``,
+    its model checked against its stored hash. The caller knows the trial is complete (its
+    marker, or its storage: ``evidence replay``)."""
     try:
         spec = get_algo(str(meta["algo"]))
         scenario = ScenarioConfig.from_dict(meta["scenario"])

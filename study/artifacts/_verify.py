@@ -9,9 +9,9 @@ from pathlib import Path
 
 import pandas as pd
 
-from linkadapt.analysis import MissingArtifact
+from linkadapt.analysis import MissingArtifact, trial_file
 
-from ._hashes import sha256_file
+from ._hashes import sha256_bytes, sha256_file
 
 ARTIFACT_FILES: tuple[str, ...] = ("episodes.csv", "bursts.csv", "metrics.json")
 
@@ -37,6 +37,8 @@ def _changed_files(adir: Path, stored: object) -> tuple[str, ...]:
         if path.is_file():
             if sha256_file(path) != want:
                 out.append(f"{name} changed since its trial completed")
+        elif (data := trial_file(adir, name)) is not None and sha256_bytes(data) != want:
+            out.append(f"{name} changed since its trial completed (in its study table)")
     return tuple(out)
 
 
@@ -54,7 +56,9 @@ def find_missing_artifacts(df: pd.DataFrame) -> list[MissingArtifact]:
         elif not Path(adir).is_dir():
             lost = ("directory not found",)
         else:
-            lost = tuple(f for f in expected if not (Path(adir) / f).is_file())
+            # a file kept only in its study's table (the compact store) is there too
+            lost = tuple(f for f in expected if not (Path(adir) / f).is_file()
+                         and trial_file(Path(adir), f) is None)
             lost += _changed_files(Path(adir), getattr(row, "artifact_sha256", None))
         if lost:
             missing.append(MissingArtifact(row.study, row.algo, int(row.number), adir, lost))

@@ -198,6 +198,9 @@ def add_evidence(sub: argparse._SubParsersAction) -> None:
     ev.add_argument("--list", action="store_true",
                     help="print each selected study's progress in the storage; train nothing")
     ev.set_defaults(func=cmd_evidence)
+    from ._store import add_store_commands
+
+    add_store_commands(ev, type(ev))
 
 
 def add_results(sub: argparse._SubParsersAction) -> None:

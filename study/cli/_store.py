@@ -1,0 +1,121 @@
+"""``linkadapt evidence actors|tables|pack|unpack|replay``: the compact evidence store.
+
+Git keeps, per study, what a replay needs (actor files, trial.json, one compressed table per
+trial file); ``pack`` puts the full models into one archive per plan outside git, ``unpack``
+brings them back checked, and ``replay`` rewrites trial folders from actors and seeds.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from ._args import EVIDENCE_STORAGE, storage_arg
+
+
+def _kb(paths: list[Path]) -> str:
+    return f"{sum(p.stat().st_size for p in paths) / 1024:.0f} KB"
+
+
+def cmd_actors(a: argparse.Namespace) -> int:
+    from linkadapt.study.evidence._store_actors import write_actors
+
+    from ._evidence import _eta_printer
+
+    done = write_actors(a.storage, a.results, a.plan, tuple(a.study or ()), _eta_printer())
+    print(f"{len(done.written)} actor file(s) written ({_kb(done.written)}), "
+          f"{len(done.kept)} kept as they were")
+    for s in done.skipped:
+        print(f"  nothing to write for {s}")
+    return 0
+
+
+def cmd_tables(a: argparse.Namespace) -> int:
+    from linkadapt.study.evidence._store_tables import write_tables
+
+    from ._evidence import _eta_printer
+
+    done = write_tables(a.storage, a.results, a.plan, tuple(a.study or ()), _eta_printer())
+    print(f"{len(done.written)} study table(s) written ({_kb(done.written)}), "
+          f"{len(done.kept)} kept as they were ({_kb(done.kept)})")
+    for s in done.skipped:
+        print(f"  nothing to write for {s}")
+    return 0
+
+
+def cmd_pack(a: argparse.Namespace) -> int:
+    from linkadapt.study.evidence._store_pack import pack_plan
+
+    from ._evidence import _eta_printer
+
+    p = pack_plan(a.storage, a.results, a.plan, a.out, tuple(a.study or ()), _eta_printer())
+    print(f"{p.sha256}  {p.path}")
+    print(f"{p.files} files ({p.bytes_in / 2**20:.1f} MB) packed into {p.path} "
+          f"({p.path.stat().st_size / 2**20:.1f} MB); its SHA-256 is in {p.sha_file} "
+          "(commit that file)")
+    return 0
+
+
+def cmd_unpack(a: argparse.Namespace) -> int:
+    from linkadapt.study.evidence._store_pack import unpack_archive
+
+    u = unpack_archive(a.archive, a.results, a.storage, a.sha256)
+    print(f"{u.placed} file(s) placed under {a.results}, {u.kept} there already; "
+          f"{u.checked_by_storage} checked against the storage's hashes, "
+          f"{u.checked_by_manifest} against the archive's manifest alone")
+    return 0
+
+
+def cmd_replay(a: argparse.Namespace) -> int:
+    from linkadapt.study.evidence._store_replay import TIMINGS, replay_trials
+
+    from ._evidence import _eta_printer
+
+    done = replay_trials(a.storage, a.results, a.plan, tuple(a.study or ()), _eta_printer(),
+                         tuple(a.trial or ()))
+    print(f"{done.trials} trial(s) replayed: {done.placed} file(s) placed, each equal to the "
+          f"file its trial stored (the timings {', '.join(TIMINGS)} are the stored ones)")
+    for line in done.problems:
+        print(f"  not placed: {line}", file=sys.stderr)
+    return 1 if done.problems else 0
+
+
+def _selection(p: argparse.ArgumentParser) -> None:
+    storage_arg(p, EVIDENCE_STORAGE, "storage of the studies")
+    p.add_argument("--results", default="results/evidence",
+                   help="their artifact root: the study folders (default: %(default)s)")
+    p.add_argument("--plan", default=None, metavar="NAME|FILE.toml",
+                   help="the plan whose studies to take (default: every study of the storage)")
+    p.add_argument("--study", action="append", metavar="PATTERN",
+                   help="only studies whose name matches this shell pattern (repeatable)")
+
+
+def add_store_commands(ev: argparse.ArgumentParser, parser_class: type) -> None:
+    """The store's commands, as subcommands of ``linkadapt evidence``."""
+    sub = ev.add_subparsers(dest="store", metavar="{actors,tables,pack,unpack,replay}",
+                            parser_class=parser_class)
+    ac = sub.add_parser("actors", help="write the actor file beside each model (idempotent)")
+    _selection(ac)
+    ac.set_defaults(func=cmd_actors)
+    tb = sub.add_parser("tables", help="one compressed table per study and trial file")
+    _selection(tb)
+    tb.set_defaults(func=cmd_tables)
+    pk = sub.add_parser("pack", help="a plan's full models into one .tar.xz outside git")
+    _selection(pk)
+    pk.add_argument("--out", required=True, metavar="FILE.tar.xz", help="the archive")
+    pk.set_defaults(func=cmd_pack)
+    up = sub.add_parser("unpack", help="an archive of `pack`, checked, into the study folders")
+    up.add_argument("archive", metavar="FILE.tar.xz")
+    up.add_argument("--results", default="results/evidence", help="the artifact root to "
+                    "unpack into (default: %(default)s)")
+    up.add_argument("--storage", default=None, help="storage whose hashes the files are "
+                    "checked against (default: the one the archive was packed from)")
+    up.add_argument("--sha256", default=None, metavar="HEX",
+                    help="the archive's SHA-256 (default: its FILE.tar.xz.sha256 beside it)")
+    up.set_defaults(func=cmd_unpack)
+    rp = sub.add_parser("replay", help="rewrite trial folders from their actors and seeds")
+    _selection(rp)
+    rp.add_argument("--trial", action="append", type=int, metavar="N",
+                    help="only trial N of each study (repeatable; default: every complete one)")
+    rp.set_defaults(func=cmd_replay)
