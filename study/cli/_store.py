@@ -1,4 +1,4 @@
-"""``linkadapt evidence actors|tables|pack|unpack|replay``: the compact evidence store.
+"""``linkadapt evidence actors|tables|pack|unpack|replay|size``: the compact evidence store.
 
 Git keeps, per study, what a replay needs (actor files, trial.json, one compressed table per
 trial file); ``pack`` puts the full models into one archive per plan outside git, ``unpack``
@@ -81,6 +81,18 @@ def cmd_replay(a: argparse.Namespace) -> int:
     return 1 if done.problems else 0
 
 
+def cmd_size(a: argparse.Namespace) -> int:
+    from linkadapt.study.core import LinkadaptError
+    from linkadapt.study.evidence._store_size import size_lines, store_size
+
+    from ._evidence import _eta_printer
+
+    if not Path(a.results).is_dir():
+        raise LinkadaptError(f"--results {a.results} is not a folder")
+    print("\n".join(size_lines(store_size(a.results, _eta_printer()))))
+    return 0
+
+
 def _selection(p: argparse.ArgumentParser) -> None:
     storage_arg(p, EVIDENCE_STORAGE, "storage of the studies")
     p.add_argument("--results", default="results/evidence",
@@ -93,7 +105,7 @@ def _selection(p: argparse.ArgumentParser) -> None:
 
 def add_store_commands(ev: argparse.ArgumentParser, parser_class: type) -> None:
     """The store's commands, as subcommands of ``linkadapt evidence``."""
-    sub = ev.add_subparsers(dest="store", metavar="{actors,tables,pack,unpack,replay}",
+    sub = ev.add_subparsers(dest="store", metavar="{actors,tables,pack,unpack,replay,size}",
                             parser_class=parser_class)
     ac = sub.add_parser("actors", help="write the actor file beside each model (idempotent)")
     _selection(ac)
@@ -119,3 +131,8 @@ def add_store_commands(ev: argparse.ArgumentParser, parser_class: type) -> None:
     rp.add_argument("--trial", action="append", type=int, metavar="N",
                     help="only trial N of each study (repeatable; default: every complete one)")
     rp.set_defaults(func=cmd_replay)
+    sz = sub.add_parser("size", help="dry run: files and bytes the compact store of a results "
+                        "folder keeps in git, and what leaves it (nothing is changed)")
+    sz.add_argument("--results", default="results/evidence", help="the artifact root "
+                    "(default: %(default)s)")
+    sz.set_defaults(func=cmd_size)

@@ -93,6 +93,14 @@ def test_actors_tables_pack_unpack_replay(studies, run_cli, tmp_path):
             assert (res / p.relative_to(tmp_path / "orig")).read_bytes() == p.read_bytes(), p
     rc, out, _ = run_cli("evidence", "unpack", str(tmp_path / "m.tar.xz"), *sel[2:])
     assert rc == 0 and "0 file(s) placed" in out and "10 there already" in out
+    # the dry run: the actors and tables stay, the models and CSVs leave; nothing changes
+    before = sorted(p for p in res.rglob("*"))
+    rc, out, err = run_cli("evidence", "size", "--results", str(res))
+    assert rc == 0, err
+    kept, _, gone = out.partition("leaving git:")
+    assert "actor.pt (shared agent)" in kept and "episodes.csv.xz" in kept
+    assert "model.zip (shared agent)" in gone and "episodes.csv (trials)" in gone
+    assert "not complete" not in out and sorted(p for p in res.rglob("*")) == before
 
 
 def test_a_changed_actor_or_archive_is_refused_in_one_line(studies, run_cli, tmp_path):
