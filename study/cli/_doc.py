@@ -73,6 +73,9 @@ def cli_markdown() -> str:
     out += [f"- [`{n}`](#linkadapt-{n}): {_cell(h)}" for n, h, _ in cmds] + [""]
     for name, summary, sub in cmds:
         out += _command_section(name, summary, sub)
+        if any(isinstance(a, argparse._SubParsersAction) for a in sub._actions):
+            for sub_name, sub_summary, nested in _subcommands(sub):  # evidence actors, ...
+                out += _command_section(f"{name} {sub_name}", sub_summary, nested)
     out += ["## Scenario settings (`--set key=value`)", "",
             "Every setting is a field of the frozen `envs.ScenarioConfig`; `--set key=value` "
             "overrides one on every command that simulates, and `linkadapt scenario` lists "

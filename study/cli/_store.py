@@ -106,7 +106,9 @@ def _selection(p: argparse.ArgumentParser) -> None:
 def add_store_commands(ev: argparse.ArgumentParser, parser_class: type) -> None:
     """The store's commands, as subcommands of ``linkadapt evidence``."""
     sub = ev.add_subparsers(dest="store", metavar="{actors,tables,pack,unpack,replay,size}",
-                            parser_class=parser_class)
+                            parser_class=parser_class,
+                            help="a command of the compact evidence store (below); without "
+                                 "one, the plan's studies are trained")
     ac = sub.add_parser("actors", help="write the actor file beside each model (idempotent)")
     _selection(ac)
     ac.set_defaults(func=cmd_actors)
@@ -118,7 +120,7 @@ def add_store_commands(ev: argparse.ArgumentParser, parser_class: type) -> None:
     pk.add_argument("--out", required=True, metavar="FILE.tar.xz", help="the archive")
     pk.set_defaults(func=cmd_pack)
     up = sub.add_parser("unpack", help="an archive of `pack`, checked, into the study folders")
-    up.add_argument("archive", metavar="FILE.tar.xz")
+    up.add_argument("archive", metavar="FILE.tar.xz", help="an archive that `pack` wrote")
     up.add_argument("--results", default="results/evidence", help="the artifact root to "
                     "unpack into (default: %(default)s)")
     up.add_argument("--storage", default=None, help="storage whose hashes the files are "

@@ -11,6 +11,7 @@ import tarfile
 from pathlib import Path
 
 import optuna
+import pandas as pd
 import pytest
 
 from linkadapt.study.storage import SHARED_AGENT_ATTR, TRIAL_ACTORS_ATTR, open_storage
@@ -74,6 +75,13 @@ def test_actors_tables_pack_unpack_replay(studies, run_cli, tmp_path):
     assert out.startswith(sha)
     _compact(res, tmp_path / "orig")
     assert not list(res.glob("*/*/model.zip")) and not list(res.glob("*/*/episodes.csv"))
+    # the shared agent is read from its actor, its curve from the curves table
+    from linkadapt.study.agents import find_shared_agent
+
+    agent = find_shared_agent(res / "cond", optuna.load_study(study_name="cond",
+                                                              storage=open_storage(db2)))
+    curve = pd.read_csv(tmp_path / "orig" / "cond" / "shared-agent" / "train_curve.csv")
+    assert agent.actor_sha256 and agent.curve() == curve["mean_reward"].tolist()
     # the compact tree replays: every file back, byte for byte, from actors, seeds and tables
     rc, out, err = run_cli("evidence", "replay", *sel)
     assert rc == 0 and "5 trial(s) replayed: 20 file(s) placed" in out, err
