@@ -62,10 +62,30 @@ from ._table import (
     feasible_trials,
     learner_algos,
 )
+from ._trial_tables import (
+    SHARED_ROWS,
+    TABLE_FILES,
+    TableError,
+    pack_table,
+    read_study_table,
+    read_trial_csv,
+    shared_file_bytes,
+    trial_file,
+    trial_file_bytes,
+)
 from ._verdict import REFERENCE_ROLES
 
 __all__ = [
     "REFERENCE_ROLES",
+    "SHARED_ROWS",
+    "TABLE_FILES",
+    "TableError",
+    "pack_table",
+    "read_study_table",
+    "read_trial_csv",
+    "shared_file_bytes",
+    "trial_file",
+    "trial_file_bytes",
     "SeedInterval",
     "PoiInterval",
     "SeedComparison",

@@ -32,6 +32,9 @@ AGENT_LOCK_KEY = "linkadapt:shared_agent_lock"
 #: SHARED_AGENT_ATTR were published with, in the same transaction (absent for agents
 #: published before it).
 AGENT_HOME_KEY = "linkadapt:shared_agent_home"
+#: Study user attribute: trial number -> SHA-256 of its actor file (a finished trial's own
+#: attributes can no longer be written, so the per-trial actors' hashes are kept here).
+TRIAL_ACTORS_ATTR = "trial_actors"
 #: A journal trial's heartbeat (seconds since the epoch, by its host's clock).
 HEARTBEAT_ATTR = "heartbeat"
 
