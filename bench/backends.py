@@ -45,10 +45,10 @@ def test_phase_seconds(backend: str) -> dict:
 
 def _plan_hours(ms: dict[str, float], trial_s: float) -> dict:
     """Core-hours of every study of the scenario plan, and hours on 2 cores."""
-    from linkadapt.study.evidence._plan import scenario_plan
+    from linkadapt.study.evidence._plan import studies_of
 
     per_algo: dict[str, float] = {}
-    for p in scenario_plan("sqlite://", "results"):
+    for p in studies_of("scenarios", "sqlite://", "results"):
         c = p.config
         if c.agent == "conditioned":
             steps = c.shared_train_episodes * c.scenario.episode_slots

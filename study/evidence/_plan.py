@@ -120,24 +120,9 @@ def plan(storage: str, results: str) -> list[PlannedStudy]:
     return studies_of("formulation", storage, results)
 
 
-def scenario_plan(storage: str, results: str) -> list[PlannedStudy]:
-    return studies_of("scenarios", storage, results)
 
 
-def history_plan(storage: str, results: str) -> list[PlannedStudy]:
-    return studies_of("history", storage, results)
 
-
-def budget_plan(storage: str, results: str) -> list[PlannedStudy]:
-    return studies_of("budget", storage, results)
-
-
-def backends_plan(storage: str, results: str) -> list[PlannedStudy]:
-    return studies_of("backends", storage, results)
-
-
-def slots_plan(storage: str, results: str) -> list[PlannedStudy]:
-    return studies_of("slots", storage, results)
 
 
 def seed_plans(storage: str, results: str) -> list[PlannedStudy]:

@@ -13,7 +13,7 @@ from _seeded import seed_sac_block
 from scipy import stats
 
 from linkadapt.envs import formulation, scenario_config
-from linkadapt.study.evidence._plan import scenario_plan, scenario_study_name
+from linkadapt.study.evidence._plan import scenario_study_name, studies_of
 from linkadapt.study.evidence._scenarios_info import N_RESAMPLES
 from linkadapt.study.run import StudyConfig, run_study
 
@@ -21,7 +21,7 @@ from linkadapt.study.run import StudyConfig, run_study
 def test_scenario_plan_covers_the_suite_seeds_outermost() -> None:
     from linkadapt.envs import SCENARIOS
 
-    p = scenario_plan("sqlite:///x.db", "r")
+    p = studies_of("scenarios", "sqlite:///x.db", "r")
     names = [x.config.study_name for x in p]
     # SAC and DDPG: 5 seeds on block and ar1-100; TD3, PPO, A2C, QL: 3 seeds there; DDPG 5
     # seeds on the other four (SAC trains there as sac-sbx-100k, in the slots plan)
@@ -45,14 +45,12 @@ def test_scenario_plan_covers_the_suite_seeds_outermost() -> None:
 
 def test_backend_and_history_plans_twin_the_scenario_plan() -> None:
     from linkadapt.study.evidence._plan import (
-        backends_plan,
-        history_plan,
         seed_plans,
-        slots_plan,
     )
 
-    base = {x.config.study_name: x.config for x in scenario_plan("sqlite:///x.db", "r")}
-    twins = backends_plan("sqlite:///x.db", "r")
+    base = {x.config.study_name: x.config
+            for x in studies_of("scenarios", "sqlite:///x.db", "r")}
+    twins = studies_of("backends", "sqlite:///x.db", "r")
     assert len(twins) == 2 * 2 * 5
     for x in twins:  # the SBX twin differs from its phase-1 study in the backend alone
         c = x.config
@@ -60,7 +58,7 @@ def test_backend_and_history_plans_twin_the_scenario_plan() -> None:
         assert c.backend == "sbx" and orig.backend == "sb3"
         assert dataclasses.replace(c, backend="sb3", study=orig.study) == orig
         assert x.label == f"{c.algo}-sbx/{c.study_name.split('-cond-')[1].rsplit('-s', 1)[0]}"
-    hist = history_plan("sqlite:///x.db", "r")
+    hist = studies_of("history", "sqlite:///x.db", "r")
     assert {x.label.split("/")[0] for x in hist} == {"sac-h11", "ppo-lstm", "sac-sbx-h10f",
                                                       "sac-sbx-flag", "sac-sbx-log-h10f",
                                                       "sac-sbx-ctx"}
@@ -93,7 +91,7 @@ def test_backend_and_history_plans_twin_the_scenario_plan() -> None:
                               else "linear")
         c.validate()
     sac_sbx = {x.config.study_name: x.config for x in twins}
-    slots = slots_plan("sqlite:///x.db", "r")
+    slots = studies_of("slots", "sqlite:///x.db", "r")
     assert len(slots) == 6 * 5 + 2 * 2 * 5
     more = slots[30:]  # a quarter of the slots, at one and at two updates a slot
     for x in more:
@@ -352,9 +350,9 @@ def test_a_study_off_the_plan_is_refused(tmp_path: Path, cli_in) -> None:
 
 
 def test_budget_plan_is_per_trial_at_200k_slots_on_the_formulation_points() -> None:
-    from linkadapt.study.evidence._plan import budget_plan
+    from linkadapt.study.evidence._plan import studies_of
 
-    p = budget_plan("sqlite:///x.db", "r")
+    p = studies_of("budget", "sqlite:///x.db", "r")
     assert [(x.config.algo, x.config.w1) for x in p] == [
         (a, w) for a in ("a2c", "ppo") for w in (0.35, 0.45, 0.6)]
     for x in p:
@@ -367,9 +365,9 @@ def test_budget_plan_is_per_trial_at_200k_slots_on_the_formulation_points() -> N
 
 def test_evidence_only_selects_and_list_reads_progress_without_training(
         seeded: tuple[str, Path], cli_in, tmp_path: Path) -> None:
-    from linkadapt.study.evidence._plan import history_plan, select
+    from linkadapt.study.evidence._plan import select, studies_of
 
-    hist = history_plan("sqlite:///x.db", "r")
+    hist = studies_of("history", "sqlite:///x.db", "r")
     picked = select(hist, ("sac-sbx-h10f-*", "*/ar1-500"))
     assert {p.label for p in picked} == {"sac-sbx-h10f/block", "sac-sbx-h10f/ar1-500",
                                          "sac-h11/ar1-500", "ppo-lstm/ar1-500",
@@ -458,7 +456,7 @@ def test_plan_cost_projects_each_learner_on_its_cheapest_measured_twin() -> None
     ddpg-sbx's, and a learner with no twin measured keeps its own."""
     import dataclasses
 
-    from linkadapt.study.evidence._plan import scenario_plan, seed_plans
+    from linkadapt.study.evidence._plan import seed_plans, studies_of
     from linkadapt.study.evidence._scenarios_doc import plan_section
     from linkadapt.study.evidence._scenarios_info import LearnerResult, ScenarioResult
 
@@ -473,7 +471,8 @@ def test_plan_cost_projects_each_learner_on_its_cheapest_measured_twin() -> None
                                   "sqlite:///x.db"))
     plan = seed_plans("sqlite:///x.db", "r")
     left = {a: sum(p.label.startswith(f"{a}/") for p in plan) - 1 for a in hours}
-    assert left["sac"] == len([p for p in scenario_plan("x", "r") if p.config.algo == "sac"]) - 1
+    sac = [p for p in studies_of("scenarios", "x", "r") if p.config.algo == "sac"]
+    assert left["sac"] == len(sac) - 1
     row = {ln.split("|")[1].strip(): [c.strip() for c in ln.strip("|").split("|")]
            for ln in text.splitlines() if ln.startswith("| ")}
     assert row["sac"][4:] == [f"{0.7 * left['sac']:.1f}", "sac-sbx-100k (0.15)",
@@ -582,10 +581,11 @@ def test_memory_check_sets_each_history_learner_against_its_memoryless_version()
 
 
 def test_each_history_learner_has_planned_memoryless_versions_on_its_backend() -> None:
-    from linkadapt.study.evidence._plan import MEMORYLESS_VERSIONS, history_plan, seed_plans
+    from linkadapt.study.evidence._plan import MEMORYLESS_VERSIONS, seed_plans, studies_of
     from linkadapt.study.evidence._scenarios_info import _stands_for
 
-    assert set(MEMORYLESS_VERSIONS) == {p.learner for p in history_plan('sqlite:///x.db', 'r')}
+    history = studies_of("history", "sqlite:///x.db", "r")
+    assert set(MEMORYLESS_VERSIONS) == {p.learner for p in history}
     plans = seed_plans("sqlite:///x.db", "r")
     by = {x.label: x.config for x in plans}
     for label, versions in MEMORYLESS_VERSIONS.items():
