@@ -62,8 +62,30 @@ from ._table import (
     feasible_trials,
     learner_algos,
 )
+from ._trial_tables import (
+    SHARED_ROWS,
+    TABLE_FILES,
+    TableError,
+    pack_table,
+    read_study_table,
+    read_trial_csv,
+    shared_file_bytes,
+    trial_file,
+    trial_file_bytes,
+)
+from ._verdict import REFERENCE_ROLES
 
 __all__ = [
+    "REFERENCE_ROLES",
+    "SHARED_ROWS",
+    "TABLE_FILES",
+    "TableError",
+    "pack_table",
+    "read_study_table",
+    "read_trial_csv",
+    "shared_file_bytes",
+    "trial_file",
+    "trial_file_bytes",
     "SeedInterval",
     "PoiInterval",
     "SeedComparison",
@@ -121,7 +143,7 @@ __all__ = [
 def __getattr__(name: str) -> object:
     """``write_seed_fronts`` loads matplotlib: only when asked for (the CLI starts faster)."""
     if name == "write_seed_fronts":
-        from ._plots import write_seed_fronts
+        from ._seed_fronts import write_seed_fronts
 
         return write_seed_fronts
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

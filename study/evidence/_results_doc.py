@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 from optuna.trial import TrialState
 
+from linkadapt.analysis import REFERENCE_ROLES
 from linkadapt.envs import (
     EDGE_TOL_DB,
     ScenarioConfig,
@@ -36,9 +37,9 @@ from ._judge import (
     verdict,
 )
 from ._judge import fmt_fixed as _f
-from ._plan import ABLATIONS, PLANNED_LEARNERS, SEED_W1, plan
+from ._plan import plan
 
-_HOLDOUT_REFS = ("genie", "fbl-la", "olla", "causal", "const")
+_HOLDOUT_REFS = REFERENCE_ROLES["holdout"]
 
 
 @dataclass
@@ -71,6 +72,7 @@ class ResultsInfo:
     #: on a second unseen seed set (label → summary).
     holdout: dict[str, dict[str, Any]] = field(default_factory=dict)
     holdout_seed: int = HOLDOUT_SEED
+    ablation_w1: float | None = None  # the ω1 the plan's ablations train at
 
 
 def _row(label: str, trials: list[dict[str, Any]]) -> LearnRow:
@@ -100,17 +102,21 @@ def results_info(storage_url: str, results: str = "results/evidence") -> Results
     cfg = ScenarioConfig()
     info = ResultsInfo(cfg, test_episodes,
                        reference_rows(cfg, episode_seeds(0, test_episodes)), storage=storage_url)
-    for form in ("aligned", "paper"):
-        for algo in PLANNED_LEARNERS:
-            info.learners.append(_row(f"{algo}/{form}", by_label.get(f"{algo}/{form}", [])))
+    labels = list(dict.fromkeys(p.label for p in planned))  # the plan file's order
+    for label in labels:
+        if not label.startswith("ablation/"):
+            info.learners.append(_row(label, by_label.get(label, [])))
     for p in planned:  # every study trained with 3 or more seeds
         rows = per_study.get(p.config.study_name, [])
         if len(rows) >= 3 and p.config.w1 is not None:
             info.seeds.append(SeedRow(p.label, p.config.w1,
                                       [r["energy_fraction"] for r in rows],
                                       [r["feasible"] for r in rows]))
-    for name in ABLATIONS:
-        info.ablations.append(_row(f"ablation/{name}", by_label.get(f"ablation/{name}", [])))
+    for label in labels:
+        if label.startswith("ablation/"):
+            info.ablations.append(_row(label, by_label.get(label, [])))
+    info.ablation_w1 = next((p.config.w1 for p in planned if p.label.startswith("ablation/")),
+                            None)
     info.holdout = holdout(info, episode_seeds(HOLDOUT_SEED, test_episodes))
     return info
 
@@ -220,10 +226,14 @@ def _seeds_section(info: ResultsInfo, e_fbl: float | None) -> list[str]:
     return lines
 
 
+def _g(x: float | None) -> str:
+    return "–" if x is None else f"{x:g}"
+
+
 def _ablation_section(info: ResultsInfo, e_fbl: float | None) -> list[str]:
     if not any(r.trials for r in info.ablations):
         return []
-    lines = ["", f"## Ablation (SAC, ω1 = {SEED_W1:g}, one ingredient of the aligned "
+    lines = ["", f"## Ablation (SAC, ω1 = {_g(info.ablation_w1)}, one ingredient of the aligned "
              "formulation undone each; one training seed)", "",
              "| variant | feasible | energy_fraction | × fbl-la | feasible episodes | "
              "power moves [dB] | verdict |", "|---|---|---|---|---|---|---|"]
@@ -296,21 +306,7 @@ def write_results(storage_url: str, out: str = "docs/results.md",
     path = Path(out)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_suffix(path.suffix + ".tmp")
-    tmp.write_text(render_markdown(info) + kept_tail(path))
+    # the file holds only what this function writes: no hand-written tail survives a rebuild
+    tmp.write_text(render_markdown(info))
     os.replace(tmp, path)
     return info
-
-
-#: Sections of docs/results.md below this line are measured by other commands (``linkadapt
-#: compare``, ``make bench``) and written by hand; regenerating the evidence keeps them.
-KEEP_MARKER = "<!-- kept by linkadapt results: sections below come from other runs -->"
-
-
-def kept_tail(path: Path) -> str:
-    """The part of ``path`` from :data:`KEEP_MARKER` on ("" if none)."""
-    try:
-        text = path.read_text()
-    except OSError:
-        return ""
-    i = text.find(KEEP_MARKER)
-    return "" if i < 0 else "\n" + text[i:]

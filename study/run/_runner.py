@@ -24,7 +24,9 @@ from linkadapt.study.core import LinkadaptError, remove_if_empty
 from linkadapt.study.storage import (
     AVAILABILITY,
     SURPLUS_ATTR,
+    Dropped,
     count_states,
+    dropped_configurations,
     redact,
     storage_file,
     storage_identity,
@@ -66,6 +68,8 @@ class StudyResult:
     counts: dict[str, int]
     interrupted: bool = False
     reports: list[WorkerReport] = field(default_factory=list)
+    #: configurations of the study that were re-queued as often as allowed and never ran
+    dropped: list[Dropped] = field(default_factory=list)
 
     @property
     def timed_out(self) -> bool:
@@ -201,4 +205,5 @@ def run_study(cfg: StudyConfig, callbacks: Sequence[Callback] = (),
     recover(study, folder, cfg.grace_period)
     for scratch in (folder / PROGRESS_DIR, joblib_folder(folder)):  # no empty folder left
         remove_if_empty(scratch)
-    return StudyResult(cfg.study_name, count_states(study), interrupted, reports)
+    return StudyResult(cfg.study_name, count_states(study), interrupted, reports,
+                       dropped_configurations(study.get_trials(deepcopy=False)))

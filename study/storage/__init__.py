@@ -1,17 +1,22 @@
 """linkadapt.study.storage — Optuna storages: URLs and their redaction, one retry mechanism,
 the journal file, opening a storage and listing its linkadapt studies, the stored names
-(schema), where a study's and a trial's attributes are kept and how they are read
-(attrs), and the queries and writes on trial states."""
+(schema), where a study's and a trial's attributes are kept and how they are read (attrs),
+the queries and writes on trial states, and the check-and-write transactions that two
+processes must never both make (a lock, a publication, a re-queue)."""
 
+from ._atomic import Writes, add_trial_once, study_system_attrs, update_study
 from ._attrs import (
     SCHEMA,
+    SHARED_HASHES_KEY,
     STUDY_FILTER_KEYS,
     check_schema,
     read_study_attr,
     set_shared_hashes,
+    set_study_attr,
     set_study_token,
     set_trial_attr,
     shared_hashes,
+    study_attr,
     study_meta,
     study_token,
     trial_attrs,
@@ -21,6 +26,8 @@ from ._journal import SafeJournalFileBackend, repair_torn_tail
 from ._open import LinkadaptStudy, NoStorage, check_heartbeat, open_storage, open_studies
 from ._retry import RetryingRDBStorage, is_transient, with_retries
 from ._schema import (
+    AGENT_HOME_KEY,
+    AGENT_LOCK_KEY,
     AVAILABILITY,
     FAIL_REASON_ATTR,
     HEARTBEAT_ATTR,
@@ -30,6 +37,7 @@ from ._schema import (
     SHARED_AGENT_ATTR,
     SURPLUS_ATTR,
     TOKEN_KEY,
+    TRIAL_ACTORS_ATTR,
     WORKER_ATTR,
     StudyMeta,
     availability_constraint,
@@ -38,8 +46,10 @@ from ._schema import (
 from ._trials import (
     LEGACY_CONSTRAINTS_KEY,
     MAX_RETRY,
+    Dropped,
     RequeueCallback,
     count_states,
+    dropped_configurations,
     fail_trial,
     live_trials,
     record_result,
@@ -61,17 +71,29 @@ from ._url import (
 )
 
 __all__ = [
+    "NoStorage",
     "SCHEMA",
+    "SHARED_HASHES_KEY",
     "STUDY_FILTER_KEYS",
     "check_schema",
     "read_study_attr",
     "set_shared_hashes",
+    "set_study_attr",
     "set_study_token",
     "set_trial_attr",
     "shared_hashes",
+    "study_attr",
     "study_meta",
     "trial_attrs",
     "write_study_meta",
+    "AGENT_HOME_KEY",
+    "AGENT_LOCK_KEY",
+    "Writes",
+    "add_trial_once",
+    "Dropped",
+    "dropped_configurations",
+    "study_system_attrs",
+    "update_study",
     "storage_identity",
     "storage_file",
     "TOKEN_KEY",
@@ -85,7 +107,6 @@ __all__ = [
     "HEARTBEAT_ATTR",
     "LEGACY_CONSTRAINTS_KEY",
     "LinkadaptStudy",
-    "NoStorage",
     "MAX_RETRY",
     "META_KEY",
     "METRIC_NAMES",
@@ -93,6 +114,7 @@ __all__ = [
     "RequeueCallback",
     "RetryingRDBStorage",
     "SHARED_AGENT_ATTR",
+    "TRIAL_ACTORS_ATTR",
     "SURPLUS_ATTR",
     "SafeJournalFileBackend",
     "StudyMeta",

@@ -22,7 +22,7 @@ from optuna.storages import BaseStorage
 from optuna.trial import FrozenTrial
 
 from ..core import LinkadaptError
-from ._schema import META_KEY, SHARED_AGENT_ATTR, TOKEN_KEY
+from ._schema import META_KEY, SHARED_AGENT_ATTR, TOKEN_KEY, TRIAL_ACTORS_ATTR
 
 #: The storage layout this version writes and the newest it reads (1: all in user attributes).
 SCHEMA = 2
@@ -34,7 +34,11 @@ STUDY_FILTER_KEYS = {"algo": "algo", "scenario": "scenario_name",
 #: Trial attributes kept as user attributes (``optuna trials``); the rest are system ones.
 TRIAL_USER_KEYS = frozenset({"feasible"})
 #: Study keys and the user attribute layout 1 kept each under.
-_STUDY_KEYS = {"meta": META_KEY, "token": TOKEN_KEY, "shared_agent": SHARED_AGENT_ATTR}
+_STUDY_KEYS = {"meta": META_KEY, "token": TOKEN_KEY, "shared_agent": SHARED_AGENT_ATTR,
+               "trial_actors": TRIAL_ACTORS_ATTR}
+#: The system attribute of the shared agent's hashes (published in one transaction with its
+#: lock's home, ``agents._lock``).
+SHARED_HASHES_KEY = PREFIX + "shared_agent"
 
 
 def _handle(study: optuna.Study) -> tuple[BaseStorage, int]:
@@ -49,6 +53,19 @@ def read_study_attr(storage: BaseStorage, sid: int, key: str) -> Any:
     if value is None:
         value = storage.get_study_user_attrs(sid).get(_STUDY_KEYS[key])
     return value
+
+
+def study_attr(study: optuna.Study, key: str) -> Any:
+    """Study attribute ``key`` (``meta``, ``token``, ``shared_agent``, ``trial_actors``)."""
+    storage, sid = _handle(study)
+    return read_study_attr(storage, sid, key)
+
+
+def set_study_attr(study: optuna.Study, key: str, value: Any) -> None:
+    if key not in _STUDY_KEYS:
+        raise KeyError(key)
+    storage, sid = _handle(study)
+    storage.set_study_system_attr(sid, PREFIX + key, value)
 
 
 def check_schema(storage: BaseStorage, sid: int, name: str) -> None:
@@ -103,8 +120,7 @@ def shared_hashes(study: optuna.Study) -> dict[str, str] | None:
 
 
 def set_shared_hashes(study: optuna.Study, hashes: dict[str, str]) -> None:
-    storage, sid = _handle(study)
-    storage.set_study_system_attr(sid, PREFIX + "shared_agent", hashes)
+    set_study_attr(study, "shared_agent", hashes)
 
 
 def trial_attrs(t: FrozenTrial) -> dict[str, Any]:

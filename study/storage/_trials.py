@@ -5,6 +5,8 @@ trial and re-queuing its configuration, and storing a finished trial's result.
 from __future__ import annotations
 
 import warnings
+from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -13,6 +15,7 @@ from optuna.storages import RetryHeartbeatStaleTrialCallback as _Retry
 from optuna.trial import FrozenTrial, TrialState
 
 from ..core import host_name, pid_alive
+from ._atomic import add_trial_once
 from ._attrs import new_trial_system_attrs, read_study_attr, set_trial_attr, trial_attrs
 from ._schema import (
     AVAILABILITY,
@@ -34,9 +37,9 @@ MAX_RETRY = 3
 class RequeueCallback(_Retry):
     """Re-queue a dead worker's trial configuration (same params) as a WAITING trial.
 
-    Unlike Optuna's callback it does not copy the dead attempt's attributes (worker tag, fail
-    reason, metrics): a worker that later picks the retry must not look dead to the reaper, and
-    a completed retry must not carry the failure of the attempt before it.
+    Unlike Optuna's callback it does not copy the dead attempt's user attributes (worker tag,
+    fail reason, metrics): a worker that later picks the retry must not look dead to the reaper,
+    and a completed retry must not carry the failure of the attempt before it.
     """
 
     def __call__(self, study: optuna.Study, trial: FrozenTrial) -> None:
@@ -50,18 +53,47 @@ class RequeueCallback(_Retry):
         history = [*trial.system_attrs.get("retry_history", []), trial.number]
         system_attrs["retry_history"] = history
         if len(history) > MAX_RETRY:
-            return
-        # A trial failed by two paths (heartbeat and reaper) is still re-queued once.
-        if any(trial_attrs(t).get(RETRY_OF_ATTR) == trial.number
-               for t in study.get_trials(deepcopy=False)):
-            return
-        study.add_trial(optuna.create_trial(  # Optuna retries trial creation itself
+            return  # dropped: dropped_configurations names it (the run's output, status)
+        # A trial failed by two paths (heartbeat and reaper), or found by two runs recovering
+        # the study at the same instant, is still re-queued once: the check for an existing
+        # retry and the insert are one storage transaction.
+        add_trial_once(study, optuna.create_trial(
             state=TrialState.WAITING,
             params=trial.params,
             distributions=trial.distributions,
             system_attrs={**system_attrs,
                           **new_trial_system_attrs({RETRY_OF_ATTR: trial.number})},
-        ))
+        ), RETRY_OF_ATTR, trial.number)
+
+
+@dataclass(frozen=True)
+class Dropped:
+    """A configuration whose attempts all failed, re-queued :data:`MAX_RETRY` times and
+    never again: ``trials`` are its attempts, first to last."""
+
+    params: dict[str, Any]
+    trials: tuple[int, ...]
+
+    def describe(self) -> str:
+        params = ", ".join(f"{k}={v:.6g}" if isinstance(v, float) else f"{k}={v}"
+                           for k, v in sorted(self.params.items())) or "no parameters"
+        return (f"{params}: dropped after {len(self.trials)} failed attempts "
+                f"(trials {', '.join(map(str, self.trials))})")
+
+
+def dropped_configurations(trials: Sequence[FrozenTrial]) -> list[Dropped]:
+    """The configurations :class:`RequeueCallback` gave up on: a FAIL trial that was itself
+    the last allowed retry (its history holds :data:`MAX_RETRY` failed attempts) and that
+    nothing re-runs."""
+    retried = {trial_attrs(t).get(RETRY_OF_ATTR) for t in trials}
+    out = []
+    for t in trials:
+        history = t.system_attrs.get("retry_history", [])
+        if t.state == TrialState.FAIL and not trial_attrs(t).get(SURPLUS_ATTR) \
+                and isinstance(history, list) and len(history) >= MAX_RETRY \
+                and t.number not in retried:
+            out.append(Dropped(dict(t.params), (*map(int, history), t.number)))
+    return out
 
 
 def retry_callback() -> RequeueCallback:

@@ -8,6 +8,7 @@ import dataclasses
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 import pytest
 from _seeded import seed_sac_block
 
@@ -90,10 +91,13 @@ def test_rejudge_chooses_on_validation_and_replays_on_test(small, seeded, tmp_pa
     doc = write_scenarios_doc(url, str(root / "res"), out, tmp_path / "scen.md",
                               scenarios=("block",))
     text = doc.read_text()
-    assert "## block" in text and "2 of 5 seeds judged" in text
+    assert "## block" in text and "| 2 of 5 |" in text
     assert "no learner settled yet" in text  # 2 of 5 seeds: no verdict
     csv = doc.with_suffix(".csv").read_text().splitlines()
     assert len(csv) == 1 + len(REFS) + 2
+    pairs = pd.read_csv(doc.with_name("scen-comparisons.csv"))  # learner x rule x test set
+    assert {"learner", "bar", "test", "low", "high", "verdict"} <= set(pairs.columns)
+    assert set(pairs["verdict"]) <= {"no verdict yet"}
 
 
 def _judged(label: str, kind: str, energy: np.ndarray, info: list, val: float,
@@ -133,6 +137,18 @@ def test_the_bar_of_a_learner_is_the_cheapest_on_validation_of_its_information()
     assert r.best is hist
     four = scenario_verdicts(files[:-1], {("block", "sac-h"): 5}, "block")
     assert not next(x for x in four.learners if x.label == "sac-h").settled
+    # the doc's learner table: one row each, against its own bar; every pair in the CSV
+    from linkadapt.study.evidence._verdicts_doc import _learner_table
+    from linkadapt.study.evidence._verdicts_info import comparison_rows
+
+    rows = {ln.split(" | ")[0].strip("| "): ln.split(" | ") for ln in _learner_table(r)
+            if ln.startswith("| sac")}
+    assert rows["sac"][6:9] == ["causal", rows["sac"][7], "**beats**"]
+    assert rows["sac-h"][6] == "causal-h" and rows["sac-h"][8] == "ties"
+    pairs = comparison_rows([r])
+    assert len(pairs) == sum(len(lr.comparisons) for lr in r.learners) * 2  # two test sets
+    assert {(p["learner"], p["bar"]) for p in pairs if p["its_bar"]} == {
+        ("sac", "causal"), ("sac-h", "causal-h")}
 
 
 def test_rejudge_refuses_a_missing_storage_in_one_line(run_cli, tmp_path) -> None:
@@ -160,3 +176,43 @@ def test_evaluate_runs_causal_ctx_in_a_named_setting(run_cli):
                            "3", "--json")
     assert rc == 0, err
     assert '"setting": "h10f"' in out
+
+
+@pytest.mark.parametrize("algo", ["ql", "fbl-la"])
+def test_a_per_trial_study_is_judged_by_its_trial_chosen_on_validation(small, tmp_path,
+                                                                      algo) -> None:
+    """QL trains per trial: the feasible trial of least validation energy is chosen (brute
+    force over every trial on the validation episodes), then replayed on both test sets.
+    fbl-la's per-trial study (margins sampled over its range) has feasible trials, so the
+    choice itself is exercised; QL at this budget may have none."""
+    from linkadapt.study.agents import load_trial_policy
+    from linkadapt.study.evidence._rejudge import Task, run_task
+    from linkadapt.study.run import StudyConfig, run_study
+
+    url = f"sqlite:///{tmp_path / 'q.db'}"
+    cfg = scenario_config("block", formulation("aligned")).replace(ql_bins=5)
+    name = f"{algo}-trial-block-s0"
+    run_study(StudyConfig(algo=algo, study=name, storage=url,
+                          results=str(tmp_path / "res"), trials=12, preset="quick",
+                          train_episodes=2, test_episodes=20, space="aligned", scenario=cfg,
+                          progress=False))
+    path = run_task(Task("block", algo, name, 0, algo, True), url,
+                    str(tmp_path / "res"), tmp_path / "judged")
+    j = load(path)
+    val = episode_seeds(proto.VALIDATION[0], proto.VALIDATION[1], VALIDATION_STREAM)
+    runs = {}
+    for n in range(12):
+        policy, tcfg, _ = load_trial_policy(tmp_path / "res" / name / f"trial-{n}",
+                                            storage=url)
+        runs[n] = (simulate(policy, tcfg, seeds=val).summary, policy, tcfg)
+    feasible = {n: r[0]["energy_fraction"] for n, r in runs.items() if r[0]["feasible"]}
+    assert j.kind == "learner" and j.param == "trial" and j.validation["evaluations"] == 12
+    if not feasible:
+        assert algo == "ql" and j.value is None and not j.tests
+        return
+    best = min(feasible, key=feasible.get)
+    assert j.value == best and j.validation["energy_fraction"] == feasible[best]
+    _, policy, tcfg = runs[best]
+    for test, (seed, n) in proto.TESTS.items():
+        r = simulate(policy, tcfg, seeds=episode_seeds(seed, n))
+        assert np.array_equal(r.episodes["energy_fraction"], j.energy[test])
