@@ -55,13 +55,15 @@ from ._link import (
     physical_to_action,
 )
 from ._policies import (
-    REFERENCE_POLICIES,
-    SWEEP_PARAMS,
     CausalHistoryPolicy,
     CausalPolicy,
-    Policy,
-    SweepParam,
     least_energy,
+)
+from ._protocol import Policy
+from ._references import (
+    REFERENCE_POLICIES,
+    SWEEP_PARAMS,
+    SweepParam,
     make_reference,
     reference_params,
 )

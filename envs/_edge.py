@@ -12,7 +12,7 @@ from typing import NamedTuple
 
 from ._batch import SimResult, simulate
 from ._config import ScenarioConfig
-from ._policies import SWEEP_PARAMS, make_reference
+from ._references import SWEEP_PARAMS, make_reference
 
 
 class Edge(NamedTuple):

@@ -14,7 +14,8 @@ ROOT = Path(__file__).resolve().parents[1]
 #: What the wheel installs: one top-level package and its sub-packages, nothing generic.
 PACKAGES = {"linkadapt", "linkadapt.envs", "linkadapt.analysis", "linkadapt.study",
             *(f"linkadapt.study.{p}" for p in
-              ("core", "storage", "artifacts", "agents", "run", "evidence", "cli"))}
+              ("core", "storage", "artifacts", "agents", "run", "evidence", "cli")),
+            "linkadapt.plans"}
 
 
 def _fresh(code: str, cwd: str = "/") -> subprocess.CompletedProcess[str]:
@@ -93,9 +94,13 @@ def test_pyproject_maps_every_package_folder() -> None:
     assert set(st["packages"]) == PACKAGES
     dirs = st["package-dir"]
     assert dirs == {"linkadapt": "study/_linkadapt", "linkadapt.envs": "envs",
-                    "linkadapt.analysis": "analysis", "linkadapt.study": "study"}
+                    "linkadapt.analysis": "analysis", "linkadapt.study": "study",
+                    "linkadapt.plans": "plans"}
+    # the built-in evidence plans are data files shipped with the package
+    assert st["package-data"] == {"linkadapt.plans": ["*.toml"]}
     # every package folder of the checkout is shipped (no sub-package forgotten)
-    found = {p.parent.relative_to(ROOT).as_posix() for top in ("envs", "study", "analysis")
+    found = {p.parent.relative_to(ROOT).as_posix()
+             for top in ("envs", "study", "analysis", "plans")
              for p in (ROOT / top).rglob("__init__.py")}
     mapped = {dirs["linkadapt"]} | {
         (dirs["linkadapt." + n.split(".")[1]] + "/" + "/".join(n.split(".")[2:])).rstrip("/")

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import sys
 import typing
 from typing import Any
 
@@ -132,3 +133,20 @@ def storage_arg(p: argparse.ArgumentParser, default: str | None = None,
 
     p.add_argument("--storage", default=default or DEFAULT_STORAGE,
                    help=what + " (default: %(default)s)")
+
+
+def eta_printer() -> Any:
+    """``say(step, steps, what)`` for long library calls: the step, the time spent and an ETA
+    on stderr. A new count (``steps`` changes, or step 0 again) restarts the clock."""
+    import time
+
+    state = {"t0": time.monotonic(), "steps": -1}
+
+    def say(step: int, steps: int, what: str) -> None:
+        if step == 0 or steps != state["steps"]:
+            state["t0"], state["steps"] = time.monotonic(), steps
+        spent = time.monotonic() - state["t0"]
+        eta = f", ETA {spent / step * (steps - step):.0f} s" if step else ""
+        print(f"[{step + 1}/{steps}, {spent:.0f} s{eta}] {what}", file=sys.stderr, flush=True)
+
+    return say

@@ -14,7 +14,7 @@ from typing import Any
 from linkadapt.analysis import FIGURE_FORMATS
 from linkadapt.study.core import LinkadaptError
 
-from ._args import EVIDENCE_STORAGE, storage_arg
+from ._args import EVIDENCE_STORAGE, eta_printer, storage_arg
 
 
 def cmd_report(a: argparse.Namespace) -> int:
@@ -50,7 +50,7 @@ def cmd_results(a: argparse.Namespace) -> int:
         # the edge-on-test diagnostic: docs/scenarios.md is `rejudge`'s (chosen on validation)
         out = a.out or "results/diagnostics/scenarios-edge-on-test.md"
         done = write_scenarios(a.storage, out, robustness_episodes=a.robustness_episodes,
-                               progress=_eta_printer())
+                               progress=eta_printer())
         trained = sum(bool(r.learners) for r in done)
         print(f"edge-on-test diagnostic written to {out} ({trained} of {len(done)} scenarios "
               "trained; every parameter chosen on the test slots themselves: the verdicts are "
@@ -73,7 +73,7 @@ def cmd_evidence(a: argparse.Namespace) -> int:
         studies = plan_studies(a.storage, a.results, a.plan, only, a.part)
         print("\n".join(progress_lines(plan_progress(a.storage, studies))))
         return 0
-    run_evidence(a.storage, a.results, a.part, a.plan, only, progress=_eta_printer())
+    run_evidence(a.storage, a.results, a.part, a.plan, only, progress=eta_printer())
     return 0
 
 
@@ -126,23 +126,6 @@ def _write_generated(out: str, argv: list[str], text: str) -> None:
     print(f"written to {out}", file=sys.stderr)
 
 
-def _eta_printer() -> Any:
-    """``say(step, steps, what)`` for long library calls: the step, the time spent and an ETA
-    on stderr. A new count (``steps`` changes, or step 0 again) restarts the clock."""
-    import time
-
-    state = {"t0": time.monotonic(), "steps": -1}
-
-    def say(step: int, steps: int, what: str) -> None:
-        if step == 0 or steps != state["steps"]:
-            state["t0"], state["steps"] = time.monotonic(), steps
-        spent = time.monotonic() - state["t0"]
-        eta = f", ETA {spent / step * (steps - step):.0f} s" if step else ""
-        print(f"[{step + 1}/{steps}, {spent:.0f} s{eta}] {what}", file=sys.stderr, flush=True)
-
-    return say
-
-
 def cmd_judge(a: argparse.Namespace) -> int:
     from linkadapt.study.evidence import judge_studies, judgement_dict, judgement_markdown
 
@@ -150,7 +133,7 @@ def cmd_judge(a: argparse.Namespace) -> int:
         raise LinkadaptError("--out writes the Markdown; it cannot be combined with --json")
     if a.out and not Path(a.out).resolve().parent.is_dir():
         raise LinkadaptError(f"--out {a.out}: its folder does not exist")
-    say = _eta_printer()
+    say = eta_printer()
     js = judge_studies(a.storage, a.studies, None if a.no_holdout else a.holdout_seed,
                        progress=None if a.json else say)
     if a.json:
@@ -255,7 +238,7 @@ def cmd_robustness(a: argparse.Namespace) -> int:
     from linkadapt.study.evidence import matrix_markdown, robustness_matrix
     from linkadapt.study.evidence._robustness import ROBUSTNESS_REFS
 
-    say = _eta_printer()
+    say = eta_printer()
     refs = a.reference if a.reference is not None else ROBUSTNESS_REFS
     cells = robustness_matrix(refs, a.model, a.formulation, a.scenario or None, a.episodes,
                               a.seed, a.storage, say)
@@ -299,7 +282,7 @@ def cmd_rejudge(a: argparse.Namespace) -> int:
     open_storage(a.storage, create=False)  # a missing storage fails here, in one line
     if not a.doc_only:
         done, _ = rejudge(a.storage, a.results, a.judged, labels=a.label or None,
-                          limit=a.limit, progress=_eta_printer())
+                          limit=a.limit, progress=eta_printer())
         print(f"{len(done)} policies judged into {a.judged}")
     out = write_scenarios_doc(a.storage, a.results, a.judged, a.out)
     print(f"verdicts written to {out} and {out.with_suffix('.csv')}")

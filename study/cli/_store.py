@@ -11,7 +11,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from ._args import EVIDENCE_STORAGE, storage_arg
+from ._args import EVIDENCE_STORAGE, eta_printer, storage_arg
 
 
 def _kb(paths: list[Path]) -> str:
@@ -21,9 +21,7 @@ def _kb(paths: list[Path]) -> str:
 def cmd_actors(a: argparse.Namespace) -> int:
     from linkadapt.study.evidence._store_actors import write_actors
 
-    from ._evidence import _eta_printer
-
-    done = write_actors(a.storage, a.results, a.plan, tuple(a.study or ()), _eta_printer())
+    done = write_actors(a.storage, a.results, a.plan, tuple(a.study or ()), eta_printer())
     print(f"{len(done.written)} actor file(s) written ({_kb(done.written)}), "
           f"{len(done.kept)} kept as they were")
     for s in done.skipped:
@@ -34,9 +32,7 @@ def cmd_actors(a: argparse.Namespace) -> int:
 def cmd_tables(a: argparse.Namespace) -> int:
     from linkadapt.study.evidence._store_tables import write_tables
 
-    from ._evidence import _eta_printer
-
-    done = write_tables(a.storage, a.results, a.plan, tuple(a.study or ()), _eta_printer())
+    done = write_tables(a.storage, a.results, a.plan, tuple(a.study or ()), eta_printer())
     print(f"{len(done.written)} study table(s) written ({_kb(done.written)}), "
           f"{len(done.kept)} kept as they were ({_kb(done.kept)})")
     for s in done.skipped:
@@ -47,9 +43,7 @@ def cmd_tables(a: argparse.Namespace) -> int:
 def cmd_pack(a: argparse.Namespace) -> int:
     from linkadapt.study.evidence._store_pack import pack_plan
 
-    from ._evidence import _eta_printer
-
-    p = pack_plan(a.storage, a.results, a.plan, a.out, tuple(a.study or ()), _eta_printer())
+    p = pack_plan(a.storage, a.results, a.plan, a.out, tuple(a.study or ()), eta_printer())
     print(f"{p.sha256}  {p.path}")
     print(f"{p.files} files ({p.bytes_in / 2**20:.1f} MB) packed into {p.path} "
           f"({p.path.stat().st_size / 2**20:.1f} MB); its SHA-256 is in {p.sha_file} "
@@ -70,9 +64,7 @@ def cmd_unpack(a: argparse.Namespace) -> int:
 def cmd_replay(a: argparse.Namespace) -> int:
     from linkadapt.study.evidence._store_replay import TIMINGS, replay_trials
 
-    from ._evidence import _eta_printer
-
-    done = replay_trials(a.storage, a.results, a.plan, tuple(a.study or ()), _eta_printer(),
+    done = replay_trials(a.storage, a.results, a.plan, tuple(a.study or ()), eta_printer(),
                          tuple(a.trial or ()))
     print(f"{done.trials} trial(s) replayed: {done.placed} file(s) placed, each equal to the "
           f"file its trial stored (the timings {', '.join(TIMINGS)} are the stored ones)")
@@ -85,11 +77,9 @@ def cmd_size(a: argparse.Namespace) -> int:
     from linkadapt.study.core import LinkadaptError
     from linkadapt.study.evidence._store_size import size_lines, store_size
 
-    from ._evidence import _eta_printer
-
     if not Path(a.results).is_dir():
         raise LinkadaptError(f"--results {a.results} is not a folder")
-    print("\n".join(size_lines(store_size(a.results, _eta_printer()))))
+    print("\n".join(size_lines(store_size(a.results, eta_printer()))))
     return 0
 
 
