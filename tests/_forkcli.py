@@ -5,15 +5,20 @@ modules (Optuna, SQLAlchemy, pandas, torch, SB3) before it does its few millisec
 over the suite that was most of ``make test``'s time. The server imports them once, then forks
 one child per call. The child is a real process with its own pid, its own stdin, stdout and
 stderr (the caller's pipes, passed over a Unix socket), its own working directory and
-environment, its exit code, and an ordinary interpreter shutdown (atexit handlers, finalizers:
-SQLite connections close as they do after ``python -m linkadapt``). It runs
-``linkadapt.study.cli.main`` as ``python -m linkadapt`` does.
+environment, its exit code, and the steps of interpreter shutdown a caller can see (threads
+joined, atexit handlers, finalizers: SQLite connections close as they do after ``python -m
+linkadapt``, streams flushed), not the module teardown that would copy every shared page
+(``_finish``). It runs ``linkadapt.study.cli.main`` as ``python -m linkadapt`` does.
 
-What a child cannot reproduce is interpreter start-up itself, so ``conftest.run_cli_in``
-sends only calls with the default environment here: a call with extra variables (a
-``PYTHONPATH`` hook, ``LINKADAPT_*`` settings read at import) and every ``start_cli`` process
-(the ones tests signal and kill) still start a fresh interpreter. ``LINKADAPT_TEST_FORK=0``
-turns the server off.
+What a child cannot reproduce is interpreter start-up itself. It does what start-up would do
+with the two things the suite passes at start: a ``PYTHONPATH`` folder goes on ``sys.path``
+and its ``sitecustomize`` runs (the ``stall`` hook), and a script (tests/hooks/killpoints.py)
+runs as ``__main__`` with its folder first on ``sys.path``. Every other variable is one the
+product reads when it runs, not at import, or conftest sends the call to a fresh interpreter
+(``conftest.FORKABLE_ENV`` lists the ones it forks with). ``ForkServer.start`` returns a
+``ForkedProcess``: the background process tests signal and kill, with ``Popen``'s methods, its
+real pid (the child's: lock owners and worker tags name it) and its own process group, or its
+own session. ``LINKADAPT_TEST_FORK=0`` turns the server off.
 
 The server runs one Python thread (a ``select`` loop) and runs no computation, so forking it
 is safe: its only other threads are OpenBLAS's idle pool, which OpenBLAS re-creates after a
@@ -80,12 +85,13 @@ def _preload() -> dict[str, str]:
 
 
 def serve(path: str) -> int:
-    """Serve calls on the Unix socket ``path`` until stdin closes; return only in a forked
-    child, with the exit code its interpreter must end with.
+    """Serve calls on the Unix socket ``path`` until stdin closes (a forked child never
+    returns: it ends in ``_finish``).
 
-    A request is one message (length, JSON of cwd, argv and env) with the caller's stdin,
-    stdout and stderr attached; the server answers ``exit N`` once the child ended. ``kill``
-    from the caller, or the caller hanging up before that, kills the child's process group.
+    A request is one message (length, JSON of cwd, argv, env and optionally script and
+    session) with the caller's stdin, stdout and stderr attached. The child answers ``pid N``
+    once it has its process group, the server ``exit N`` once the child ended. ``kill`` from
+    the caller, or the caller hanging up before that, kills the child's process group.
     """
     defaults = _preload()
     # A child's interpreter shutdown would otherwise collect (so touch, so copy) every object
@@ -128,15 +134,16 @@ def serve(path: str) -> int:
             continue
         if pid == 0:
             listener.close()
-            for c in (conn, *children.values()):
+            for c in children.values():
                 c.close()
             try:
-                return _child(req, fds, defaults)
-            except SystemExit:
-                raise
+                code: object = _child(req, fds, defaults, conn)
+            except SystemExit as e:
+                code = e.code
             except BaseException:  # as a fresh interpreter reports an uncaught exception
                 traceback.print_exc()
-                return 1
+                code = 1
+            _finish(code)
         _close(None, fds)
         children[pid] = conn
 
@@ -175,6 +182,41 @@ def _report_ended(children: dict[int, socket.socket]) -> None:
         conn.close()
 
 
+def _finish(code: object) -> None:
+    """End a child as interpreter shutdown does, as far as anyone can see, and ``_exit``.
+
+    Shutdown joins the threads that are not daemons, runs the ``atexit`` handlers (logging's,
+    ``weakref.finalize``'s, loky's), collects the garbage (the child's own objects: its SQLite
+    connections close, so WAL mode leaves no ``-wal`` file) and flushes the streams; then it
+    tears every module down, which writes the reference count of every object the preload
+    made, copying each page the fork shared: 0.4 s of CPU and 75,000 page faults a call,
+    for nothing a caller sees. That last step is the one skipped.
+    """
+    import atexit
+    import threading
+
+    try:
+        threading._shutdown()  # type: ignore[attr-defined]
+        atexit._run_exitfuncs()
+        gc.collect()
+    except BaseException:
+        traceback.print_exc()
+        code = 1 if code in (0, None) else code
+    if code is None:
+        status = 0
+    elif isinstance(code, int):
+        status = code & 0xFF
+    else:  # sys.exit("message"): the message on stderr, status 1
+        print(code, file=sys.stderr)
+        status = 1
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):  # a closed pipe: what a fresh interpreter also loses
+            pass
+    os._exit(status)
+
+
 def _close(conn: socket.socket | None, fds: list[int]) -> None:
     for fd in fds:
         os.close(fd)
@@ -191,8 +233,18 @@ def _kill(pid: int) -> None:
             pass
 
 
-def _child(req: dict[str, Any], fds: list[int], defaults: dict[str, str]) -> int:
-    os.setpgid(0, 0)  # so a timeout's kill reaches its workers too
+def _child(req: dict[str, Any], fds: list[int], defaults: dict[str, str],
+           conn: socket.socket) -> int:
+    if req.get("session"):
+        os.setsid()  # as Popen(start_new_session=True): its own session and process group
+    else:
+        os.setpgid(0, 0)  # so a timeout's kill reaches its workers too
+    # The pid, once the group is made (as Popen returns only then); "exit" is the server's.
+    try:
+        conn.sendall(f"pid {os.getpid()}\n".encode())
+    except OSError:  # the caller gave up already: the server kills this group
+        pass
+    conn.close()
     for fd, target in zip(fds, (0, 1, 2), strict=True):
         os.dup2(fd, target)
         os.close(fd)
@@ -201,10 +253,39 @@ def _child(req: dict[str, Any], fds: list[int], defaults: dict[str, str]) -> int
     os.environ.update(req["env"])
     for k, v in defaults.items():
         os.environ.setdefault(k, v)
+    _start_up(req["env"].get("PYTHONPATH", ""))
+    script = req.get("script")
+    if script:  # ``python SCRIPT ARGV``: its folder first on sys.path, run as __main__
+        import runpy
+
+        sys.argv = [script, *req["argv"]]
+        sys.path[0] = os.path.dirname(os.path.abspath(script))  # where -m had the cwd
+        runpy.run_path(script, run_name="__main__")
+        return 0
     sys.argv = [sys.executable, *req["argv"]]
     from linkadapt.study.cli import main
 
     return main(req["argv"])
+
+
+def _start_up(pythonpath: str) -> None:
+    """What interpreter start-up does with ``PYTHONPATH``: its folders on ``sys.path``, and the
+    first ``sitecustomize`` found there imported (the ``stall`` hook)."""
+    import importlib.util
+
+    folders = [f for f in pythonpath.split(os.pathsep) if f]
+    for i, folder in enumerate(folders):
+        if folder not in sys.path:
+            sys.path.insert(1 + i, folder)
+    for folder in folders:
+        path = os.path.join(folder, "sitecustomize.py")
+        if os.path.isfile(path):
+            spec = importlib.util.spec_from_file_location("sitecustomize", path)
+            assert spec is not None and spec.loader is not None
+            module = importlib.util.module_from_spec(spec)
+            sys.modules["sitecustomize"] = module
+            spec.loader.exec_module(module)
+            return
 
 
 class ForkServer:
@@ -298,11 +379,155 @@ class ForkServer:
                         sel.unregister(key.fd)
         finally:
             sel.close()
-        answer = b"".join(chunks[sock.fileno()]).decode().split()
-        if len(answer) != 2 or answer[0] != "exit":
-            raise RuntimeError(f"the test fork server answered {answer!r} for {argv}")
-        # as subprocess.run(text=True) reads them: universal newlines
-        out, err = (b"".join(chunks[fd]).decode().replace("\r\n", "\n").replace("\r", "\n")
-                    for fd in (out_r, err_r))
-        return int(answer[1]), out, err
+        rc = _exit_code(b"".join(chunks[sock.fileno()]))
+        if rc is None:
+            raise RuntimeError(f"the test fork server answered {chunks[sock.fileno()]!r} for "
+                               f"{argv}")
+        out, err = (_text(b"".join(chunks[fd])) for fd in (out_r, err_r))
+        return rc, out, err
+
+    def start(self, cwd: str, argv: list[str], env: dict[str, str], script: str | None = None,
+              session: bool = False) -> ForkedProcess:
+        """``python -m linkadapt ARGV`` (or ``python SCRIPT ARGV``) in the background."""
+        if not self.alive():
+            raise RuntimeError(f"the test fork server died: {self._log_tail()}")
+        return ForkedProcess(self.path, cwd, argv, env, script, session)
+
+
+def _text(data: bytes) -> str:
+    """As ``subprocess`` reads a pipe with ``text=True``: universal newlines."""
+    return data.decode().replace("\r\n", "\n").replace("\r", "\n")
+
+
+def _exit_code(answer: bytes) -> int | None:
+    """N of the server's ``exit N`` (after its ``pid N``), or None before it came."""
+    words = answer.decode().split()
+    if len(words) >= 2 and words[-2] == "exit":
+        return int(words[-1])
+    return None
+
+
+class ForkedProcess:
+    """A fork-server child in the background: ``subprocess.Popen(ARGS, stdout=PIPE,
+    stderr=PIPE, text=True)``'s ``pid``, ``returncode``, ``stdout``, ``stderr``, ``poll``,
+    ``wait``, ``communicate``, ``send_signal``, ``terminate`` and ``kill``.
+
+    ``pid`` is the child's own, so a signal reaches the process itself (it cannot be a reused
+    pid before the server reaped the child, and then ``returncode`` is known or the signal
+    finds no process). Its exit code comes from the server, its parent: negative for a signal,
+    as ``Popen`` has it. Dropping the handle while the child runs kills the child's group.
+    """
+
+    def __init__(self, server: str, cwd: str, argv: list[str], env: dict[str, str],
+                 script: str | None, session: bool) -> None:
+        self.args = [sys.executable, *([script] if script else ["-m", "linkadapt"]), *argv]
+        self.returncode: int | None = None
+        self.stdin = None
+        out_r, out_w = os.pipe()
+        err_r, err_w = os.pipe()
+        self._sock = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+        try:
+            self._sock.connect(server)
+            body = json.dumps({"cwd": str(cwd), "argv": argv, "env": env, "script": script,
+                               "session": session}).encode()
+            socket.send_fds(self._sock, [_HEADER.pack(len(body)) + body], [0, out_w, err_w])
+        except BaseException:
+            for fd in (out_r, err_r):
+                os.close(fd)
+            self._sock.close()
+            raise
+        finally:
+            for fd in (out_w, err_w):
+                os.close(fd)
+        self.stdout = open(out_r, encoding="utf-8")  # noqa: SIM115 (closed by communicate)
+        self.stderr = open(err_r, encoding="utf-8")  # noqa: SIM115
+        self._answer = b""
+        self._fds = (out_r, err_r)
+        self._read: dict[int, list[bytes]] = {out_r: [], err_r: []}
+        self._open = {out_r, err_r}
+        deadline = time.monotonic() + 180
+        while not self._answer.endswith(b"\n"):  # "pid N"
+            self._pump(deadline - time.monotonic())
+            if time.monotonic() > deadline:
+                raise RuntimeError("the test fork server never started the process")
+        self.pid = int(self._answer.split()[1])
+
+    def _pump(self, timeout: float) -> None:
+        """Read what the server said within ``timeout`` s (the exit code, once known)."""
+        if self.returncode is not None or self._sock.fileno() < 0:
+            return
+        ready, _, _ = select.select([self._sock], [], [], max(0.0, timeout))
+        if ready:
+            data = self._sock.recv(4096)
+            self._answer += data
+            rc = _exit_code(self._answer) if data else None
+            if not data and rc is None:
+                raise RuntimeError(f"the test fork server hung up on {self.args}")
+            if rc is not None:
+                self.returncode = rc
+                self._sock.close()
+
+    def poll(self) -> int | None:
+        self._pump(0)
+        return self.returncode
+
+    def wait(self, timeout: float | None = None) -> int:
+        deadline = None if timeout is None else time.monotonic() + timeout
+        while self.returncode is None:
+            left = 3600.0 if deadline is None else deadline - time.monotonic()
+            if left <= 0:
+                raise subprocess.TimeoutExpired(self.args, timeout)  # type: ignore[arg-type]
+            self._pump(min(left, 1.0))
+        return self.returncode
+
+    def communicate(self, input: str | None = None,  # noqa: A002 (Popen's name)
+                    timeout: float | None = None) -> tuple[str, str]:
+        """Both pipes to their end, then the exit; on a timeout what was read is kept for
+        the next call, as ``Popen`` does."""
+        if input:
+            raise ValueError("a forked process has no stdin pipe")
+        deadline = None if timeout is None else time.monotonic() + timeout
+        sel = selectors.DefaultSelector()
+        for fd in self._open:
+            sel.register(fd, selectors.EVENT_READ)
+        try:
+            while sel.get_map():
+                left = 3600.0 if deadline is None else deadline - time.monotonic()
+                if left <= 0:
+                    raise subprocess.TimeoutExpired(self.args, timeout)  # type: ignore[arg-type]
+                for key, _ in sel.select(min(left, 1.0)):
+                    data = os.read(key.fd, 65536)
+                    if data:
+                        self._read[key.fd].append(data)
+                    else:
+                        sel.unregister(key.fd)
+                        self._open.discard(key.fd)
+        finally:
+            sel.close()
+        self.wait(None if deadline is None else max(0.0, deadline - time.monotonic()))
+        out, err = (_text(b"".join(self._read[fd])) for fd in self._fds)
+        self.stdout.close()
+        self.stderr.close()
+        return out, err
+
+    def send_signal(self, sig: int) -> None:
+        if self.poll() is None:
+            try:
+                os.kill(self.pid, sig)
+            except ProcessLookupError:  # it ended meanwhile
+                pass
+
+    def terminate(self) -> None:
+        self.send_signal(signal.SIGTERM)
+
+    def kill(self) -> None:
+        self.send_signal(signal.SIGKILL)
+
+    def __enter__(self) -> ForkedProcess:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        for f in (self.stdout, self.stderr):
+            f.close()
+        self.wait()
 

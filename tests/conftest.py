@@ -1,11 +1,16 @@
 """Shared fixtures: the ``linkadapt`` CLI as a subprocess, and a PostgreSQL database per test.
 
-``run_cli`` / ``cli_in`` / ``cli_process`` calls in the default environment run in a child of
-this test process's fork server (tests/_forkcli.py), which saves each call the seconds of
-imports a fresh interpreter spends; tests/test_forkcli.py checks that such a call leaves what a
-fresh one leaves. ``start_cli`` (processes a test signals or kills) and calls with extra
-environment variables always start a fresh interpreter; ``LINKADAPT_TEST_FORK=0`` turns the
-server off.
+``run_cli`` / ``cli_in`` / ``cli_process`` calls and ``start_cli`` processes (the ones a test
+signals or kills, the kill-point script included) run in a child of this test process's fork
+server (tests/_forkcli.py), which saves each of them the seconds of imports a fresh interpreter
+spends; tests/test_forkcli.py checks that such a call leaves what a fresh one leaves. A call
+with an environment variable outside ``FORKABLE_ENV`` (one read at start-up or import, or one
+this file does not know) starts a fresh interpreter; ``LINKADAPT_TEST_FORK=0`` turns the server
+off.
+
+Temporary folders (``tmp_path`` and every temporary file of the CLI) are in memory when
+``/dev/shm`` is a tmpfs and ``TMPDIR`` is not set (``LINKADAPT_TEST_TMPFS=0`` keeps them on
+disk): see ``pytest_configure``.
 
 ``pg_url`` creates a fresh database on the server at ``LINKADAPT_TEST_PG`` (default
 ``postgresql://postgres@127.0.0.1:5432/test``) and drops it afterwards. Where the role may not
@@ -39,6 +44,40 @@ CliResult = tuple[int, str, str]
 KILLER = str(ROOT / "tests" / "hooks" / "killpoints.py")
 #: The folder whose ``sitecustomize`` stalls every trial's training (the ``stall`` fixture).
 HOOKS = ROOT / "tests" / "hooks"
+#: Variables a CLI call may get and still run in the fork server: the product reads them when
+#: it runs, not at import (the host name, the kill point), or the forked child does with them
+#: what start-up does (``PYTHONPATH`` = ``HOOKS``: their ``sitecustomize``, tests/_forkcli.py).
+FORKABLE_ENV = frozenset({"LINKADAPT_HOSTNAME", "KILL_AT", "KILL_NTH", "LINKADAPT_STALL_DIR",
+                          "LINKADAPT_STALL_RELEASE", "PYTHONPATH"})
+#: Free memory /dev/shm must have for the suite's temporary folders to go there.
+_TMPFS_MIN_FREE = 2 << 30
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    """Temporary folders in memory (a tmpfs), where ``TMPDIR`` is not set.
+
+    The suite's studies commit to SQLite and append to journals thousands of times, and every
+    commit waits for an fsync: milliseconds each on this machine's disk (over 20 ms when other
+    runs write too), nothing on a tmpfs. The tests check what the product writes and in which
+    order, never what survives a power cut, so memory changes no outcome. xdist's workers and
+    every CLI process inherit the variable; pytest numbers its folders per run there as in
+    /tmp, so concurrent runs do not meet.
+    """
+    if os.environ.get("TMPDIR") or os.environ.get("LINKADAPT_TEST_TMPFS", "1") == "0":
+        return
+    shm = Path("/dev/shm")
+    try:
+        with open("/proc/mounts") as f:
+            tmpfs = any(line.split()[1:3] == [str(shm), "tmpfs"] for line in f)
+        st = os.statvfs(shm)
+    except OSError:
+        return
+    if tmpfs and os.access(shm, os.W_OK) and st.f_bavail * st.f_frsize >= _TMPFS_MIN_FREE:
+        import tempfile
+
+        os.environ["TMPDIR"] = str(shm)
+        tempfile.tempdir = None  # gettempdir() reads TMPDIR again
+
 
 
 
@@ -76,16 +115,24 @@ def _fork_server() -> Any:
         return _FORK[0]
 
 
+def _forks(env: dict[str, str] | None) -> bool:
+    """Whether a call with these extra variables runs in the fork server."""
+    if os.environ.get("LINKADAPT_TEST_FORK", "1") == "0":
+        return False
+    env = env or {}
+    return set(env) <= FORKABLE_ENV and env.get("PYTHONPATH", str(HOOKS)) == str(HOOKS)
+
+
 def run_cli_in(cwd: Path, *args: str, env: dict[str, str] | None = None,
                timeout: float = 180) -> CliResult:
     """Run ``python -m linkadapt ARGS`` in ``cwd``; return (exit code, stdout, stderr).
 
-    A call in the default environment runs in a child of the fork server (tests/_forkcli.py:
-    the same process, minus seconds of imports); one with extra variables, or with
+    The call runs in a child of the fork server (tests/_forkcli.py: the same process, minus
+    seconds of imports); one with a variable outside ``FORKABLE_ENV``, or with
     ``LINKADAPT_TEST_FORK=0`` set, in a fresh interpreter.
     """
-    if not env and os.environ.get("LINKADAPT_TEST_FORK", "1") != "0":
-        return _fork_server().run(str(cwd), [str(a) for a in args], cli_env(), timeout)
+    if _forks(env):
+        return _fork_server().run(str(cwd), [str(a) for a in args], cli_env(env), timeout)
     p = subprocess.run(cli_command(*args), cwd=cwd, env=cli_env(env), capture_output=True,
                        text=True, timeout=timeout)
     return p.returncode, p.stdout, p.stderr
@@ -102,8 +149,17 @@ def start_cli_in(cwd: Path, *args: str, env: dict[str, str] | None = None,
                  argv: list[str] | None = None, new_session: bool = False) -> subprocess.Popen:
     """Start the CLI (or ``argv``) in the background, stdout and stderr captured as text.
 
-    ``new_session`` puts it in its own process group, so ``os.killpg`` reaches its workers.
+    ``new_session`` puts it in its own session and process group, so ``os.killpg`` reaches its
+    workers. The CLI, or ``argv`` = ``[sys.executable, KILLER, ...]``, runs in the fork server
+    (a ``ForkedProcess``: ``Popen``'s methods, the real pid, its own process group) when
+    ``_forks(env)``; any other ``argv`` in a fresh interpreter.
     """
+    script = None
+    if argv is not None and argv[:2] == [sys.executable, KILLER]:
+        script, args = KILLER, tuple(argv[2:])
+    if (argv is None or script) and _forks(env):
+        return _fork_server().start(str(cwd), [str(a) for a in args], cli_env(env),
+                                    script=script, session=new_session)
     return subprocess.Popen(argv or cli_command(*args), cwd=cwd, env=cli_env(env),
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             start_new_session=new_session)

@@ -3,7 +3,6 @@
 import json
 import os
 import subprocess
-import sys
 
 from conftest import cli_process
 
@@ -54,14 +53,16 @@ BAD = [
 
 def test_bad_input_one_line_error():
     """Each bad input: exactly one line on stderr, no traceback, non-zero exit (run in parallel)."""
-    procs = []
-    for args in BAD:
+    from concurrent.futures import ThreadPoolExecutor
+
+    def one(args: list[str]) -> subprocess.CompletedProcess:
         extra = [] if "--episodes" in args else ["--episodes", "2", "--steps", "5"]
-        cmd = [sys.executable, "-m", "linkadapt", "evaluate", *args, *extra]
-        procs.append(subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                                      text=True))
+        return _cli("evaluate", *args, *extra)
+
+    with ThreadPoolExecutor(max_workers=4) as pool:
+        procs = list(pool.map(one, BAD))
     for args, proc in zip(BAD, procs, strict=True):
-        out, err = proc.communicate(timeout=120)
+        out, err = proc.stdout, proc.stderr
         assert proc.returncode != 0, args
         lines = err.strip().splitlines()
         assert len(lines) == 1, (args, err)

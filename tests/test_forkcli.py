@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import json
+import os
 import socket
 import subprocess
+import sys
 from pathlib import Path
 
 import optuna
@@ -78,3 +80,51 @@ def test_the_server_outlives_a_timeout_and_a_caller_that_hangs_up(tmp_path):
         s.connect(server.path)
     rc, out, err = server.run(str(tmp_path), ["--version"], cli_env(), 60)
     assert rc == 0 and out.startswith("linkadapt") and server.alive(), err
+
+
+def test_a_started_kill_point_run_dies_and_leaves_what_a_fresh_one_does(tmp_path, start_cli):
+    """``start_cli(argv=[python, KILLER, ...])`` forks: the same death (-9), the same trials
+    and files as the script in a fresh interpreter, and its pid is the CLI's own."""
+    from conftest import KILLER, _forks
+
+    assert _forks({"KILL_AT": "x", "KILL_NTH": "1"})
+    run = ["run", "--storage", "sqlite:///{d}/s.db", "--results", "{d}/res", "--study", "s",
+           "--algo", "fbl-la", "--trials", "2", "--test-episodes", "5", "--set",
+           "episode_slots=20", "--no-progress"]
+    env = {"KILL_AT": "after-rename", "KILL_NTH": "2"}
+    seen = []
+    for how in ("fork", "fresh"):
+        d = tmp_path / how
+        d.mkdir()
+        argv = [a.replace("{d}", str(d)) for a in run]
+        if how == "fork":
+            p = start_cli(argv=[sys.executable, KILLER, *argv], env=env)
+            assert type(p).__name__ == "ForkedProcess"
+        else:
+            p = subprocess.Popen([sys.executable, KILLER, *argv], cwd=d, env=cli_env(env),
+                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        out, err = p.communicate(timeout=120)
+        trials = optuna.load_study(study_name="s", storage=f"sqlite:///{d / 's.db'}").trials
+        assert all(t.user_attrs[WORKER_ATTR].endswith(f":{p.pid}") for t in trials)
+        files = sorted(str(f.relative_to(d)) for f in d.rglob("*")
+                       if f.is_file() and f.parent.name != ".artifacts")
+        seen.append((p.returncode, out, err.replace(str(d), "{d}"),
+                     [t.state.name for t in trials], files))
+    assert seen[0] == seen[1] and seen[0][0] == -9 and seen[0][3] == ["COMPLETE", "RUNNING"]
+
+
+def test_a_started_process_runs_the_stall_hook_and_takes_signals(tmp_path, start_cli, stall):
+    """The ``stall`` hook's ``PYTHONPATH`` reaches a forked child as start-up would give it
+    (its ``sitecustomize`` runs), and ``poll``, ``kill`` and ``wait`` act as ``Popen``'s."""
+    env, wait = stall()
+    p = start_cli("run", "--storage", f"sqlite:///{tmp_path / 's.db'}", "--algo", "ql",
+                  "--trials", "1", "--train-episodes", "1", "--test-episodes", "2", "--set",
+                  "episode_slots=20", "--no-progress", env=env, new_session=True)
+    assert type(p).__name__ == "ForkedProcess" and os.getpgid(p.pid) == p.pid
+    wait(1, p)
+    (mark,) = (tmp_path / "_stalled").iterdir()
+    assert mark.name == f"train-ql-{p.pid}" and p.poll() is None
+    p.kill()
+    assert p.wait(timeout=30) == -9 and p.poll() == -9
+    out, err = p.communicate(timeout=30)
+    assert (out, err) == ("", "")

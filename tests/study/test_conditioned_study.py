@@ -6,14 +6,13 @@ from __future__ import annotations
 import json
 import os
 import queue
-import subprocess
 import sys
 import threading
 from pathlib import Path
 
 import optuna
 import pytest
-from conftest import KILLER, cli_env
+from conftest import KILLER
 
 from linkadapt.study.agents._conditioned import AGENT_FILE, SHARED_DIR
 from linkadapt.study.artifacts._folder import COMPLETE_MARKER
@@ -151,7 +150,7 @@ def test_conditioned_options_are_refused_on_a_per_trial_study(tmp_path, run_cli)
 
 @pytest.mark.parametrize("point", ["shared-before-rename",
                                    pytest.param("shared-after-publish", marks=pytest.mark.slow)])
-def test_kill_while_the_agent_is_written(tmp_path, study_name, run_cli, load_trials,
+def test_kill_while_the_agent_is_written(tmp_path, study_name, run_cli, start_cli, load_trials,
                                          check_exact, point):
     """Killed with the agent flushed but not in place, or in place before any trial: no trial
     ever loads it half-made, and the next run completes the study (rebuilding the agent, or
@@ -159,10 +158,9 @@ def test_kill_while_the_agent_is_written(tmp_path, study_name, run_cli, load_tri
     db, res = f"sqlite:///{tmp_path / 's.db'}", tmp_path / "res"
     folder = res / study_name
     env = {"KILL_AT": point, "KILL_NTH": "1"}
-    p = subprocess.run([sys.executable, KILLER, *_args(db, res, study_name, 2)],
-                       cwd=tmp_path, env=cli_env(env), capture_output=True, text=True,
-                       timeout=180)
-    assert p.returncode == -9, p.stderr
+    p = start_cli(argv=[sys.executable, KILLER, *_args(db, res, study_name, 2)], env=env)
+    _, err = p.communicate(timeout=180)
+    assert p.returncode == -9, err
     assert not load_trials(db, study_name), "a trial started before the agent was complete"
     kept = None
     if point == "shared-after-publish":

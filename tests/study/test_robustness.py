@@ -2,9 +2,6 @@
 
 from __future__ import annotations
 
-import subprocess
-import sys
-
 from linkadapt.envs import (
     episode_seeds,
     feasibility_edge,
@@ -36,8 +33,7 @@ def test_every_cell_is_the_policy_of_its_training_edge_run_on_the_test_slots() -
     assert text.count("infeasible") == sum(not c.feasible for c in cells)
 
 
-def test_cli_refuses_an_unknown_scenario_in_one_line() -> None:
-    r = subprocess.run([sys.executable, "-m", "linkadapt", "robustness", "--scenario", "blok"],
-                       capture_output=True, text=True, timeout=120)
-    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1
-    assert "unknown scenario 'blok'" in r.stderr and "did you mean 'block'" in r.stderr
+def test_cli_refuses_an_unknown_scenario_in_one_line(run_cli) -> None:
+    rc, _, err = run_cli("robustness", "--scenario", "blok", timeout=120)
+    assert rc == 2 and len(err.strip().splitlines()) == 1
+    assert "unknown scenario 'blok'" in err and "did you mean 'block'" in err

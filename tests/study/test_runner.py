@@ -204,15 +204,13 @@ def test_failing_trial_is_stored_as_fail_and_study_goes_on(tmp_path: Path, monke
     assert res.counts["complete"] == 1
 
 
-def test_sigkill_mid_trial_then_resume(tmp_path: Path, stall) -> None:
+def test_sigkill_mid_trial_then_resume(tmp_path: Path, stall, start_cli) -> None:
     """Killed at a known point (a stalled training), not after a guessed sleep."""
     args = ["run", "--algo", "ql", "--trials", "2", "--storage", f"sqlite:///{tmp_path}/s.db",
             "--results", str(tmp_path / "res"), "--train-episodes", "40",
             "--test-episodes", "10", "--set", "episode_slots=500", "--no-progress"]
     hook_env, wait = stall()
-    env = {**os.environ, **hook_env}
-    p = subprocess.Popen([sys.executable, "-m", "linkadapt", *args], cwd=tmp_path, env=env,
-                         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    p = start_cli(*args, env=hook_env)
     storage = f"sqlite:///{tmp_path}/s.db"
     wait(1, p)
     p.send_signal(signal.SIGKILL)
