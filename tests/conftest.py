@@ -260,6 +260,45 @@ def pg_url(uid: str) -> str:
         con.close()
 
 
+# --- real trained studies shared by modules: built once per worker ----------------------
+
+#: Modules whose tests share a session fixture (the value names it), so the scheduler
+#: (``pytest_xdist_make_scheduler``) keeps them on one xdist worker: it builds it once.
+SHARED_SCOPES = {
+    "tests/study/test_rejudge.py": "sac_block_seeds",
+    "tests/study/test_scenarios_doc.py": "sac_block_seeds",
+}
+
+
+def pytest_xdist_make_scheduler(config: pytest.Config, log: Any) -> Any:
+    """``--dist loadscope`` (one module on one worker, so its module-scoped fixtures are built
+    once) with the modules of ``SHARED_SCOPES`` in one scope each."""
+    if config.getoption("dist", None) != "loadscope":
+        return None
+    from xdist.scheduler import LoadScopeScheduling
+
+    class SharedScopes(LoadScopeScheduling):
+        def _split_scope(self, nodeid: str) -> str:
+            module = nodeid.split("::", 1)[0]
+            return SHARED_SCOPES.get(module) or super()._split_scope(nodeid)
+
+    return SharedScopes(config, log)
+
+
+@pytest.fixture(scope="session")
+def sac_block_seeds(tmp_path_factory: pytest.TempPathFactory) -> tuple[str, Path]:
+    """(storage URL, root) of tests/study/_seeded.py's two conditioned SAC seed studies of the
+    scenario plan on block fading: every test that reads them, in any module of
+    ``SHARED_SCOPES``, reads one build. No test changes their storage or their results
+    folder (a test that would makes its own)."""
+    if str(ROOT / "tests" / "study") not in sys.path:
+        sys.path.insert(0, str(ROOT / "tests" / "study"))
+    from _seeded import seed_sac_block
+
+    root = tmp_path_factory.mktemp("sac-block-seeds")
+    return seed_sac_block(root), root
+
+
 # --- study checks shared by tests/study, as fixtures: ``load_trials``, ``check_exact`` ---
 
 FEASIBLE_FRACTION = 0.9  # the default scenario's; tests here keep it

@@ -9,7 +9,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from _seeded import seed_sac_block
 
 from linkadapt.envs import episode_seeds, formulation, scenario_config, simulate
 from linkadapt.envs._batch import VALIDATION_STREAM
@@ -39,10 +38,10 @@ def small(monkeypatch: pytest.MonkeyPatch) -> None:
 
 
 @pytest.fixture(scope="module")
-def seeded(tmp_path_factory: pytest.TempPathFactory) -> tuple[str, Path]:
-    """Two seeds of conditioned SAC on block fading, 20 ω1 points, 20 test slots."""
-    root = tmp_path_factory.mktemp("rejudge")
-    return seed_sac_block(root), root
+def seeded(sac_block_seeds: tuple[str, Path]) -> tuple[str, Path]:
+    """Two seeds of conditioned SAC on block fading, 20 ω1 points, 20 test episodes (built
+    once for this module and test_scenarios_doc: conftest's ``sac_block_seeds``)."""
+    return sac_block_seeds
 
 
 def test_a_judged_file_round_trips(tmp_path: Path) -> None:

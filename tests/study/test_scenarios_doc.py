@@ -9,7 +9,6 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
-from _seeded import seed_sac_block
 from scipy import stats
 
 from linkadapt.envs import formulation, scenario_config
@@ -121,10 +120,10 @@ def test_backend_and_history_plans_twin_the_scenario_plan() -> None:
 
 
 @pytest.fixture(scope="module")
-def seeded(tmp_path_factory: pytest.TempPathFactory) -> tuple[str, Path]:
-    """Two seeds of conditioned SAC on the paper's block fading, 3 ω1 points, 20 test slots."""
-    root = tmp_path_factory.mktemp("scen")
-    return seed_sac_block(root), root
+def seeded(sac_block_seeds: tuple[str, Path]) -> tuple[str, Path]:
+    """Two seeds of conditioned SAC on the paper's block fading, 20 ω1 points, 20 test
+    episodes (built once for this module and test_rejudge: conftest's ``sac_block_seeds``)."""
+    return sac_block_seeds
 
 
 def _scores(edges: list[float | None]) -> list:
