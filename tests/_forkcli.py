@@ -63,10 +63,16 @@ def _read_exact(sock: socket.socket, n: int, first: bytes = b"") -> bytes:
     return bytes(data)
 
 
-def _preload() -> dict[str, str]:
-    """Import ``PRELOAD``; return the environment variables that sets (XLA's one-thread flag,
-    which ``sbx_classes`` writes): a child gets them back as defaults, as a fresh process that
-    loads SBX gets them. The BLAS thread counts are the child's own ``main`` to set."""
+def _preload(folder: str) -> dict[str, str]:
+    """Import ``PRELOAD`` and open an SQLite storage once (in ``folder``); return the
+    environment variables that sets (XLA's one-thread flag, which ``sbx_classes`` writes): a
+    child gets them back as defaults, as a fresh process that loads SBX gets them. The BLAS
+    thread counts are the child's own ``main`` to set.
+
+    The first RDB storage a process opens loads Alembic's migration scripts and sets up
+    SQLAlchemy's mappers: 0.25 s of CPU that every child opening a storage would pay again.
+    Opened here, then disposed (no connection, no thread left to fork), it is paid once.
+    """
     import importlib
 
     before = dict(os.environ)
@@ -81,6 +87,11 @@ def _preload() -> dict[str, str]:
         sbx_classes()
     except Exception:  # no SBX installed: its tests skip or fail on their own
         pass
+    from linkadapt.study.storage import open_storage
+
+    storage = open_storage(f"sqlite:///{os.path.join(folder, 'warm-up.db')}")
+    storage.engine.dispose()
+    del storage
     return {k: v for k, v in os.environ.items() if before.get(k) != v}
 
 
@@ -93,7 +104,7 @@ def serve(path: str) -> int:
     once it has its process group, the server ``exit N`` once the child ended. ``kill`` from
     the caller, or the caller hanging up before that, kills the child's process group.
     """
-    defaults = _preload()
+    defaults = _preload(os.path.dirname(path))
     # A child's interpreter shutdown would otherwise collect (so touch, so copy) every object
     # the preload made: two seconds a call. Frozen, they are left alone.
     gc.collect()

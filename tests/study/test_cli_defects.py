@@ -32,20 +32,27 @@ def test_a_mistyped_algorithm_gets_the_closest_name(tmp_path: Path, typed: str) 
     assert f"unknown algorithm '{typed}'" in r.stderr and "did you mean 'sac'?" in r.stderr
 
 
-def test_sb3_training_leaves_no_temporary_log_folder(tmp_path: Path) -> None:
-    """SB3 makes tempdir/SB3-<time> per learn() when no logger is set; ours sets one."""
-    code = """
-import gymnasium as gym
-from linkadapt.envs import InXLinkEnv, formulation
-from linkadapt.study.agents import ALGORITHMS, build_model
-for algo in ("sac", "ppo"):
-    model = build_model(algo, InXLinkEnv(formulation("aligned")), ALGORITHMS[algo].aligned, 0, 64)
-    model.learn(total_timesteps=64)
-"""
-    env = {**os.environ, "TMPDIR": str(tmp_path)}
-    r = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
-                       timeout=300)
-    assert r.returncode == 0, r.stderr
+def test_sb3_training_leaves_no_temporary_log_folder(tmp_path: Path,
+                                                    monkeypatch: pytest.MonkeyPatch) -> None:
+    """SB3 makes tempdir/SB3-<time> per learn() when no logger is set; ours sets one.
+
+    SB3 asks ``tempfile.gettempdir()`` when ``learn`` sets up its logger, so this process's
+    temporary folder, pointed here, is where a folder would appear. 16 steps: past SAC's
+    learning start (a gradient step, its logger records) and one PPO rollout of its 16.
+    """
+    import tempfile
+
+    from linkadapt.envs import InXLinkEnv, formulation
+    from linkadapt.study.agents import ALGORITHMS, build_model
+
+    monkeypatch.setenv("TMPDIR", str(tmp_path))
+    monkeypatch.setattr(tempfile, "tempdir", None)  # gettempdir() reads TMPDIR again
+    assert tempfile.gettempdir() == str(tmp_path)
+    for algo in ("sac", "ppo"):
+        model = build_model(algo, InXLinkEnv(formulation("aligned")), ALGORITHMS[algo].aligned,
+                            0, 16)
+        model.learn(total_timesteps=16)
+        assert model.num_timesteps == 16 and (algo != "sac" or model._n_updates > 0)
     assert list(tmp_path.glob("SB3-*")) == []
 
 

@@ -15,7 +15,9 @@ import pytest
 
 from linkadapt.study.run._pruning import dominates, median_prune, runs_at
 
-ARGS = ["--train-episodes", "4", "--test-episodes", "3", "--set", "episode_slots=50",
+# 100 training steps, one validation run at step 100: past the warmup (a third, 33) and the
+# step every trial reaches, the least that exercises pruning.
+ARGS = ["--train-episodes", "2", "--test-episodes", "3", "--set", "episode_slots=50",
         "--no-progress", "--eval-freq", "100", "--eval-episodes", "2"]
 
 
@@ -104,7 +106,7 @@ def test_a_dominated_trial_is_pruned_and_never_counted(run_cli, tmp_path: Path) 
     assert pruned and len(study.trials) == 3 + len(pruned)
     for t in pruned:
         assert t.values is None and not t.system_attrs.get("constraints")
-        assert t.user_attrs["pruned_at_step"] == 100  # the first run after the warmup (66)
+        assert t.user_attrs["pruned_at_step"] == 100  # the first run after the warmup (33)
         assert [r[0] for r in t.user_attrs["validation"]] == [100]
         assert not (res / "p" / f"trial-{t.number}").exists()  # nothing placed
     assert "3/4 complete" in out and f"{len(pruned)} pruned" in out
