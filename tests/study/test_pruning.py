@@ -16,7 +16,9 @@ import pytest
 from linkadapt.study.run._pruning import dominates, median_prune, runs_at
 from linkadapt.study.storage import trial_attrs
 
-ARGS = ["--train-episodes", "4", "--test-episodes", "3", "--set", "episode_slots=50",
+# 100 training steps, one validation run at step 100: past the warmup (a third, 33) and the
+# step every trial reaches, the least that exercises pruning.
+ARGS = ["--train-episodes", "2", "--test-episodes", "3", "--set", "episode_slots=50",
         "--no-progress", "--eval-freq", "100", "--eval-episodes", "2"]
 
 
@@ -105,7 +107,7 @@ def test_a_dominated_trial_is_pruned_and_never_counted(run_cli, tmp_path: Path) 
     assert pruned and len(study.trials) == 3 + len(pruned)
     for t in pruned:
         assert t.values is None and not t.system_attrs.get("constraints")
-        assert trial_attrs(t)["pruned_at_step"] == 100  # the first run after the warmup (66)
+        assert trial_attrs(t)["pruned_at_step"] == 100  # the first run after the warmup (33)
         assert [r[0] for r in trial_attrs(t)["validation"]] == [100]
         assert not (res / "p" / f"trial-{t.number}").exists()  # nothing placed
     assert "3/4 complete" in out and f"{len(pruned)} pruned" in out
