@@ -105,7 +105,7 @@ def test_a_started_kill_point_run_dies_and_leaves_what_a_fresh_one_does(tmp_path
                                  stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         out, err = p.communicate(timeout=120)
         trials = optuna.load_study(study_name="s", storage=f"sqlite:///{d / 's.db'}").trials
-        assert all(t.user_attrs[WORKER_ATTR].endswith(f":{p.pid}") for t in trials)
+        assert all(trial_attrs(t)[WORKER_ATTR].endswith(f":{p.pid}") for t in trials)
         files = sorted(str(f.relative_to(d)) for f in d.rglob("*")
                        if f.is_file() and f.parent.name != ".artifacts")
         seen.append((p.returncode, out, err.replace(str(d), "{d}"),
@@ -127,4 +127,5 @@ def test_a_started_process_runs_the_stall_hook_and_takes_signals(tmp_path, start
     p.kill()
     assert p.wait(timeout=30) == -9 and p.poll() == -9
     out, err = p.communicate(timeout=30)
-    assert (out, err) == ("", "")
+    # run announces the storage it creates, and nothing else reaches the terminal
+    assert out == "" and err == f"linkadapt: creating new storage {tmp_path / 's.db'}\n"

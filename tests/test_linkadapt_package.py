@@ -130,3 +130,13 @@ def test_the_wheel_holds_linkadapt_alone(tmp_path: Path) -> None:
     top = [n for n in (ZipFile(wheel).read(n).decode() for n in names
                        if n.endswith("top_level.txt"))]
     assert all(t.split() == ["linkadapt"] for t in top)
+
+
+def test_the_installed_package_says_its_license_and_authors() -> None:
+    """`pip show linkadapt` names its license and authors, and the license text ships."""
+    from importlib.metadata import metadata
+
+    md = metadata("linkadapt")
+    assert md["License-Expression"] == "MIT"
+    assert "linkadapt developers" in (md["Author"] or md["Author-email"] or "")
+    assert (ROOT / "LICENSE").read_text().startswith("MIT License")

@@ -73,7 +73,16 @@ def test_a_builder_whose_lock_was_taken_over_stores_nothing(any_storage, study_n
     a = Lease(study, tmp_path / "res", 1, 3600)
     assert a.take() is None
     monkeypatch.delenv("LINKADAPT_HOSTNAME")
-    b = Lease(study, tmp_path / "res", 1, 0.001)  # A's last beat is older than this
+    # B's clock runs a minute ahead: A's last beat is older than B's grace whatever the speed
+    # of the storage (on a tmpfs both takes can fall in the same millisecond)
+    import time as real
+    import types
+
+    from linkadapt.study.agents import _lock
+
+    monkeypatch.setattr(_lock, "time", types.SimpleNamespace(
+        time=lambda: real.time() + 60.0, monotonic=real.monotonic))
+    b = Lease(study, tmp_path / "res", 1, 0.001)
     assert b.take() is None
     assert not a.publish({"model.zip": "a"}) and not a.holds()
     assert shared_hashes(study) is None
