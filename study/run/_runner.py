@@ -143,6 +143,25 @@ def _tell(message: str) -> None:
     print(f"linkadapt: {message}", file=sys.stderr, flush=True)
 
 
+def _open_and_claim(cfg: StudyConfig, folder: Path, notify: Callable[[str], None]
+                    ) -> optuna.Study:
+    """The run's study, opened (or created) once its results folder is known to be free for
+    it, and the folder then claimed; what the user should know is told on the way."""
+    # Before the study is opened (or created): a folder of another storage's study is refused
+    # with nothing written, in either storage; the claim itself waits for the storage to open.
+    identity = storage_identity(cfg.storage)
+    before = existing_study(cfg)
+    claim_folder(folder, cfg.study_name, identity, before.token, before.trials, write=False)
+    if before.new_storage:
+        notify(f"creating new storage {storage_file(cfg.storage) or redact(cfg.storage)}")
+    study = open_study(cfg)
+    note = version_note(study)
+    if note:
+        notify(note)
+    claim_folder(folder, cfg.study_name, identity, study_token(study), before.trials)
+    return study
+
+
 def run_study(cfg: StudyConfig, callbacks: Sequence[Callback] = (),
               notify: Callable[[str], None] = _tell) -> StudyResult:
     """Run (or resume) the study until ``cfg.target`` trials are complete.
@@ -156,18 +175,7 @@ def run_study(cfg: StudyConfig, callbacks: Sequence[Callback] = (),
     cfg.validate()
     _check_results_writable(Path(cfg.results))
     folder = Path(cfg.results) / cfg.study_name
-    # Before the study is opened (or created): a folder of another storage's study is refused
-    # with nothing written, in either storage; the claim itself waits for the storage to open.
-    identity = storage_identity(cfg.storage)
-    before = existing_study(cfg)
-    claim_folder(folder, cfg.study_name, identity, before.token, before.trials, write=False)
-    if before.new_storage:
-        notify(f"creating new storage {storage_file(cfg.storage) or redact(cfg.storage)}")
-    study = open_study(cfg)
-    note = version_note(study)
-    if note:
-        notify(note)
-    claim_folder(folder, cfg.study_name, identity, study_token(study), before.trials)
+    study = _open_and_claim(cfg, folder, notify)
     recover(study, folder, cfg.grace_period)
     left = cfg.target - count_states(study)["complete"]
     if cfg.agent == "conditioned" and left > 0:

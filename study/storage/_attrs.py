@@ -4,8 +4,8 @@ Optuna's CLI (``optuna studies``, ``optuna trials``) and its dashboard print use
 whole, one study or trial a line. So user attributes hold only the short keys a user filters
 on: a study's algorithm, scenario, formulation, agent and seed (:data:`STUDY_FILTER_KEYS`), a
 trial's feasibility (:data:`TRIAL_USER_KEYS`). Everything else, the study's configuration, its
-creation token, its shared agent's hashes, a trial's metrics, artifact hashes and bookkeeping,
-is a system attribute named ``linkadapt:KEY``.
+creation token, its shared agent's hashes and its per-trial actors' hashes, a trial's metrics,
+artifact hashes and bookkeeping, is a system attribute named ``linkadapt:KEY``.
 
 Studies written before this layout (layout 1) kept all of it in user attributes. Every read
 here looks at the system attribute first and at the user attribute second, so both layouts,
