@@ -104,7 +104,8 @@ def learners_difference(a: np.ndarray, b: np.ndarray,
     each add their own variance, the episodes are paired. Degrees of freedom are capped at
     the smaller seed count less one, as in the one-learner interval."""
     x, y = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
-    _check(x, y[0] if y.ndim == 2 else None)
+    _check(x, None)
+    _check(y, x[0])  # both (seeds, episodes), on the same episodes
     sa, sb = x.mean(axis=1), y.mean(axis=1)
     ep = x.mean(axis=0) - y.mean(axis=0)
     va = float(sa.var(ddof=1)) / sa.size if sa.size > 1 else 0.0

@@ -100,16 +100,21 @@ def _up_to_date(path: Path, recorded: object) -> bool:
         sha256_bytes(path.read_bytes()) == recorded
 
 
+def _read_meta(path: Path) -> tuple[dict[str, Any], str, dict[str, Any]]:
+    """A model's ``agent.json`` or ``trial.json``: (the whole file, algorithm,
+    hyperparameters), or a one-line error naming the file."""
+    try:
+        meta = json.loads(path.read_text())
+        return meta, str(meta["algo"]), dict(meta["hyperparameters"])
+    except (OSError, ValueError, KeyError, TypeError) as e:
+        raise LinkadaptError(f"{path} is unreadable or incomplete ({e})") from None
+
+
 def write_shared_actor(folder: Path, study: Any) -> bool:
     """Write the actor file of the shared agent in ``folder`` and record its hash with the
     study's other agent hashes. False when it is there already with its recorded hash."""
     stored = shared_hashes(study) or {}
-    try:
-        d = json.loads((folder / "agent.json").read_text())
-        algo, hp = str(d["algo"]), dict(d["hyperparameters"])
-    except (OSError, ValueError, KeyError, TypeError) as e:
-        raise LinkadaptError(f"{folder / 'agent.json'} is unreadable or incomplete "
-                             f"({e})") from None
+    _, algo, hp = _read_meta(folder / "agent.json")
     name = actor_file_name(hp)
     if _up_to_date(folder / name, stored.get(name)):
         return False
@@ -125,12 +130,7 @@ def write_trial_actor(folder: Path, study: Any, number: int, hashes: dict[str, s
     """Write the actor file of per-trial model ``folder/model.zip`` (trial ``number``, whose
     stored artifact hashes are ``hashes``) and record its hash in ``TRIAL_ACTORS_ATTR``. False
     when it is there already with its recorded hash."""
-    try:
-        meta = json.loads((folder / "trial.json").read_text())
-        algo, hp = str(meta["algo"]), dict(meta["hyperparameters"])
-    except (OSError, ValueError, KeyError, TypeError) as e:
-        raise LinkadaptError(f"{folder / 'trial.json'} is unreadable or incomplete "
-                             f"({e})") from None
+    meta, algo, hp = _read_meta(folder / "trial.json")
     if meta.get("study") != study.study_name or meta.get("number") != number:
         raise LinkadaptError(f"{folder} holds trial {meta.get('number')} of study "
                              f"'{meta.get('study')}', not trial {number} of '{study.study_name}'")

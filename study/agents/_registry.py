@@ -202,11 +202,20 @@ def hyperparameter_names(spec: AlgoSpec) -> set[str]:
     return names
 
 
-def parse_hyperparams(spec: AlgoSpec, items: Sequence[str]) -> dict[str, Any]:
-    """``KEY=VALUE`` overrides, checked against :func:`hyperparameter_names`; values are Python
-    literals (``1e-3``, ``128``, ``[64, 64]``, ``True``) or else plain strings (``auto``)."""
+def literal_value(text: str) -> Any:
+    """A ``--hyperparams`` value: a Python literal (``1e-3``, ``128``, ``[64, 64]``, ``True``)
+    or else the plain string (``auto``)."""
     import ast
 
+    try:
+        return ast.literal_eval(text.strip())
+    except (ValueError, SyntaxError):
+        return text.strip()
+
+
+def parse_hyperparams(spec: AlgoSpec, items: Sequence[str]) -> dict[str, Any]:
+    """``KEY=VALUE`` overrides, checked against :func:`hyperparameter_names`; values as
+    :func:`literal_value` reads them."""
     if not items:
         return {}
     if spec.kind == "reference":
@@ -221,9 +230,6 @@ def parse_hyperparams(spec: AlgoSpec, items: Sequence[str]) -> dict[str, Any]:
         if key not in known:
             raise LinkadaptError(f"{spec.name} has no hyperparameter '{key}'"
                                  f"{did_you_mean(key, sorted(known))}")
-        try:
-            out[key] = ast.literal_eval(text.strip())
-        except (ValueError, SyntaxError):
-            out[key] = text.strip()
+        out[key] = literal_value(text)
         check_value(key, out[key])  # before any study exists: one line, nothing written
     return out

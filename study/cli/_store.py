@@ -18,26 +18,28 @@ def _kb(paths: list[Path]) -> str:
     return f"{sum(p.stat().st_size for p in paths) / 1024:.0f} KB"
 
 
+def _report_writes(done: object, what: str, kept_size: bool) -> int:
+    """The one summary ``actors`` and ``tables`` print: written, kept, skipped."""
+    kept = f" ({_kb(done.kept)})" if kept_size else ""  # type: ignore[attr-defined]
+    print(f"{len(done.written)} {what} written ({_kb(done.written)}), "  # type: ignore[attr-defined]
+          f"{len(done.kept)} kept as they were{kept}")  # type: ignore[attr-defined]
+    for s in done.skipped:  # type: ignore[attr-defined]
+        print(f"  nothing to write for {s}")
+    return 0
+
+
 def cmd_actors(a: argparse.Namespace) -> int:
     from linkadapt.study.evidence._store_actors import write_actors
 
-    done = write_actors(a.storage, a.results, a.plan, tuple(a.study or ()), eta_printer())
-    print(f"{len(done.written)} actor file(s) written ({_kb(done.written)}), "
-          f"{len(done.kept)} kept as they were")
-    for s in done.skipped:
-        print(f"  nothing to write for {s}")
-    return 0
+    return _report_writes(write_actors(a.storage, a.results, a.plan, tuple(a.study or ()),
+                                       eta_printer()), "actor file(s)", kept_size=False)
 
 
 def cmd_tables(a: argparse.Namespace) -> int:
     from linkadapt.study.evidence._store_tables import write_tables
 
-    done = write_tables(a.storage, a.results, a.plan, tuple(a.study or ()), eta_printer())
-    print(f"{len(done.written)} study table(s) written ({_kb(done.written)}), "
-          f"{len(done.kept)} kept as they were ({_kb(done.kept)})")
-    for s in done.skipped:
-        print(f"  nothing to write for {s}")
-    return 0
+    return _report_writes(write_tables(a.storage, a.results, a.plan, tuple(a.study or ()),
+                                       eta_printer()), "study table(s)", kept_size=True)
 
 
 def cmd_pack(a: argparse.Namespace) -> int:

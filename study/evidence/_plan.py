@@ -65,16 +65,9 @@ def _learner_key(meta: Mapping[str, Any]) -> tuple:
 def _literal_hyperparams(pairs: tuple[str, ...]) -> dict[str, Any]:
     """``KEY=VALUE`` pairs as ``hp_overrides`` stores them, without importing the learner
     (SBX's JAX) to check their names: a plan's are checked when its studies run."""
-    import ast
+    from linkadapt.study.agents._registry import literal_value
 
-    out: dict[str, Any] = {}
-    for pair in pairs:
-        key, _, value = pair.partition("=")
-        try:
-            out[key.strip()] = ast.literal_eval(value.strip())
-        except (ValueError, SyntaxError):
-            out[key.strip()] = value.strip()
-    return out
+    return {k.strip(): literal_value(v) for k, _, v in (p.partition("=") for p in pairs)}
 
 
 @cache

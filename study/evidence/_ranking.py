@@ -96,13 +96,13 @@ def ranking_lines(rows: list[RankRow]) -> list[str]:
     return out + [""]
 
 
-def ranking_section(results: list[ScenarioVerdicts]) -> list[str]:
-    """The doc's section: the ranking plan's learners ranked on each of its scenarios."""
+def ranking_section(results: list[ScenarioVerdicts],
+                    planned: dict[tuple[str, str], int]) -> list[str]:
+    """The doc's section: the ranking plan's learners ranked on each of its scenarios;
+    ``planned``: (scenario, label) -> seeds the plans train there."""
     from ._plan import load_plan_file
-    from ._planfile import expand
 
     plan = load_plan_file("ranking")
-    studies = expand(plan, "sqlite:///unused.db", "r")
     learners = {label: lr.algo for label, lr in plan.learners.items()}
     scenarios = [s for ph in plan.phases for s in ph.scenarios if s is not None]
     out = ["## The paper's ranking", "",
@@ -116,9 +116,8 @@ def ranking_section(results: list[ScenarioVerdicts]) -> list[str]:
            "compares).", ""]
     for name in dict.fromkeys(scenarios):
         r = next((x for x in results if x.name == name), None)
-        planned = {label: sum(p.learner == label and p.label.endswith(f"/{name}")
-                              for p in studies) for label in learners}
+        seeds = {label: planned.get((name, label), 0) for label in learners}
         if r is not None:
             out += [f"**{name}**", "", *ranking_lines(ranking(r, learners, dict(plan.paper),
-                                                               {}, planned))]
+                                                               {}, seeds))]
     return out

@@ -15,16 +15,18 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from linkadapt.envs import ScenarioConfig
 from linkadapt.study.core import LinkadaptError
-from linkadapt.study.storage import open_studies
+from linkadapt.study.storage import count_states, open_studies
 
 from ._plan import SCENARIO_ORDER, seed_plans
 from ._protocol import REFERENCES, is_judged, judge_agent, judge_reference, judge_trials, save
 
 if TYPE_CHECKING:
+    import optuna
+
     from ._verdicts_info import ScenarioVerdicts
 
 #: Learners in the order they are judged: the history learners and the best memoryless one
@@ -64,7 +66,7 @@ def tasks(url: str, results: str, scenarios: Sequence[str] = SCENARIO_ORDER,
         if ls is None or (labels and label not in labels):
             continue
         per_trial = p.config.agent != "conditioned"
-        if per_trial and _complete_trials(ls.study) < p.config.target:
+        if per_trial and count_states(ls.study)["complete"] < p.config.target:
             continue  # still training
         if not per_trial and find_shared_agent(Path(results) / p.config.study,
                                                ls.study) is None:
@@ -98,13 +100,8 @@ def run_task(t: Task, url: str, results: str, out: Path) -> Path:
     return save(j, out)
 
 
-def _complete_trials(study: object) -> int:
-    from optuna.trial import TrialState
-
-    return len(study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,)))  # type: ignore[attr-defined]
-
-
-def _trial_policies(study: object, url: str, results: str) -> list[tuple[int, object, object]]:
+def _trial_policies(study: optuna.Study, url: str,
+                    results: str) -> list[tuple[int, Any, ScenarioConfig]]:
     """(number, policy, scenario) of each complete trial, each model checked against the
     SHA-256 its trial stored."""
     from optuna.trial import TrialState
@@ -112,8 +109,8 @@ def _trial_policies(study: object, url: str, results: str) -> list[tuple[int, ob
     from linkadapt.study.agents import load_trial_policy
 
     out = []
-    for t in study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,)):  # type: ignore[attr-defined]
-        folder = Path(results) / study.study_name / f"trial-{t.number}"  # type: ignore[attr-defined]
+    for t in study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,)):
+        folder = Path(results) / study.study_name / f"trial-{t.number}"
         policy, cfg, _ = load_trial_policy(folder, storage=url)
         out.append((t.number, policy, cfg))
     return out
@@ -170,7 +167,7 @@ def write_scenarios_doc(url: str, results: str, judged: str | Path, out: str | P
     verdicts = judged_verdicts(url, results, judged, scenarios)
     return write_verdicts(verdicts, coverage_check(verdicts),
                           per_trial_studies(url, results, scenarios, judged), out,
-                          ranking_section(verdicts))
+                          ranking_section(verdicts, planned_seeds(url, results)))
 
 
 def per_trial_studies(url: str, results: str, scenarios: Sequence[str] = SCENARIO_ORDER,
